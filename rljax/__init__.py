@@ -1,0 +1,47 @@
+"""rljax: reinforcement learning as pure JAX functions.
+
+Environments (`make`), algorithms (`ppo`, `reinforce`, `dqn`, `q_learning`), sweeps (`sweep`)
+and the tools around them. Submodules load on first use, so `import rljax` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from rljax.envs import make
+
+__version__ = "0.1.0"
+
+_SUBMODULES = {
+    "envs": "rljax.envs",
+    "rollout": "rljax.rollout",
+    "returns": "rljax.returns",
+    "networks": "rljax.networks",
+    "replay": "rljax.replay",
+    "ppo": "rljax.algos.ppo",
+    "reinforce": "rljax.algos.reinforce",
+    "dqn": "rljax.algos.dqn",
+    "q_learning": "rljax.algos.q_learning",
+    "sweep": "rljax.sweep",
+    "evaluate": "rljax.evaluate",
+    "checkpoint": "rljax.checkpoint",
+    "plotting": "rljax.plotting",
+    "render": "rljax.render",
+    "devices": "rljax.devices",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        module = importlib.import_module(_SUBMODULES[name])
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module 'rljax' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_SUBMODULES])
+
+
+__all__ = ["make", "__version__", *_SUBMODULES]

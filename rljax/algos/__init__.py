@@ -1,0 +1,1 @@
+"""The algorithms: each module has a `Config`, `train(rng, config)` and `evaluate`."""

@@ -1,0 +1,151 @@
+"""Frozen, validated, vmappable configuration dataclasses shared by every algorithm.
+
+A field declared with `static(...)` fixes shapes or code paths and lives in the pytree's
+metadata; every other field is a numeric leaf, so `jax.vmap` can sweep it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from typing import Any, Callable, Iterable
+
+import jax
+import numpy as np
+
+_STATIC = "rljax_static"
+
+
+def static(default: Any, doc: str = "") -> Any:
+    """A Config field that fixes shapes or code paths (pytree metadata, never vmapped)."""
+    return dataclasses.field(default=default, metadata={_STATIC: True, "doc": doc})
+
+
+def leaf(default: Any, doc: str = "") -> Any:
+    """A numeric Config field that is a pytree leaf (vmappable, e.g. a learning rate)."""
+    return dataclasses.field(default=default, metadata={_STATIC: False, "doc": doc})
+
+
+def config_dataclass(cls: type) -> type:
+    """Make `cls` a frozen dataclass registered as a pytree with static and leaf fields."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    fields = dataclasses.fields(cls)
+    meta = [f.name for f in fields if f.metadata.get(_STATIC, False)]
+    data = [f.name for f in fields if not f.metadata.get(_STATIC, False)]
+    jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=meta)
+    cls.static_fields = tuple(meta)
+    cls.leaf_fields = tuple(data)
+    return cls
+
+
+def concrete_values(value: Any) -> np.ndarray | None:
+    """The value as a numpy array if it is a concrete number or array, else None.
+
+    Leaves of a Config are sometimes tracers (inside jit/vmap) or placeholders that JAX
+    puts there while it walks a pytree; those are not validated.
+    """
+    if isinstance(value, bool):
+        return np.asarray(value)
+    if isinstance(value, numbers.Number):
+        return np.asarray(value)
+    if isinstance(value, np.ndarray) or isinstance(value, np.generic):
+        return np.asarray(value)
+    if isinstance(value, jax.Array) and not isinstance(value, jax.core.Tracer):
+        try:
+            return np.asarray(value)
+        except Exception:  # a deleted or non-addressable array
+            return None
+    return None
+
+
+def check(config: Any, name: str, predicate: Callable[[np.ndarray], Any], allowed: str) -> None:
+    """Raise ValueError naming `name` if a concrete value of the field fails `predicate`."""
+    value = getattr(config, name)
+    array = concrete_values(value)
+    if array is None:
+        return
+    try:
+        ok = bool(np.all(predicate(array)))
+    except TypeError:
+        ok = False
+    if not ok:
+        raise ValueError(f"{type(config).__name__}.{name} = {value!r} is invalid: {allowed}")
+
+
+def check_choice(config: Any, name: str, choices: Iterable[Any]) -> None:
+    """Raise ValueError if the static field `name` is not one of `choices`."""
+    value = getattr(config, name)
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValueError(
+            f"{type(config).__name__}.{name} = {value!r} is invalid: allowed values are "
+            + ", ".join(repr(c) for c in choices)
+        )
+
+
+def check_positive_int(config: Any, *names: str) -> None:
+    """Raise ValueError unless each named field is a positive Python int."""
+    for name in names:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+            raise ValueError(
+                f"{type(config).__name__}.{name} = {value!r} is invalid: must be a positive integer"
+            )
+
+
+def check_hidden_sizes(config: Any, name: str) -> None:
+    """Raise ValueError unless the field is a non-empty tuple of positive ints."""
+    value = getattr(config, name)
+    if (
+        not isinstance(value, tuple)
+        or not value
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)
+    ):
+        raise ValueError(
+            f"{type(config).__name__}.{name} = {value!r} is invalid: "
+            "must be a non-empty tuple of positive integers, e.g. (64, 64)"
+        )
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """The config as a JSON-friendly dict (arrays become lists, tuples lists)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if isinstance(value, (jax.Array, np.ndarray, np.generic)):
+            value = np.asarray(value).tolist()
+        elif isinstance(value, tuple):
+            value = list(value)
+        out[f.name] = value
+    return out
+
+
+def from_dict(cls: type, values: dict[str, Any]) -> Any:
+    """Build `cls` from `to_dict` output; unknown keys raise ValueError naming them."""
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} field(s): {', '.join(unknown)}")
+    kwargs = {}
+    for key, value in values.items():
+        default = names[key].default
+        if isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def stack(configs: list[Any]) -> Any:
+    """Stack configs that share every static field into one config with [G] leaves."""
+    if not configs:
+        raise ValueError("stack needs at least one config")
+    first = configs[0]
+    for other in configs[1:]:
+        for name in first.static_fields:
+            if getattr(other, name) != getattr(first, name):
+                raise ValueError(
+                    f"cannot stack configs that differ in static field {name!r} "
+                    f"({getattr(first, name)!r} vs {getattr(other, name)!r}): "
+                    "static fields fix the program; run one program per value"
+                )
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *configs)

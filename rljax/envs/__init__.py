@@ -1,0 +1,57 @@
+"""Pure-JAX environments (gymnax 1.0 API) and `make`, which falls back to gymnax's registry."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from rljax.envs.acrobot import Acrobot
+from rljax.envs.cartpole import CartPole
+
+_REGISTRY: dict[str, Callable[[], Any]] = {
+    "CartPole-v1": CartPole,
+    "Acrobot-v1": Acrobot,
+}
+
+
+def register(env_id: str, factory: Callable[[], Any]) -> None:
+    """Add an environment factory (returning a gymnax Environment) under `env_id`."""
+    _REGISTRY[env_id] = factory
+
+
+def known_ids() -> tuple[str, ...]:
+    """The environment ids rljax implements itself."""
+    return tuple(_REGISTRY)
+
+
+def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
+    """`(env, default_params)` for `env_id`; ids rljax does not own go to `gymnax.make`.
+
+    Raises ValueError naming rljax's ids when neither rljax nor gymnax knows `env_id`.
+    """
+    if not isinstance(env_id, str):
+        raise TypeError(f"env_id must be a string, got {type(env_id).__name__}")
+    if env_id in _REGISTRY:
+        env = _REGISTRY[env_id](**env_kwargs)
+        return env, env.default_params
+    import gymnax
+
+    try:
+        return gymnax.make(env_id, **env_kwargs)
+    except ValueError:
+        raise ValueError(
+            f"unknown environment id {env_id!r}: rljax provides "
+            + ", ".join(repr(i) for i in _REGISTRY)
+            + "; other ids must be registered in gymnax"
+        ) from None
+
+
+def is_known(env_id: str) -> bool:
+    """Whether `make(env_id)` would succeed (rljax's ids or gymnax's registry)."""
+    if env_id in _REGISTRY:
+        return True
+    import gymnax
+
+    return env_id in gymnax.registered_envs
+
+
+__all__ = ["Acrobot", "CartPole", "make", "register", "known_ids", "is_known"]

@@ -1,0 +1,83 @@
+"""Discounted returns-to-go and GAE(gamma, lambda) as reverse `lax.scan`s.
+
+Terminated and truncated stay apart: at a termination a target bootstraps from 0, at a
+time-limit truncation (and at the end of the rollout) from V(next observation), and no
+recursion ever crosses an episode boundary. Leading axes are [T, N].
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def _cut(terminated: jax.Array, truncated: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(episode ended at t, bootstrap allowed at t), with the rollout's last step a cut."""
+    done = jnp.logical_or(terminated, truncated)
+    done = done.at[-1].set(True)  # the rollout ends: nothing after T-1 belongs to this batch
+    return done, jnp.logical_not(terminated)
+
+
+def discounted_returns(
+    rewards: jax.Array,
+    terminated: jax.Array,
+    truncated: jax.Array,
+    next_values: jax.Array,
+    gamma: float | jax.Array,
+) -> jax.Array:
+    """Returns-to-go G_t, float[T, N].
+
+        G_t = r_t + gamma * (1 - terminated_t) * (cut_t ? next_values_t : G_{t+1}),
+        cut_t = terminated_t or truncated_t or t = T-1.
+
+    `next_values` [T, N] is V(next observation) (the final observation before an auto-reset);
+    pass zeros for a pure Monte-Carlo return that never bootstraps.
+    """
+    done, bootstrap = _cut(terminated, truncated)
+
+    def backward(next_return, inputs):
+        reward, done_t, bootstrap_t, next_value = inputs
+        following = jnp.where(done_t, next_value, next_return)
+        g = reward + gamma * jnp.where(bootstrap_t, following, 0.0)
+        return g, g
+
+    _, returns = jax.lax.scan(
+        backward,
+        jnp.zeros_like(rewards[0]),
+        (rewards, done, bootstrap, next_values.astype(rewards.dtype)),
+        reverse=True,
+    )
+    return returns
+
+
+def gae(
+    rewards: jax.Array,
+    values: jax.Array,
+    next_values: jax.Array,
+    terminated: jax.Array,
+    truncated: jax.Array,
+    gamma: float | jax.Array,
+    gae_lambda: float | jax.Array,
+) -> tuple[jax.Array, jax.Array]:
+    """Generalised advantage estimates and value targets, each float[T, N].
+
+        delta_t = r_t + gamma * (1 - terminated_t) * next_values_t - values_t
+        A_t     = delta_t + gamma * lambda * (1 - cut_t) * A_{t+1}
+        target_t = A_t + values_t
+
+    with cut_t = terminated_t or truncated_t or t = T-1. `values` [T, N] is V(obs_t) and
+    `next_values` [T, N] is V(next observation before any auto-reset), so a truncated step's
+    target is r + gamma * V(final observation) and a terminated step's is r.
+    """
+    done, bootstrap = _cut(terminated, truncated)
+    deltas = rewards + gamma * jnp.where(bootstrap, next_values, 0.0) - values
+
+    def backward(next_advantage, inputs):
+        delta, done_t = inputs
+        advantage = delta + gamma * gae_lambda * jnp.where(done_t, 0.0, next_advantage)
+        return advantage, advantage
+
+    _, advantages = jax.lax.scan(
+        backward, jnp.zeros_like(deltas[0]), (deltas, done), reverse=True
+    )
+    return advantages, advantages + values

@@ -1,0 +1,137 @@
+"""N vmapped environments x T steps under a policy, as one `lax.scan`, and episode bookkeeping.
+
+Shapes: T = steps, N = environments. Every algorithm collects experience through here.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+# policy(params, obs [N, *obs_shape], key) -> (action [N], extras pytree with leading N)
+Policy = Callable[[Any, jax.Array, jax.Array], tuple[jax.Array, Any]]
+
+
+class Transition(NamedTuple):
+    """One step of N environments; stacked by `rollout` to leading axes [T, N]."""
+
+    obs: jax.Array  # [T, N, *obs_shape] observation the action was chosen in
+    action: jax.Array  # [T, N] int32
+    reward: jax.Array  # [T, N] float
+    terminated: jax.Array  # [T, N] bool: a true end; targets do not bootstrap
+    truncated: jax.Array  # [T, N] bool: a time-limit cut; targets bootstrap from next_obs
+    next_obs: jax.Array  # [T, N, *obs_shape] observation reached, before any auto-reset
+    extras: Any  # the policy's extras (log-prob, value, ...), leaves [T, N, ...]
+
+
+class EpisodeTracker(NamedTuple):
+    """Return and length of the episode each environment is in, across auto-resets."""
+
+    running_return: jax.Array  # [N] float: undiscounted return so far
+    running_length: jax.Array  # [N] int32: steps so far
+
+
+class CompletedEpisodes(NamedTuple):
+    """Episodes that ended at each step: entries are meaningful only where `done` is True."""
+
+    done: jax.Array  # [T, N] bool: an episode ended at this step (terminated or truncated)
+    returns: jax.Array  # [T, N] float: its undiscounted return
+    lengths: jax.Array  # [T, N] int32: its length
+
+
+class EnvRunner(NamedTuple):
+    """What a rollout carries from one call to the next: env states, current obs, trackers."""
+
+    env_state: Any  # the env's state pytree, leaves [N, ...]
+    obs: jax.Array  # [N, *obs_shape]
+    episodes: EpisodeTracker
+
+
+def init_runner(key: jax.Array, env: Any, env_params: Any, num_envs: int) -> EnvRunner:
+    """Reset `num_envs` environments with independent keys; returns the first `EnvRunner`."""
+    obs, env_state = jax.vmap(env.reset, in_axes=(0, None))(
+        jax.random.split(key, num_envs), env_params
+    )
+    reward_dtype = jnp.result_type(float)
+    tracker = EpisodeTracker(
+        running_return=jnp.zeros((num_envs,), reward_dtype),
+        running_length=jnp.zeros((num_envs,), jnp.int32),
+    )
+    return EnvRunner(env_state=env_state, obs=obs, episodes=tracker)
+
+
+def step_envs(
+    key: jax.Array, runner: EnvRunner, action: jax.Array, env: Any, env_params: Any
+) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
+    """Step N environments once with `action` [N]; auto-resets where an episode ended.
+
+    Returns the new runner, the Transition (leaves [N, ...], `extras` None) and the
+    episodes completed at this step (leaves [N]).
+    """
+    num_envs = runner.obs.shape[0]
+    obs, env_state, reward, terminated, truncated, info = jax.vmap(
+        env.step, in_axes=(0, 0, 0, None)
+    )(jax.random.split(key, num_envs), runner.env_state, action, env_params)
+    done = jnp.logical_or(terminated, truncated)
+    episode_return = runner.episodes.running_return + reward
+    episode_length = runner.episodes.running_length + 1
+    tracker = EpisodeTracker(
+        running_return=jnp.where(done, 0.0, episode_return).astype(episode_return.dtype),
+        running_length=jnp.where(done, 0, episode_length),
+    )
+    transition = Transition(
+        obs=runner.obs,
+        action=action,
+        reward=reward,
+        terminated=terminated,
+        truncated=truncated,
+        next_obs=info["final_observation"],
+        extras=None,
+    )
+    completed = CompletedEpisodes(done=done, returns=episode_return, lengths=episode_length)
+    return EnvRunner(env_state=env_state, obs=obs, episodes=tracker), transition, completed
+
+
+def rollout(
+    key: jax.Array,
+    runner: EnvRunner,
+    policy: Policy,
+    policy_params: Any,
+    env: Any,
+    env_params: Any,
+    num_steps: int,
+) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
+    """Run `num_steps` steps of N environments under `policy` as one `lax.scan`.
+
+    Returns the final runner, a `Transition` with leaves [T, N, ...] and the
+    `CompletedEpisodes` with leaves [T, N].
+    """
+
+    def one_step(runner: EnvRunner, step_key: jax.Array):
+        policy_key, env_key = jax.random.split(step_key)
+        action, extras = policy(policy_params, runner.obs, policy_key)
+        runner, transition, completed = step_envs(env_key, runner, action, env, env_params)
+        return runner, (transition._replace(extras=extras), completed)
+
+    runner, (transitions, completed) = jax.lax.scan(
+        one_step, runner, jax.random.split(key, num_steps)
+    )
+    return runner, transitions, completed
+
+
+def mean_completed(
+    completed: CompletedEpisodes, previous_return: jax.Array, previous_length: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Mean return and length of the episodes that ended in `completed` (any leading shape).
+
+    Where none ended, the previous values are kept (the metric convention of DESIGN.md).
+    """
+    count = jnp.sum(completed.done)
+    total_return = jnp.sum(jnp.where(completed.done, completed.returns, 0.0))
+    total_length = jnp.sum(jnp.where(completed.done, completed.lengths, 0))
+    safe = jnp.maximum(count, 1)
+    mean_return = jnp.where(count > 0, total_return / safe, previous_return)
+    mean_length = jnp.where(count > 0, total_length / safe, previous_length)
+    return mean_return.astype(jnp.result_type(float)), mean_length.astype(jnp.result_type(float))

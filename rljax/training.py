@@ -1,0 +1,36 @@
+"""Conventions every `train` shares: the divergence rule and metric helpers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+
+def all_finite(*trees: Any) -> jax.Array:
+    """bool[]: every floating-point leaf of every tree is finite."""
+    flags = [
+        jnp.all(jnp.isfinite(leaf))
+        for tree in trees
+        for leaf in jax.tree.leaves(tree)
+        if jnp.issubdtype(jnp.asarray(leaf).dtype, jnp.inexact)
+    ]
+    if not flags:
+        return jnp.array(True)
+    return jnp.stack(flags).all()
+
+
+def select_tree(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
+    """Leafwise `where(pred, on_true, on_false)` for two trees of the same structure."""
+    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
+
+
+def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -> tuple[Any, jax.Array]:
+    """The divergence rule: keep `new` only while no non-finite value has ever been seen.
+
+    Returns (the state to carry, the updated `diverged` flag). Once diverged, a run keeps its
+    last finite state for good, so its neighbours in a vmapped sweep are unaffected.
+    """
+    diverged = jnp.logical_or(diverged, jnp.logical_not(finite))
+    return select_tree(diverged, old, new), diverged
