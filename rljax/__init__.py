@@ -1,15 +1,14 @@
 """rljax: reinforcement learning as pure JAX functions.
 
 Environments (`make`), algorithms (`ppo`, `reinforce`, `dqn`, `q_learning`), sweeps (`sweep`)
-and the tools around them. Submodules load on first use, so `import rljax` stays cheap.
+and the tools around them. Submodules load on first use, so `import rljax` stays cheap and does not import jax
+(which lets `rljax.devices.use_cpu_cores()` set XLA flags before jax starts).
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import Any
-
-from rljax.envs import make
 
 __version__ = "0.1.0"
 
@@ -30,6 +29,13 @@ _SUBMODULES = {
     "render": "rljax.render",
     "devices": "rljax.devices",
 }
+
+
+def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
+    """`(env, default_params)` for an environment id (see `rljax.envs.make`)."""
+    from rljax.envs import make as make_env
+
+    return make_env(env_id, **env_kwargs)
 
 
 def __getattr__(name: str) -> Any:

@@ -1,0 +1,186 @@
+"""Save and load a run (parameters, optimizer state, rng, config, metrics) without pickle.
+
+One msgpack file (flax.serialization): a header (format, algorithm, config, leaf paths and
+shapes), the leaves as arrays, and a SHA-256 of the payload. Writes are atomic (temporary file,
+fsync, rename), so a crash never leaves half a checkpoint; loading verifies the checksum, the
+algorithm, the config and every leaf's shape and dtype, and fails with a clear message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+from rljax import algos
+from rljax.config import from_dict, to_dict
+
+FORMAT = "rljax-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, corrupted, truncated or does not match what was asked."""
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """What `load` returns: the run's algorithm name, config, state and metrics."""
+
+    algo: str
+    config: Any
+    state: Any
+    metrics: dict[str, np.ndarray]
+    num_seeds: int | None
+    extra: dict[str, Any]
+
+
+def _is_key(leaf: Any) -> bool:
+    return hasattr(leaf, "dtype") and jnp.issubdtype(leaf.dtype, jax.dtypes.prng_key)
+
+
+def _leaf_paths(tree: Any) -> list[str]:
+    return [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]]
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write `data` to `path` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save(
+    path: str | os.PathLike,
+    algo: str,
+    config: Any,
+    state: Any,
+    metrics: dict[str, Any] | None = None,
+    num_seeds: int | None = None,
+    extra: dict[str, Any] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write a checkpoint of `state` (leading axis [num_seeds] if seeds were vmapped).
+
+    Refuses to replace an existing file unless `overwrite=True`. Returns the path.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    algos.get(algo)  # validates the name
+    state = jax.device_get(state)
+    leaves = jax.tree.leaves(state)
+    stored = [np.asarray(jax.random.key_data(x)) if _is_key(x) else np.asarray(x) for x in leaves]
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "algo": algo,
+        "config": to_dict(config),
+        "num_seeds": num_seeds,
+        "leaf_paths": _leaf_paths(state),
+        "leaf_shapes": [list(np.shape(x)) for x in leaves],
+        "leaf_dtypes": [str(x.dtype) for x in leaves],
+        "extra": extra or {},
+    }
+    body = {
+        "header": json.dumps(header, sort_keys=True),
+        "leaves": {str(i): leaf for i, leaf in enumerate(stored)},
+        "metrics": {k: np.asarray(v) for k, v in (metrics or {}).items()},
+    }
+    payload = serialization.msgpack_serialize(body)
+    wrapper = {"sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}
+    atomic_write_bytes(path, serialization.msgpack_serialize(wrapper))
+    return path
+
+
+def _read(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    raw = path.read_bytes()
+    try:
+        wrapper = serialization.msgpack_restore(raw)
+        payload, digest = wrapper["payload"], wrapper["sha256"]
+    except Exception as error:
+        raise CheckpointError(f"{path} is not a readable rljax checkpoint (truncated or corrupted: {error})") from None
+    if hashlib.sha256(payload).hexdigest() != digest:
+        raise CheckpointError(f"{path} is corrupted: its checksum does not match its contents")
+    body = serialization.msgpack_restore(payload)
+    header = json.loads(body["header"])
+    if header.get("format") != FORMAT or header.get("version") != VERSION:
+        raise CheckpointError(f"{path} is not an rljax checkpoint of version {VERSION}")
+    body["header"] = header
+    return body
+
+
+def template(algo_module: Any, config: Any, num_seeds: int | None) -> Any:
+    """The abstract state (shapes and dtypes) that `init` gives for `config` and seeds."""
+    if num_seeds is None:
+        return jax.eval_shape(algo_module.init, jax.random.key(0), config)
+    keys = jax.random.split(jax.random.key(0), num_seeds)
+    return jax.eval_shape(jax.vmap(algo_module.init, in_axes=(0, None)), keys, config)
+
+
+def load(path: str | os.PathLike, expected_config: Any = None) -> Checkpoint:
+    """Read a checkpoint back; raises CheckpointError on any mismatch or damage.
+
+    With `expected_config`, the stored config must equal it field for field.
+    """
+    path = Path(path)
+    body = _read(path)
+    header = body["header"]
+    module = algos.get(header["algo"])
+    try:
+        config = from_dict(module.Config, header["config"])
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"{path}: its config does not fit {header['algo']}.Config: {error}") from None
+    if expected_config is not None and to_dict(expected_config) != to_dict(config):
+        theirs, ours = to_dict(config), to_dict(expected_config)
+        differ = sorted(k for k in ours if ours.get(k) != theirs.get(k))
+        raise CheckpointError(f"{path}: config differs from the expected one in {', '.join(differ)}")
+    abstract = template(module, config, header["num_seeds"])
+    abstract_leaves, treedef = jax.tree.flatten(abstract)
+    if len(abstract_leaves) != len(body["leaves"]):
+        raise CheckpointError(
+            f"{path}: holds {len(body['leaves'])} arrays but {header['algo']} state has "
+            f"{len(abstract_leaves)}: it was written by another version or algorithm"
+        )
+    leaves = []
+    for i, (want, leaf_path) in enumerate(zip(abstract_leaves, _leaf_paths(abstract))):
+        stored = np.asarray(body["leaves"][str(i)])
+        if _is_key(want):
+            expected_shape = tuple(want.shape) + tuple(jax.random.key_data(jax.random.key(0)).shape)
+            if stored.shape != expected_shape:
+                raise CheckpointError(f"{path}: rng {leaf_path} has shape {stored.shape}, expected {expected_shape}")
+            leaves.append(jax.random.wrap_key_data(stored, impl=jax.random.key_impl(jax.random.key(0))))
+            continue
+        if stored.shape != tuple(want.shape) or stored.dtype != np.dtype(want.dtype):
+            raise CheckpointError(
+                f"{path}: {leaf_path} is {stored.dtype}{list(stored.shape)} but the config gives "
+                f"{np.dtype(want.dtype)}{list(want.shape)}"
+            )
+        leaves.append(jnp.asarray(stored))
+    state = jax.tree.unflatten(treedef, leaves)
+    metrics = {k: np.asarray(v) for k, v in body["metrics"].items()}
+    return Checkpoint(
+        algo=header["algo"], config=config, state=state, metrics=metrics,
+        num_seeds=header["num_seeds"], extra=header.get("extra", {}),
+    )
