@@ -1,0 +1,588 @@
+"""The `rljax` command line: train, eval, render, plot, plot-objective, reproduce, sweep, resume.
+
+Flags come from the dataclasses through tyro: every field of an algorithm's `Config` is a flag
+of `rljax train ALGO` (`--learning-rate 3e-4`, `--num-envs 8`, `--env` for `--env-id`). Bad input
+prints one line naming the problem and exits 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any, Callable, Optional
+
+COMMANDS = {
+    "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
+    "resume": "continue a run folder that was trained in chunks (--chunks) from its checkpoint",
+    "eval": "evaluate a run folder's final agents greedily",
+    "render": "draw one episode of a run's agent as a GIF",
+    "plot": "learning curves (mean and 95% bootstrap CI over seeds) of one or more runs",
+    "plot-objective": "the lecture's figure of L^CLIP against the probability ratio r",
+    "reproduce": "the lecture's REINFORCE-vs-PPO experiment (Appendix B) with figures and a report",
+    "sweep": "seeds x a hyperparameter grid as one sharded program per static combination",
+}
+
+
+class UsageError(Exception):
+    """Bad command-line input: printed as one line, exit status 2."""
+
+
+# --------------------------------------------------------------------------------------------
+# option dataclasses built from the algorithms' Configs
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """Options of `rljax train` that are not the algorithm's Config."""
+
+    seeds: int = 1
+    """number of seeds, trained as one vmapped program"""
+    seed: int = 0
+    """base random seed; seed keys are split from it"""
+    out: Optional[str] = None
+    """run folder (default runs/ALGO-ENV-TIMESTAMP); never overwritten without --overwrite"""
+    overwrite: bool = False
+    """replace an existing run folder"""
+    eval_episodes: int = 100
+    """greedy evaluation episodes per seed after training"""
+    chunks: int = 1
+    """train in this many chunks with a checkpoint after each (resume with `rljax resume`)"""
+    progress: bool = True
+    """show a live progress bar (updated from inside the compiled program)"""
+
+
+def _flag_type(default: Any) -> Any:
+    if isinstance(default, bool):
+        return bool
+    if isinstance(default, int):
+        return int
+    if isinstance(default, float):
+        return float
+    if isinstance(default, str):
+        return str
+    if isinstance(default, tuple):
+        return tuple[int, ...] if all(isinstance(v, int) for v in default) else tuple[float, ...]
+    return type(default)
+
+
+def options_class(algo_name: str, config_cls: type) -> type:
+    """A plain dataclass with RunOptions' fields and every Config field, for tyro."""
+    import tyro
+
+    fields = []
+    for f in dataclasses.fields(RunOptions):
+        fields.append((f.name, f.type if not isinstance(f.type, str) else eval(f.type), f.default))
+    for f in dataclasses.fields(config_cls):
+        doc = f.metadata.get("doc", "")
+        aliases = ("--env",) if f.name == "env_id" else ()
+        annotation = Annotated[_flag_type(f.default), tyro.conf.arg(help=doc, aliases=aliases)]
+        fields.append((f.name, annotation, dataclasses.field(default=f.default)))
+    cls = dataclasses.make_dataclass(f"Train{algo_name.title()}", fields, frozen=True)
+    cls.__doc__ = f"Train {algo_name} on an environment (all Config fields are flags)."
+    return cls
+
+
+def _split_options(values: Any, config_cls: type) -> tuple[RunOptions, Any]:
+    run_names = {f.name for f in dataclasses.fields(RunOptions)}
+    as_dict = dataclasses.asdict(values)
+    options = RunOptions(**{k: as_dict[k] for k in run_names})
+    config_values = {k: v for k, v in as_dict.items() if k not in run_names}
+    try:
+        config = config_cls(**config_values)
+    except (ValueError, TypeError) as error:
+        raise UsageError(str(error)) from None
+    return options, config
+
+
+def _normalise_flags(args: list[str]) -> list[str]:
+    """Accept --field_name as well as --field-name."""
+    out = []
+    for arg in args:
+        if arg.startswith("--") and "_" in arg.split("=", 1)[0]:
+            name, *rest = arg.split("=", 1)
+            arg = "=".join([name.replace("_", "-"), *rest])
+        out.append(arg)
+    return out
+
+
+def _parse(cls: type, args: list[str], prog: str) -> Any:
+    """tyro.cli with a one-line error instead of a traceback or a page of help."""
+    import tyro
+
+    args = _normalise_flags(args)
+    if any(a in ("-h", "--help") for a in args):
+        return tyro.cli(cls, args=args, prog=prog)
+    _check_flags(cls, args, prog)
+    try:
+        return tyro.cli(cls, args=args, prog=prog, console_outputs=False)
+    except SystemExit as exit_:
+        if exit_.code in (0, None):
+            raise
+        raise UsageError(f"{prog}: invalid arguments {' '.join(args)!r} (see {prog} --help)") from None
+
+
+def _check_flags(cls: type, args: list[str], prog: str) -> None:
+    """Name an unknown flag or a value of the wrong type before tyro sees it."""
+    import typing
+
+    hints = typing.get_type_hints(cls, include_extras=True)
+    known = {}
+    for f in dataclasses.fields(cls):
+        base = hints[f.name]
+        if typing.get_origin(base) is Annotated:
+            base = typing.get_args(base)[0]
+        known["--" + f.name.replace("_", "-")] = base
+        if f.name == "env_id":
+            known["--env"] = base
+        if base is bool:
+            known["--no-" + f.name.replace("_", "-")] = bool
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if not arg.startswith("--"):
+            i += 1
+            continue
+        name, _, inline = arg.partition("=")
+        if name not in known:
+            allowed = ", ".join(sorted(k for k in known if not k.startswith("--no-")))
+            raise UsageError(f"{prog}: unknown option {name}; allowed: {allowed}")
+        kind = known[name]
+        if kind is bool:
+            i += 1
+            continue
+        value = inline if inline else (args[i + 1] if i + 1 < len(args) else None)
+        if value is None:
+            raise UsageError(f"{prog}: option {name} needs a value")
+        if kind in (int, float):
+            try:
+                kind(value)
+            except ValueError:
+                raise UsageError(
+                    f"{prog}: option {name} expects {kind.__name__}, got {value!r}"
+                ) from None
+        i += 1 if inline else 2
+
+
+# --------------------------------------------------------------------------------------------
+# run folders
+
+
+def machine_info() -> dict[str, Any]:
+    """The machine and package versions, recorded with every run and benchmark."""
+    import importlib.metadata as metadata
+
+    import jax
+
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    versions = {}
+    for package in ("rljax", "jax", "jaxlib", "flax", "optax", "gymnax", "chex", "numpy"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "devices": [str(d) for d in jax.devices()],
+        "versions": versions,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def prepare_run_folder(out: str | None, algo: str, env_id: str, overwrite: bool) -> Path:
+    """Create the run folder; an existing one is an error unless `overwrite`."""
+    if out is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = os.path.join("runs", f"{algo}-{env_id}-{stamp}")
+    path = Path(out)
+    if path.exists():
+        if not overwrite:
+            raise UsageError(f"run folder {path} exists; pass --overwrite to replace it")
+        if not (path / "config.json").exists() and any(path.iterdir()):
+            raise UsageError(f"{path} exists and is not an rljax run folder; refusing to replace it")
+        shutil.rmtree(path)
+    path.mkdir(parents=True)
+    return path
+
+
+def write_json(path: Path, data: Any) -> None:
+    from rljax.checkpoint import atomic_write_bytes
+
+    atomic_write_bytes(path, (json.dumps(data, indent=2, default=_json_default) + "\n").encode())
+
+
+def _json_default(value: Any) -> Any:
+    import numpy as np
+
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    return str(value)
+
+
+def write_metrics_csv(path: Path, metrics: dict[str, Any]) -> None:
+    """A row per iteration per seed: seed, iteration, then every scalar metric."""
+    import numpy as np
+
+    arrays = {k: np.asarray(v) for k, v in metrics.items()}
+    scalar = {k: v for k, v in arrays.items() if v.ndim == 2}
+    num_seeds, num_iterations = next(iter(scalar.values())).shape
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["seed", "iteration", *scalar])
+        for s in range(num_seeds):
+            for i in range(num_iterations):
+                writer.writerow([s, i, *(_cell(scalar[k][s, i]) for k in scalar)])
+    os.replace(tmp, path)
+
+
+def _cell(value: Any) -> Any:
+    if value.dtype == bool:
+        return int(value)
+    return value.item()
+
+
+def read_metrics_csv(path: Path) -> dict[str, Any]:
+    """metrics.csv back as arrays [seeds, iterations]."""
+    import numpy as np
+
+    with open(path) as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        raise UsageError(f"{path} holds no metrics")
+    num_seeds = max(int(r["seed"]) for r in rows) + 1
+    num_iterations = max(int(r["iteration"]) for r in rows) + 1
+    out = {}
+    for name in rows[0]:
+        if name in ("seed", "iteration"):
+            continue
+        values = np.full((num_seeds, num_iterations), np.nan)
+        for r in rows:
+            values[int(r["seed"]), int(r["iteration"])] = float(r[name])
+        out[name] = values
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# progress
+
+
+class ProgressBar:
+    """A tqdm bar fed by `jax.debug.callback` from inside the compiled scan.
+
+    Under vmap the callback runs once per member and iteration; the bar advances by whole
+    iterations of all members and refreshes at most `refresh_s` apart.
+    """
+
+    def __init__(self, total_steps: int, num_members: int, start_steps: int = 0, refresh_s: float = 0.25):
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=total_steps, initial=start_steps, unit="step", unit_scale=True,
+                        dynamic_ncols=True, file=sys.stderr)
+        self.num_members = num_members
+        self.refresh_s = refresh_s
+        self.last = 0.0
+        self.max_steps = start_steps
+        self.returns: list[float] = []
+
+    def __call__(self, metrics: dict[str, Any]) -> None:
+        steps = int(metrics["env_steps"])
+        self.max_steps = max(self.max_steps, steps)
+        self.returns = (self.returns + [float(metrics["episode_return"])])[-self.num_members:]
+        now = time.monotonic()
+        if now - self.last >= self.refresh_s:
+            self.last = now
+            self.bar.n = min(self.max_steps, self.bar.total)
+            self.bar.set_postfix(episode_return=f"{sum(self.returns) / len(self.returns):.1f}", refresh=False)
+            self.bar.refresh()
+
+    def close(self) -> None:
+        self.bar.n = min(self.max_steps, self.bar.total)
+        self.bar.refresh()
+        self.bar.close()
+
+
+# --------------------------------------------------------------------------------------------
+# commands
+
+
+def _chunk_sizes(total: int, chunks: int) -> list[int]:
+    base, extra = divmod(total, chunks)
+    return [base + (1 if i < extra else 0) for i in range(chunks) if base + (1 if i < extra else 0) > 0]
+
+
+def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterations: int | None = None,
+                progress: Callable | None = None) -> tuple[Any, dict, float]:
+    """vmapped `init` (unless `state` is given) and `run` over seed keys [S].
+
+    Returns (state [S, ...], metrics [S, iterations], compile seconds).
+    """
+    import jax
+
+    n = config.num_iterations if num_iterations is None else num_iterations
+    if state is None:
+        state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)), static_argnums=())(keys, config)
+    run = jax.jit(jax.vmap(lambda s, c: algo.run(s, c, n, progress), in_axes=(0, None)))
+    start = time.perf_counter()
+    compiled = run.lower(state, config).compile()
+    compile_s = time.perf_counter() - start
+    state, metrics = compiled(state, config)
+    jax.block_until_ready(metrics)
+    return state, metrics, compile_s
+
+
+def command_train(args: list[str]) -> int:
+    from rljax import algos
+
+    if not args or args[0].startswith("-"):
+        if args and args[0] in ("-h", "--help"):
+            print("usage: rljax train {" + ",".join(algos.ALGORITHMS) + "} [--<Config field> VALUE ...]")
+            return 0
+        raise UsageError("rljax train: name an algorithm: " + ", ".join(algos.ALGORITHMS))
+    algo_name, rest = args[0], args[1:]
+    try:
+        algo = algos.get(algo_name)
+    except ValueError as error:
+        raise UsageError(f"rljax train: {error}") from None
+    values = _parse(options_class(algo_name, algo.Config), rest, f"rljax train {algo_name}")
+    options, config = _split_options(values, algo.Config)
+    for name in ("seeds", "eval_episodes", "chunks"):
+        if getattr(options, name) < 1:
+            raise UsageError(f"rljax train: --{name.replace('_', '-')} must be a positive integer")
+    folder = prepare_run_folder(options.out, algo_name, config.env_id, options.overwrite)
+    return _train_into(folder, algo_name, algo, config, options)
+
+
+def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: RunOptions,
+                resume: Any = None) -> int:
+    import jax
+    import numpy as np
+
+    from rljax import checkpoint
+    from rljax.config import to_dict
+
+    run_info = {
+        "algo": algo_name,
+        "config": to_dict(config),
+        "seeds": options.seeds,
+        "seed": options.seed,
+        "eval_episodes": options.eval_episodes,
+        "chunks": options.chunks,
+    }
+    if resume is None:
+        write_json(folder / "config.json", run_info)
+    keys = jax.random.split(jax.random.key(options.seed), options.seeds)
+    sizes = _chunk_sizes(config.num_iterations, options.chunks)
+    done_iterations = 0 if resume is None else int(resume["iterations"])
+    state = None if resume is None else resume["state"]
+    all_metrics = [] if resume is None else [resume["metrics"]]
+    compile_total, start = 0.0, time.perf_counter()
+    steps_per_iteration = config.steps_per_iteration
+    bar = None
+    if options.progress:
+        bar = ProgressBar(config.num_iterations * steps_per_iteration, options.seeds,
+                          start_steps=done_iterations * steps_per_iteration)
+    try:
+        remaining = sizes
+        consumed = 0
+        for size in sizes:  # skip chunks already done when resuming
+            if consumed >= done_iterations:
+                break
+            consumed += size
+            remaining = remaining[1:]
+        for size in remaining:
+            state, metrics, compile_s = train_seeds(algo, config, keys, state, size, bar)
+            compile_total += compile_s
+            all_metrics.append(jax.device_get(metrics))
+            done_iterations += size
+            merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
+            checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
+                            num_seeds=options.seeds, extra={"iterations": done_iterations},
+                            overwrite=True)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall_s = time.perf_counter() - start
+    metrics = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
+    write_metrics_csv(folder / "metrics.csv", metrics)
+    returns = evaluate_seeds(algo, config, state, options.eval_episodes, options.seed)
+    per_seed = returns.mean(axis=1)
+    env_steps = int(np.asarray(metrics["env_steps"])[:, -1].sum())
+    from rljax import stats
+
+    low, high = stats.iqm_confidence_interval(per_seed)
+    summary = {
+        "algo": algo_name,
+        "env_id": config.env_id,
+        "seeds": options.seeds,
+        "eval_episodes": options.eval_episodes,
+        "eval_return_mean": float(per_seed.mean()),
+        "eval_return_per_seed": per_seed.tolist(),
+        "eval_return_iqm": float(stats.iqm(per_seed)),
+        "eval_return_iqm_ci95": [low, high],
+        "diverged_seeds": int(np.asarray(metrics["diverged"])[:, -1].sum()),
+        "wall_s": wall_s,
+        "compile_s": compile_total,
+        "env_steps_total": env_steps,
+        "env_steps_per_s": env_steps / max(wall_s - compile_total, 1e-9),
+        "machine": machine_info(),
+    }
+    write_json(folder / "summary.json", summary)
+    print(
+        f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
+        f"{summary['eval_return_mean']:.1f} (IQM {summary['eval_return_iqm']:.1f}, 95% CI "
+        f"[{low:.1f}, {high:.1f}]), {summary['diverged_seeds']} diverged, "
+        f"{summary['env_steps_per_s']:,.0f} env steps/s, compile {compile_total:.1f} s -> {folder}"
+    )
+    return 0
+
+
+def evaluate_seeds(algo: Any, config: Any, state: Any, num_episodes: int, seed: int) -> Any:
+    """Greedy returns [seeds, episodes] of every seed's final state."""
+    import jax
+    import numpy as np
+
+    num_seeds = jax.tree.leaves(state)[0].shape[0]
+    keys = jax.random.split(jax.random.key(seed + 10_007), num_seeds)
+    evaluate = jax.jit(jax.vmap(lambda k, s: algo.evaluate(k, config, s, num_episodes=num_episodes)))
+    return np.asarray(evaluate(keys, state))
+
+
+def load_run(folder: str) -> tuple[Path, dict, Any]:
+    """(folder, config.json contents, Checkpoint) of a run folder, or UsageError."""
+    from rljax import checkpoint
+
+    path = Path(folder)
+    if not (path / "config.json").is_file():
+        raise UsageError(f"{path} is not an rljax run folder (no config.json)")
+    info = json.loads((path / "config.json").read_text())
+    try:
+        ckpt = checkpoint.load(path / "checkpoint.msgpack")
+    except checkpoint.CheckpointError as error:
+        raise UsageError(str(error)) from None
+    return path, info, ckpt
+
+
+def command_resume(args: list[str]) -> int:
+    from rljax import algos
+
+    values = _parse(_positional_class("Resume", "run", {"progress": (bool, True, "show a progress bar")}),
+                    args, "rljax resume")
+    path, info, ckpt = load_run(values.run)
+    iterations = int(ckpt.extra.get("iterations", 0))
+    if iterations >= ckpt.config.num_iterations:
+        print(f"{path}: already complete ({iterations} iterations)")
+        return 0
+    options = RunOptions(seeds=info["seeds"], seed=info["seed"], out=str(path),
+                         eval_episodes=info["eval_episodes"], chunks=info["chunks"],
+                         progress=values.progress)
+    resume = {"iterations": iterations, "state": ckpt.state, "metrics": ckpt.metrics}
+    return _train_into(path, info["algo"], algos.get(info["algo"]), ckpt.config, options, resume)
+
+
+def _positional_class(name: str, positional: str, extra: dict[str, tuple[type, Any, str]],
+                      many: bool = False) -> type:
+    import tyro
+
+    kind = tuple[str, ...] if many else str
+    fields = [(positional, Annotated[kind, tyro.conf.Positional], dataclasses.field())]
+    for field_name, (kind_, default, doc) in extra.items():
+        fields.append((field_name, Annotated[kind_, tyro.conf.arg(help=doc)], dataclasses.field(default=default)))
+    return dataclasses.make_dataclass(name, fields, frozen=True)
+
+
+def command_eval(args: list[str]) -> int:
+    from rljax import algos, stats
+
+    values = _parse(
+        _positional_class("Eval", "run", {
+            "episodes": (int, 100, "greedy evaluation episodes per seed"),
+            "seed": (int, 1, "evaluation random seed"),
+        }),
+        args, "rljax eval",
+    )
+    if values.episodes < 1:
+        raise UsageError("rljax eval: --episodes must be a positive integer")
+    path, info, ckpt = load_run(values.run)
+    algo = algos.get(ckpt.algo)
+    returns = evaluate_seeds(algo, ckpt.config, ckpt.state, values.episodes, values.seed)
+    per_seed = returns.mean(axis=1)
+    low, high = stats.iqm_confidence_interval(per_seed)
+    for s, value in enumerate(per_seed):
+        print(f"seed {s}: mean return {value:.2f} over {values.episodes} episodes")
+    print(
+        f"{ckpt.algo} {ckpt.config.env_id}: mean {per_seed.mean():.2f}, IQM {stats.iqm(per_seed):.2f} "
+        f"(95% CI [{low:.2f}, {high:.2f}]), min {per_seed.min():.2f}, max {per_seed.max():.2f}"
+    )
+    return 0
+
+
+COMMAND_FUNCTIONS: dict[str, Callable[[list[str]], int]] = {
+    "train": command_train,
+    "resume": command_resume,
+    "eval": command_eval,
+}
+
+
+def _print_help() -> None:
+    print("usage: rljax COMMAND [options]   (rljax COMMAND --help for a command's flags)\n")
+    print("commands:")
+    for name, doc in COMMANDS.items():
+        print(f"  {name:<15} {doc}")
+
+
+def _apply_cpu_devices(argv: list[str]) -> list[str]:
+    """`--cpu-devices N` (any command) splits the CPU into N XLA devices before jax starts."""
+    if "--cpu-devices" not in argv:
+        return argv
+    index = argv.index("--cpu-devices")
+    try:
+        count = int(argv[index + 1])
+    except (IndexError, ValueError):
+        raise UsageError("--cpu-devices needs a positive integer") from None
+    from rljax.devices import use_cpu_cores
+
+    use_cpu_cores(count)
+    return argv[:index] + argv[index + 2:]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `rljax` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        argv = _apply_cpu_devices(argv)
+        if not argv or argv[0] in ("-h", "--help"):
+            _print_help()
+            return 0 if argv else 2
+        command, rest = argv[0], argv[1:]
+        if command not in COMMAND_FUNCTIONS:
+            raise UsageError(f"unknown command {command!r}: allowed are {', '.join(COMMANDS)}")
+        return COMMAND_FUNCTIONS[command](rest)
+    except UsageError as error:
+        print(f"rljax: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rljax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
