@@ -26,7 +26,7 @@ Run = tuple[str, np.ndarray, np.ndarray]
 def _resample_counts(
     rng: np.random.Generator, num_items: int, num_resamples: int
 ) -> np.ndarray:
-    """int[num_resamples, num_items]: how often each item is drawn in a resample with replacement."""
+    """int[num_resamples, num_items]: how often each item is drawn, resampling with replacement."""
     draws = rng.integers(0, num_items, size=(num_resamples, num_items))
     counts = np.zeros((num_resamples, num_items), np.int64)
     np.add.at(counts, (np.arange(num_resamples)[:, None], draws), 1)
@@ -60,7 +60,9 @@ def bootstrap_ci(
     if scalar:
         values = values[:, None]
     if values.ndim != 2 or values.shape[0] == 0:
-        raise ValueError(f"values must be [seeds, points] with seeds >= 1, got shape {values.shape}")
+        raise ValueError(
+            f"values must be [seeds, points] with seeds >= 1, got shape {values.shape}"
+        )
     finite = np.isfinite(values)
     filled = np.where(finite, values, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -141,7 +143,7 @@ def common_grid(
     if values.ndim == 1:
         values = values[None, :]
     steps = np.asarray(env_steps, dtype=np.float64)
-    if steps.ndim == 1:
+    if steps.ndim == 1 and steps.shape[0] == values.shape[1]:
         steps = np.broadcast_to(steps, values.shape)
     if steps.shape != values.shape or values.shape[1] == 0:
         raise ValueError(
@@ -153,7 +155,8 @@ def common_grid(
     start, stop = np.max(steps.min(axis=1)), np.min(steps.max(axis=1))
     if start > stop:
         raise ValueError(
-            f"the seeds' env-step ranges do not overlap (latest start {start:g} > earliest end {stop:g})"
+            "the seeds' env-step ranges do not overlap "
+            f"(latest start {start:g} > earliest end {stop:g})"
         )
     grid = np.linspace(start, stop, num_points or steps.shape[1])
     out = np.empty((values.shape[0], grid.size))
@@ -257,18 +260,30 @@ def clip_objective_figure(
     for axes, sign in zip(panels, (1.0, -1.0)):
         a = sign * magnitude
         objective = clip_objective(ratio, a, epsilon)
-        axes.plot(ratio, ratio * a, linestyle="--", color="0.6", linewidth=1.0, label=r"$rA$ (unclipped)")
+        axes.plot(
+            ratio, ratio * a, linestyle="--", color="0.6", linewidth=1.0, label=r"$rA$ (unclipped)"
+        )
         axes.plot(ratio, objective, color="tab:blue", linewidth=2.2, label=r"$L^{CLIP}$")
         flat = (high, r_max) if sign > 0 else (0.0, low)
-        axes.axvspan(*flat, color="tab:orange", alpha=0.15, linewidth=0, label="clipped: flat, zero gradient")
+        axes.axvspan(
+            *flat, color="tab:orange", alpha=0.15, linewidth=0, label="clipped: flat, zero gradient"
+        )
         for edge in (low, high):
             axes.axvline(edge, color="0.35", linestyle=":", linewidth=1.0)
         axes.axhline(0.0, color="0.8", linewidth=0.8)
-        axes.plot([1.0], [a], "o", color="red", markersize=7, zorder=5, label=r"$r = 1$ (old policy)")
+        axes.plot(
+            [1.0], [a], "o", color="red", markersize=7, zorder=5, label=r"$r = 1$ (old policy)"
+        )
         axes.set_xlim(0.0, r_max)
         axes.set_xticks([0.0, low, 1.0, high, r_max])
         axes.set_xticklabels(
-            ["0", rf"$1-\epsilon$" + f"\n{low:g}", "1", rf"$1+\epsilon$" + f"\n{high:g}", f"{r_max:g}"]
+            [
+                "0",
+                rf"$1-\epsilon$" + f"\n{low:g}",
+                "1",
+                rf"$1+\epsilon$" + f"\n{high:g}",
+                f"{r_max:g}",
+            ]
         )
         axes.set_xlabel(r"probability ratio $r = \pi_\theta(a|s)\,/\,\pi_{\theta_k}(a|s)$")
         axes.set_ylabel(r"$L^{CLIP}$")
@@ -276,7 +291,8 @@ def clip_objective_figure(
         axes.grid(True, alpha=0.25)
         axes.legend(loc="upper left" if sign > 0 else "upper right", fontsize="x-small")
     figure.suptitle(
-        rf"$L^{{CLIP}} = \min(rA,\ \mathrm{{clip}}(r, 1-\epsilon, 1+\epsilon)\,A)$, $\epsilon = {epsilon:g}$"
+        r"$L^{CLIP} = \min(rA,\ \mathrm{clip}(r, 1-\epsilon, 1+\epsilon)\,A)$, "
+        rf"$\epsilon = {epsilon:g}$"
     )
     return _save(figure, out_path)
 
