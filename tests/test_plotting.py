@@ -206,3 +206,9 @@ def test_clip_objective_figure_has_two_panels_and_the_red_dot(tmp_path):
 def test_clip_objective_figure_rejects_a_bad_epsilon(tmp_path):
     with pytest.raises(ValueError, match="epsilon"):
         plotting.clip_objective_figure(tmp_path / "clip.png", epsilon=1.5)
+
+
+def test_learning_curves_accepts_a_single_seed_as_one_dimensional_arrays(tmp_path):
+    steps = np.arange(1, 11) * 100
+    out = plotting.learning_curves([("one seed", steps, np.linspace(0, 1, 10))], tmp_path / "c.png")
+    assert _png_size(out) == (700, 450)
