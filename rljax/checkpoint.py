@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ import numpy as np
 from flax import serialization
 
 from rljax import algos
+from rljax._atomic import atomic_write
 from rljax.config import from_dict, to_dict
 
 FORMAT = "rljax-checkpoint"
@@ -50,23 +50,6 @@ def _is_key(leaf: Any) -> bool:
 
 def _leaf_paths(tree: Any) -> list[str]:
     return [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]]
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write `data` to `path` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save(
@@ -108,7 +91,8 @@ def save(
     }
     payload = serialization.msgpack_serialize(body)
     wrapper = {"sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}
-    atomic_write_bytes(path, serialization.msgpack_serialize(wrapper))
+    data = serialization.msgpack_serialize(wrapper)
+    atomic_write(path, lambda handle: handle.write(data))
     return path
 
 

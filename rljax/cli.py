@@ -224,9 +224,10 @@ def prepare_run_folder(out: str | None, algo: str, env_id: str, overwrite: bool)
 
 
 def write_json(path: Path, data: Any) -> None:
-    from rljax.checkpoint import atomic_write_bytes
+    from rljax._atomic import atomic_write
 
-    atomic_write_bytes(path, (json.dumps(data, indent=2, default=_json_default) + "\n").encode())
+    text = (json.dumps(data, indent=2, default=_json_default) + "\n").encode()
+    atomic_write(path, lambda handle: handle.write(text))
 
 
 def _json_default(value: Any) -> Any:
@@ -428,7 +429,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     env_steps = int(np.asarray(metrics["env_steps"])[:, -1].sum())
     from rljax import stats
 
-    low, high = stats.iqm_confidence_interval(per_seed)
+    score, low, high = stats.iqm_ci(per_seed)
     summary = {
         "algo": algo_name,
         "env_id": config.env_id,
@@ -436,7 +437,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "eval_episodes": options.eval_episodes,
         "eval_return_mean": float(per_seed.mean()),
         "eval_return_per_seed": per_seed.tolist(),
-        "eval_return_iqm": float(stats.iqm(per_seed)),
+        "eval_return_iqm": score,
         "eval_return_iqm_ci95": [low, high],
         "diverged_seeds": int(np.asarray(metrics["diverged"])[:, -1].sum()),
         "wall_s": wall_s,
@@ -525,11 +526,11 @@ def command_eval(args: list[str]) -> int:
     algo = algos.get(ckpt.algo)
     returns = evaluate_seeds(algo, ckpt.config, ckpt.state, values.episodes, values.seed)
     per_seed = returns.mean(axis=1)
-    low, high = stats.iqm_confidence_interval(per_seed)
+    score, low, high = stats.iqm_ci(per_seed)
     for s, value in enumerate(per_seed):
         print(f"seed {s}: mean return {value:.2f} over {values.episodes} episodes")
     print(
-        f"{ckpt.algo} {ckpt.config.env_id}: mean {per_seed.mean():.2f}, IQM {stats.iqm(per_seed):.2f} "
+        f"{ckpt.algo} {ckpt.config.env_id}: mean {per_seed.mean():.2f}, IQM {score:.2f} "
         f"(95% CI [{low:.2f}, {high:.2f}]), min {per_seed.min():.2f}, max {per_seed.max():.2f}"
     )
     return 0

@@ -248,12 +248,12 @@ def _assemble(config, static_grid, leaf_grid, groups, num_seeds) -> dict[str, An
     for i, point in enumerate(points):
         per_seed = eval_returns[i].mean(axis=-1)
         diverged = metrics["diverged"][i, :, -1].astype(bool) if "diverged" in metrics else np.zeros(num_seeds, bool)
-        low, high = stats.iqm_confidence_interval(per_seed, seed=i)
+        score, low, high = stats.iqm_ci(per_seed, seed=i)
         summary.append(
             {
                 **{f: _plain(getattr(point, f)) for f in fields},
                 "mean": float(per_seed.mean()),
-                "iqm": float(stats.iqm(per_seed)),
+                "iqm": float(score),
                 "iqm_ci95": [float(low), float(high)],
                 "min": float(per_seed.min()),
                 "max": float(per_seed.max()),
