@@ -536,10 +536,218 @@ def command_eval(args: list[str]) -> int:
     return 0
 
 
+def command_render(args: list[str]) -> int:
+    import jax
+
+    from rljax import algos, render
+
+    values = _parse(
+        _positional_class("Render", "run", {
+            "out": (str, "episode.gif", "GIF to write (refuses to overwrite without --overwrite)"),
+            "seed_index": (int, 0, "which trained seed of the run to show"),
+            "seed": (int, 0, "random seed of the episode"),
+            "fps": (float, 0.0, "frames per second (default: 50 for CartPole, 15 for Acrobot)"),
+            "overwrite": (bool, False, "replace an existing file"),
+        }),
+        args, "rljax render",
+    )
+    path, info, ckpt = load_run(values.run)
+    if ckpt.config.env_id not in render.renderable_ids():
+        raise UsageError(f"rljax render: {ckpt.config.env_id} cannot be drawn; drawable: "
+                         + ", ".join(render.renderable_ids()))
+    num_seeds = jax.tree.leaves(ckpt.state)[0].shape[0]
+    if not 0 <= values.seed_index < num_seeds:
+        raise UsageError(f"rljax render: --seed-index must be in 0..{num_seeds - 1}")
+    out = Path(values.out)
+    if out.exists() and not values.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    algo = algos.get(ckpt.algo)
+    state = jax.tree.map(lambda x: x[values.seed_index], ckpt.state)
+    config = ckpt.config
+    act = lambda s, obs, key: algo.act(config, s, obs, key)  # noqa: E731
+    frames = render.rollout_frames(jax.random.key(values.seed), config.env_id, act, state)
+    fps = values.fps or (50.0 if config.env_id == "CartPole-v1" else 15.0)
+    render.save_gif(frames, out, fps=fps)
+    print(f"{out}: {len(frames)} frames ({len(frames) - 1} steps) of {ckpt.algo} on {config.env_id}")
+    return 0
+
+
+def command_plot(args: list[str]) -> int:
+    from rljax import plotting
+
+    values = _parse(
+        _positional_class("Plot", "runs", {
+            "out": (str, "curves.png", "figure to write (refuses to overwrite without --overwrite)"),
+            "title": (str, "", "figure title (default: the environment)"),
+            "overwrite": (bool, False, "replace an existing file"),
+        }, many=True),
+        args, "rljax plot",
+    )
+    if not values.runs:
+        raise UsageError("rljax plot: name at least one run folder")
+    out = Path(values.out)
+    if out.exists() and not values.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    runs, envs = [], []
+    for folder in values.runs:
+        path = Path(folder)
+        if not (path / "metrics.csv").is_file() or not (path / "config.json").is_file():
+            raise UsageError(f"{path} is not a finished rljax run folder (no metrics.csv)")
+        info = json.loads((path / "config.json").read_text())
+        metrics = read_metrics_csv(path / "metrics.csv")
+        returns = metrics["episode_return"].copy()
+        if "diverged" in metrics:
+            returns[metrics["diverged"] > 0] = float("nan")
+        runs.append((f"{info['algo']} ({path.name})", metrics["env_steps"], returns))
+        envs.append(info["config"]["env_id"])
+    title = values.title or ", ".join(sorted(set(envs)))
+    plotting.learning_curves(runs, out, title=title)
+    print(f"{out}: {len(runs)} run(s)")
+    return 0
+
+
+def command_plot_objective(args: list[str]) -> int:
+    from rljax import plotting
+
+    values = _parse(
+        _options_only("PlotObjective", {
+            "out": (str, "clip.png", "figure to write"),
+            "epsilon": (float, 0.2, "clip epsilon, in (0, 1)"),
+            "overwrite": (bool, False, "replace an existing file"),
+        }),
+        args, "rljax plot-objective",
+    )
+    if not 0 < values.epsilon < 1:
+        raise UsageError("rljax plot-objective: --epsilon must be in (0, 1)")
+    out = Path(values.out)
+    if out.exists() and not values.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    plotting.clip_objective_figure(out, epsilon=values.epsilon)
+    print(f"{out}: L^CLIP against r for A > 0 and A < 0, epsilon {values.epsilon}")
+    return 0
+
+
+def _options_only(name: str, extra: dict[str, tuple[type, Any, str]]) -> type:
+    import tyro
+
+    fields = [
+        (field_name, Annotated[kind, tyro.conf.arg(help=doc)], dataclasses.field(default=default))
+        for field_name, (kind, default, doc) in extra.items()
+    ]
+    return dataclasses.make_dataclass(name, fields, frozen=True)
+
+
+def command_reproduce(args: list[str]) -> int:
+    from rljax import experiment
+
+    values = _parse(
+        _options_only("Reproduce", {
+            "quick": (bool, False, "2 seeds and small budgets: real work in about a minute"),
+            "out": (str, "reproduce", "folder for the figures, JSON and report.md"),
+            "overwrite": (bool, False, "replace an existing folder"),
+        }),
+        args, "rljax reproduce",
+    )
+    out = Path(values.out)
+    if out.exists() and any(out.iterdir()) and not values.overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    result = experiment.run_experiment(quick=values.quick, out_dir=str(out))
+    report = Path(result.get("report_path", out / "report.md"))
+    if report.is_file():
+        print(report.read_text())
+    print(f"written to {out}")
+    return 0
+
+
+def command_sweep(args: list[str]) -> int:
+    import jax
+    import numpy as np
+
+    from rljax import algos, plotting
+    from rljax import sweep as sweep_lib
+
+    if not args or args[0].startswith("-"):
+        raise UsageError("rljax sweep: name an algorithm: " + ", ".join(algos.ALGORITHMS))
+    algo_name, rest = args[0], args[1:]
+    try:
+        algo = algos.get(algo_name)
+    except ValueError as error:
+        raise UsageError(f"rljax sweep: {error}") from None
+    grid_args, rest = _take_grid(rest)
+    values = _parse(options_class(algo_name, algo.Config), rest, f"rljax sweep {algo_name}")
+    options, config = _split_options(values, algo.Config)
+    grid = {}
+    for text in grid_args:
+        name, _, listed = text.partition("=")
+        if not listed:
+            raise UsageError(f"rljax sweep: --grid expects FIELD=V1,V2,..., got {text!r}")
+        names = {f.name: f for f in dataclasses.fields(algo.Config)}
+        if name not in names:
+            raise UsageError(f"rljax sweep: --grid field {name!r} is not a {algo_name} Config field")
+        kind = _flag_type(names[name].default)
+        try:
+            grid[name] = [kind(v) if kind is not bool else v.lower() in ("1", "true") for v in listed.split(",")]
+        except ValueError:
+            raise UsageError(f"rljax sweep: --grid {name} values must be {kind.__name__}") from None
+    folder = prepare_run_folder(options.out, f"sweep-{algo_name}", config.env_id, options.overwrite)
+    try:
+        result = sweep_lib.sweep(algo, jax.random.key(options.seed), config, num_seeds=options.seeds,
+                                 grid=grid, num_eval_episodes=options.eval_episodes)
+    except (ValueError, MemoryError) as error:
+        shutil.rmtree(folder)
+        raise UsageError(f"rljax sweep: {error}") from None
+    from rljax.config import to_dict
+
+    write_json(folder / "config.json", {"algo": algo_name, "config": to_dict(config), "grid": grid,
+                                        "seeds": options.seeds, "seed": options.seed,
+                                        "eval_episodes": options.eval_episodes})
+    # per-member metrics: one csv per grid point, a row per iteration per seed
+    runs = []
+    for i, _ in enumerate(result["summary"]):
+        point = {k: result["grid"][k][i] for k in result["grid"]}
+        label = ",".join(f"{k}={v}" for k, v in point.items()) or "default"
+        metrics = {k: v[i] for k, v in result["metrics"].items()}
+        write_metrics_csv(folder / f"metrics_{i}.csv", metrics)
+        returns = np.asarray(metrics["episode_return"], float).copy()
+        if "diverged" in metrics:
+            returns[np.asarray(metrics["diverged"]) > 0] = np.nan
+        runs.append((label, np.asarray(metrics["env_steps"], float), returns))
+    table = sweep_lib.format_summary(result)
+    write_json(folder / "summary.json", {"summary": result["summary"], "timing": result["timing"],
+                                         "machine": machine_info()})
+    (folder / "summary.md").write_text(table + "\n")
+    plotting.learning_curves(runs, folder / "curves.png", title=f"{algo_name} {config.env_id}")
+    print(table)
+    print(f"written to {folder}")
+    return 0
+
+
+def _take_grid(args: list[str]) -> tuple[list[str], list[str]]:
+    grid, rest, i = [], [], 0
+    while i < len(args):
+        if args[i] == "--grid":
+            if i + 1 >= len(args):
+                raise UsageError("rljax sweep: --grid needs FIELD=V1,V2,...")
+            grid.append(args[i + 1])
+            i += 2
+        elif args[i].startswith("--grid="):
+            grid.append(args[i][len("--grid="):])
+            i += 1
+        else:
+            rest.append(args[i])
+            i += 1
+    return grid, rest
+
+
 COMMAND_FUNCTIONS: dict[str, Callable[[list[str]], int]] = {
     "train": command_train,
     "resume": command_resume,
     "eval": command_eval,
+    "render": command_render,
+    "plot": command_plot,
+    "plot-objective": command_plot_objective,
+    "reproduce": command_reproduce,
+    "sweep": command_sweep,
 }
 
 
