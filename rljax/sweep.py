@@ -136,13 +136,28 @@ def _pad(tree: Any, total: int) -> Any:
     return jax.tree.map(pad, tree)
 
 
+def _place(tree: Any, sharding: NamedSharding) -> Any:
+    """Host arrays (the same on every process) as global arrays laid out by `sharding`."""
+    if jax.process_count() == 1:
+        return jax.device_put(tree, sharding)
+    return jax.tree.map(
+        lambda x: jax.make_array_from_callback(x.shape, sharding, lambda index: np.asarray(x)[index]),
+        tree,
+    )
+
+
 def _gather(tree: Any) -> Any:
     """Bring a (possibly multi-host) sharded result to every process as numpy."""
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+    if jax.process_count() == 1:
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
 
-        return multihost_utils.process_allgather(tree, tiled=True)
-    return jax.device_get(tree)
+    is_key = lambda x: jnp.issubdtype(x.dtype, jax.dtypes.prng_key)  # noqa: E731
+    raw = jax.tree.map(lambda x: jax.random.key_data(x) if is_key(x) else x, tree)
+    gathered = multihost_utils.process_allgather(raw, tiled=True)
+    return jax.tree.map(
+        lambda x, g: jax.random.wrap_key_data(g) if is_key(x) else g, tree, gathered
+    )
 
 
 def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episodes: int,
@@ -156,19 +171,20 @@ def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episod
     padded = -(-num_members // len(devices)) * len(devices)
     mesh = Mesh(np.asarray(devices), (MEMBER_AXIS,))
     sharding = NamedSharding(mesh, PartitionSpec(MEMBER_AXIS))
-    keys = _pad(keys, padded)
+    key_data = _pad(jnp.asarray(jax.random.key_data(keys)), padded)
     configs = _pad(jax.tree.map(jnp.asarray, configs), padded)
-    program = jax.jit(
-        jax.vmap(lambda k, c: _train_and_evaluate(algo, k, c, num_eval_episodes)),
-        in_shardings=(sharding, sharding),
-        out_shardings=sharding,
-    )
+
+    def member(key_data, config):
+        key = jax.random.wrap_key_data(key_data)
+        return _train_and_evaluate(algo, key, config, num_eval_episodes)
+
+    program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
     start = time.perf_counter()
-    compiled = program.lower(keys, configs).compile()
+    compiled = program.lower(key_data, configs).compile()
     compile_s = time.perf_counter() - start
-    keys, configs = jax.device_put((keys, configs), sharding)
+    key_data, configs = _place((key_data, configs), sharding)
     start = time.perf_counter()
-    outputs = jax.block_until_ready(compiled(keys, configs))
+    outputs = jax.block_until_ready(compiled(key_data, configs))
     run_s = time.perf_counter() - start
     states, metrics, returns = _gather(outputs)
     trim = lambda tree: jax.tree.map(lambda x: x[:num_members], tree)  # noqa: E731

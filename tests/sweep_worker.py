@@ -1,0 +1,59 @@
+"""Runs a tiny PPO sweep in a fresh process (device count and distributed setup fixed at start).
+
+    python tests/sweep_worker.py MODE [PROCESS_ID PORT]
+
+MODE "devices": 2 CPU devices, prints JSON comparing 1-device and 2-device sweeps.
+MODE "distributed": one of two processes (1 CPU device each) of a jax.distributed run.
+"""
+
+import json
+import os
+import sys
+
+MODE = sys.argv[1]
+if MODE == "devices":
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+else:
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+
+if MODE == "distributed":
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        coordinator_address=f"127.0.0.1:{sys.argv[3]}", num_processes=2, process_id=int(sys.argv[2])
+    )
+
+import numpy as np  # noqa: E402
+
+from rljax import sweep  # noqa: E402
+from rljax.algos import ppo  # noqa: E402
+from tests.tiny import tiny_config  # noqa: E402
+
+GRID = {"learning_rate": [2.5e-4, 1e3, 2.5e-4]}  # 3 points x 1 seed: 3 members, padded to 4
+
+
+def summary(result):
+    return {
+        "episode_return": np.asarray(result["metrics"]["episode_return"]).tolist(),
+        "policy_loss": np.asarray(result["metrics"]["policy_loss"]).tolist(),
+        "diverged": np.asarray(result["metrics"]["diverged"]).astype(int).tolist(),
+        "eval_returns": np.asarray(result["eval_returns"]).tolist(),
+        "padded": [t["padded_members"] for t in result["timing"]],
+        "devices": [t["num_devices"] for t in result["timing"]],
+        "grid": result["grid"],
+    }
+
+
+config = tiny_config("ppo")
+key = jax.random.key(0)
+if MODE == "devices":
+    one = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices()[:1])
+    two = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices())
+    print(json.dumps({"one": summary(one), "two": summary(two)}))
+else:
+    result = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3)
+    print("RESULT " + json.dumps(summary(result)), flush=True)
+    jax.distributed.shutdown()

@@ -1,0 +1,36 @@
+"""Tiny configs of every algorithm, for tests that exercise the machinery around training."""
+
+from __future__ import annotations
+
+from rljax import algos
+
+TINY = {
+    "ppo": dict(num_envs=2, num_steps=16, total_timesteps=2 * 16 * 3, num_minibatches=2, update_epochs=1),
+}
+
+
+def tiny_config(algo_name: str, **overrides):
+    """A config of `algo_name` that trains in a second or two."""
+    module = algos.get(algo_name)
+    return module.Config(**{**TINY[algo_name], **overrides})
+
+
+def tiny_flags(algo_name: str) -> list[str]:
+    """The same tiny config as command-line flags."""
+    flags = []
+    for name, value in TINY[algo_name].items():
+        flags += ["--" + name.replace("_", "-"), str(value)]
+    return flags
+
+
+def raw(tree):
+    """`tree` with typed PRNG keys replaced by their raw uint32 data, as numpy (comparable)."""
+    import jax
+    import numpy as np
+
+    def plain(x):
+        if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x = jax.random.key_data(x)
+        return np.asarray(x)
+
+    return jax.tree.map(plain, tree)
