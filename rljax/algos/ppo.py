@@ -1,0 +1,522 @@
+"""Proximal Policy Optimization (the lecture's Algorithm 5) as one XLA program per config.
+
+An iteration collects `num_steps` steps from `num_envs` environments, computes GAE advantages
+that bootstrap from V(final observation) at a time-limit truncation, then takes
+`update_epochs` passes of minibatch Adam over the batch on one of three surrogate objectives:
+"clip" (L^CLIP), "kl_penalty" (the PPO paper's adaptive KL penalty) or "none" (r·A).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import flax
+import jax
+import jax.numpy as jnp
+import optax
+
+from rljax.config import (
+    check,
+    check_choice,
+    check_hidden_sizes,
+    check_positive_int,
+    config_dataclass,
+    leaf,
+    static,
+)
+from rljax.envs import is_known, make
+from rljax.evaluate import episode_returns
+from rljax.networks import (
+    ActorCritic,
+    categorical_entropy,
+    categorical_kl,
+    categorical_log_prob,
+    categorical_sample,
+)
+from rljax.returns import gae
+from rljax.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
+from rljax.training import all_finite, guarded_update
+
+OBJECTIVES = ("clip", "kl_penalty", "none")
+
+
+# ---------------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------------
+
+
+@config_dataclass
+class Config:
+    """PPO hyperparameters; defaults are PureJaxRL's and CleanRL's CartPole setting."""
+
+    env_id: str = static("CartPole-v1", "environment id for rljax.make")
+    total_timesteps: int = static(500_000, "environment steps over all envs (rounded down to iterations)")
+    num_envs: int = static(4, "parallel environments")
+    num_steps: int = static(128, "steps per environment per iteration (rollout length)")
+    update_epochs: int = static(4, "passes over each batch")
+    num_minibatches: int = static(4, "minibatches per epoch; must divide num_envs * num_steps")
+    objective: str = static("clip", "surrogate: 'clip', 'kl_penalty' or 'none'")
+    clip_value_loss: bool = static(True, "clip V around its rollout value by clip_eps, as the peers do")
+    normalize_advantages: bool = static(True, "standardise advantages per minibatch")
+    anneal_lr: bool = static(True, "decay the learning rate linearly to 0 over the run")
+    actor_hidden: tuple = static((64, 64), "actor torso layer sizes")
+    critic_hidden: tuple = static((64, 64), "critic torso layer sizes")
+    activation: str = static("tanh", "torso activation: 'tanh' or 'relu'")
+    learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
+    gamma: float = leaf(0.99, "discount, in (0, 1]")
+    gae_lambda: float = leaf(0.95, "GAE lambda, in [0, 1]")
+    clip_eps: float = leaf(0.2, "ratio clip epsilon of L^CLIP (and of the value clip), > 0")
+    ent_coef: float = leaf(0.01, "entropy bonus coefficient")
+    vf_coef: float = leaf(0.5, "value loss coefficient")
+    max_grad_norm: float = leaf(0.5, "global gradient norm clip")
+    adam_eps: float = leaf(1e-5, "Adam epsilon")
+    kl_target: float = leaf(0.01, "'kl_penalty': target KL(pi_old || pi) per update")
+    kl_beta_init: float = leaf(1.0, "'kl_penalty': initial penalty coefficient beta")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env_id, str) or not is_known(self.env_id):
+            raise ValueError(
+                f"Config.env_id = {self.env_id!r} is invalid: not a known environment id"
+            )
+        check_positive_int(
+            self, "total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches"
+        )
+        if (self.num_envs * self.num_steps) % self.num_minibatches:
+            raise ValueError(
+                f"Config.num_minibatches = {self.num_minibatches!r} is invalid: must divide "
+                f"num_envs * num_steps = {self.num_envs * self.num_steps}"
+            )
+        if self.total_timesteps < self.steps_per_iteration:
+            raise ValueError(
+                f"Config.total_timesteps = {self.total_timesteps!r} is invalid: must be at least "
+                f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
+            )
+        check_choice(self, "objective", OBJECTIVES)
+        check_choice(self, "activation", ("tanh", "relu"))
+        for flag in ("clip_value_loss", "normalize_advantages", "anneal_lr"):
+            check_choice(self, flag, (True, False))
+        check_hidden_sizes(self, "actor_hidden")
+        check_hidden_sizes(self, "critic_hidden")
+        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
+        check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
+        check(self, "gae_lambda", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
+        check(self, "clip_eps", lambda v: v > 0, "must be > 0")
+        check(self, "ent_coef", lambda v: v >= 0, "must be >= 0")
+        check(self, "vf_coef", lambda v: v >= 0, "must be >= 0")
+        check(self, "max_grad_norm", lambda v: v > 0, "must be > 0")
+        check(self, "adam_eps", lambda v: v > 0, "must be > 0")
+        check(self, "kl_target", lambda v: v > 0, "must be > 0")
+        check(self, "kl_beta_init", lambda v: v >= 0, "must be >= 0")
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Environment steps per iteration, all envs: num_envs * num_steps."""
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_iterations(self) -> int:
+        """Iterations in a full run: total_timesteps // steps_per_iteration."""
+        return self.total_timesteps // self.steps_per_iteration
+
+    @property
+    def batch_size(self) -> int:
+        """Transitions per iteration (= steps_per_iteration)."""
+        return self.steps_per_iteration
+
+    @property
+    def minibatch_size(self) -> int:
+        """Transitions per minibatch."""
+        return self.batch_size // self.num_minibatches
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure loss pieces (each tested against hand-computed numbers)
+# ---------------------------------------------------------------------------------------------
+
+
+def clipped_surrogate(ratio: jax.Array, advantages: jax.Array, clip_eps: float | jax.Array) -> jax.Array:
+    """Per-sample L^CLIP, float[...] (to be maximised):
+
+        L = min(r·A, clip(r, 1-eps, 1+eps)·A)
+          = min(r, 1+eps)·A  if A >= 0,   max(r, 1-eps)·A  if A < 0.
+
+    The ratio's incentive to move is removed once it leaves [1-eps, 1+eps] in the direction
+    the advantage favours; in the other direction the unclipped, pessimistic term stays.
+    """
+    clipped = jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps)
+    return jnp.minimum(ratio * advantages, clipped * advantages)
+
+
+def importance_weighted_surrogate(ratio: jax.Array, advantages: jax.Array) -> jax.Array:
+    """Per-sample plain surrogate r·A, float[...] (TRPO's objective without its constraint)."""
+    return ratio * advantages
+
+
+def kl_penalty_update(beta: jax.Array, kl: jax.Array, kl_target: float | jax.Array) -> jax.Array:
+    """The PPO paper's adaptive penalty coefficient after an update with mean KL `kl`:
+
+        beta / 2  if kl < kl_target / 1.5
+        beta * 2  if kl > kl_target * 1.5
+        beta      otherwise.
+    """
+    beta = jnp.where(kl < kl_target / 1.5, beta / 2.0, beta)
+    return jnp.where(kl > kl_target * 1.5, beta * 2.0, beta)
+
+
+def value_loss(
+    values: jax.Array,
+    old_values: jax.Array,
+    targets: jax.Array,
+    clip_eps: float | jax.Array,
+    clip: bool,
+) -> jax.Array:
+    """Scalar value loss 0.5·E[(V - target)^2]; with `clip`, the peers' pessimistic form
+
+        V_clip = V_old + clip(V - V_old, -eps, eps)
+        loss   = 0.5·E[max((V - target)^2, (V_clip - target)^2)].
+    """
+    unclipped = jnp.square(values - targets)
+    if not clip:
+        return 0.5 * unclipped.mean()
+    clipped_values = old_values + jnp.clip(values - old_values, -clip_eps, clip_eps)
+    return 0.5 * jnp.maximum(unclipped, jnp.square(clipped_values - targets)).mean()
+
+
+def approx_kl(log_ratio: jax.Array) -> jax.Array:
+    """Scalar low-variance estimate of KL(pi_old || pi): E[(r - 1) - log r]."""
+    return jnp.mean(jnp.expm1(log_ratio) - log_ratio)
+
+
+def normalize(advantages: jax.Array) -> jax.Array:
+    """(A - mean A) / (std A + 1e-8) over the minibatch."""
+    return (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+
+# ---------------------------------------------------------------------------------------------
+# State
+# ---------------------------------------------------------------------------------------------
+
+
+@flax.struct.dataclass
+class TrainState:
+    """Everything a run needs to continue bit-identically."""
+
+    params: Any  # ActorCritic parameters
+    opt_state: Any  # gradient-clip + Adam state
+    runner: EnvRunner  # env states, current observations, episode trackers [num_envs]
+    rng: jax.Array  # key for the next iteration
+    iteration: jax.Array  # int32: iterations done (drives the lr schedule and env_steps)
+    kl_beta: jax.Array  # float: the KL penalty coefficient ("kl_penalty" objective)
+    diverged: jax.Array  # bool: a non-finite loss, gradient or parameter was seen
+    last_return: jax.Array  # float: mean return of the latest completed episodes
+    last_length: jax.Array  # float: their mean length
+
+
+class Batch(NamedTuple):
+    """One iteration's experience flattened to [B] = [num_steps * num_envs]."""
+
+    obs: jax.Array  # [B, *obs_shape]
+    action: jax.Array  # [B] int32
+    log_prob: jax.Array  # [B] log pi_old(action | obs)
+    value: jax.Array  # [B] V_old(obs)
+    logits: jax.Array  # [B, A] pi_old's logits
+    advantage: jax.Array  # [B] GAE advantage
+    target: jax.Array  # [B] value target = advantage + V_old(obs)
+
+
+class Learner(NamedTuple):
+    """The carry of the minibatch updates."""
+
+    params: Any
+    opt_state: Any
+    diverged: jax.Array
+
+
+class Parts(NamedTuple):
+    """The fixed, non-pytree pieces a config builds: env, network, optimizer."""
+
+    env: Any
+    env_params: Any
+    network: ActorCritic
+    optimizer: optax.GradientTransformation
+
+
+def make_parts(config: Config) -> Parts:
+    """The env, the actor-critic and the optimizer (gradient clip, then Adam without lr)."""
+    env, env_params = make(config.env_id)
+    network = ActorCritic(
+        num_actions=env.num_actions,
+        actor_hidden=config.actor_hidden,
+        critic_hidden=config.critic_hidden,
+        activation=config.activation,
+    )
+    # The learning rate is applied by hand from the iteration counter, so a chunked run and a
+    # full run follow the same schedule (and the rate can be a vmapped leaf).
+    optimizer = optax.chain(
+        optax.clip_by_global_norm(config.max_grad_norm),
+        optax.scale_by_adam(eps=config.adam_eps),
+    )
+    return Parts(env, env_params, network, optimizer)
+
+
+def init(rng: jax.Array, config: Config) -> TrainState:
+    """A fresh TrainState: initialised network and optimizer, reset environments."""
+    parts = make_parts(config)
+    params_key, env_key, run_key = jax.random.split(rng, 3)
+    obs_shape = parts.env.observation_space(parts.env_params).shape
+    params = parts.network.init(params_key, jnp.zeros(obs_shape, jnp.result_type(float)))
+    dtype = jnp.result_type(float)
+    return TrainState(
+        params=params,
+        opt_state=parts.optimizer.init(params),
+        runner=init_runner(env_key, parts.env, parts.env_params, config.num_envs),
+        rng=run_key,
+        iteration=jnp.zeros((), jnp.int32),
+        kl_beta=jnp.asarray(config.kl_beta_init, dtype),
+        diverged=jnp.zeros((), bool),
+        last_return=jnp.zeros((), dtype),
+        last_length=jnp.zeros((), dtype),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# One iteration: collect, estimate advantages, update
+# ---------------------------------------------------------------------------------------------
+
+
+def collect(
+    key: jax.Array, params: Any, runner: EnvRunner, config: Config, parts: Parts
+) -> tuple[EnvRunner, Transition, Any, jax.Array, jax.Array]:
+    """Roll out the current policy and compute GAE.
+
+    Returns (runner, transitions [T, N], completed episodes [T, N], advantages [T, N],
+    targets [T, N]). V(next observation) is one batched critic pass over all T·N final
+    observations, so a truncated step's target is r + gamma·V(final observation).
+    """
+    network = parts.network
+
+    def policy(params, obs, key):
+        logits, value = network.apply(params, obs)
+        action = categorical_sample(key, logits)
+        extras = {
+            "log_prob": categorical_log_prob(logits, action),
+            "value": value,
+            "logits": logits,
+        }
+        return action, extras
+
+    runner, transitions, completed = rollout(
+        key, runner, policy, params, parts.env, parts.env_params, config.num_steps
+    )
+    next_values = network.apply(params, transitions.next_obs, method=ActorCritic.value)
+    advantages, targets = gae(
+        transitions.reward,
+        transitions.extras["value"],
+        next_values,
+        transitions.terminated,
+        transitions.truncated,
+        config.gamma,
+        config.gae_lambda,
+    )
+    return runner, transitions, completed, advantages, targets
+
+
+def flatten_batch(transitions: Transition, advantages: jax.Array, targets: jax.Array) -> Batch:
+    """[T, N, ...] experience as a Batch with leading axis [T·N]."""
+    batch = Batch(
+        obs=transitions.obs,
+        action=transitions.action,
+        log_prob=transitions.extras["log_prob"],
+        value=transitions.extras["value"],
+        logits=transitions.extras["logits"],
+        advantage=advantages,
+        target=targets,
+    )
+    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
+
+
+def ppo_loss(
+    params: Any, minibatch: Batch, kl_beta: jax.Array, config: Config, network: ActorCritic
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Scalar loss to minimise and its parts:
+
+        loss = -E[surrogate] (+ beta·E[KL(pi_old || pi)]) + vf_coef·L^VF - ent_coef·E[H(pi)]
+    """
+    logits, values = network.apply(params, minibatch.obs)
+    log_prob = categorical_log_prob(logits, minibatch.action)
+    log_ratio = log_prob - minibatch.log_prob
+    ratio = jnp.exp(log_ratio)
+    advantages = minibatch.advantage
+    if config.normalize_advantages:
+        advantages = normalize(advantages)
+
+    if config.objective == "clip":
+        policy_loss = -clipped_surrogate(ratio, advantages, config.clip_eps).mean()
+    else:
+        policy_loss = -importance_weighted_surrogate(ratio, advantages).mean()
+    if config.objective == "kl_penalty":
+        policy_loss = policy_loss + kl_beta * categorical_kl(minibatch.logits, logits).mean()
+
+    v_loss = value_loss(
+        values, minibatch.value, minibatch.target, config.clip_eps, config.clip_value_loss
+    )
+    entropy = categorical_entropy(logits).mean()
+    loss = policy_loss + config.vf_coef * v_loss - config.ent_coef * entropy
+    aux = {
+        "policy_loss": policy_loss,
+        "value_loss": v_loss,
+        "entropy": entropy,
+        "approx_kl": approx_kl(log_ratio),
+        "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > config.clip_eps),
+    }
+    return loss, aux
+
+
+def learning_rate_at(iteration: jax.Array, config: Config) -> jax.Array:
+    """The step size of iteration `iteration` (0-based): lr·(1 - iteration/num_iterations)."""
+    if not config.anneal_lr:
+        return jnp.asarray(config.learning_rate, jnp.result_type(float))
+    fraction = 1.0 - iteration / config.num_iterations
+    return (config.learning_rate * fraction).astype(jnp.result_type(float))
+
+
+def update(
+    key: jax.Array,
+    learner: Learner,
+    batch: Batch,
+    kl_beta: jax.Array,
+    lr: jax.Array,
+    config: Config,
+    parts: Parts,
+) -> tuple[Learner, dict[str, jax.Array]]:
+    """`update_epochs` shuffled passes of `num_minibatches` Adam steps, with the divergence rule.
+
+    Returns the learner and each loss part averaged over all minibatch steps.
+    """
+
+    def minibatch_step(learner: Learner, minibatch: Batch):
+        grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
+        (loss, aux), grads = grad_fn(learner.params, minibatch, kl_beta, config, parts.network)
+        updates, opt_state = parts.optimizer.update(grads, learner.opt_state, learner.params)
+        params = optax.apply_updates(learner.params, jax.tree.map(lambda u: -lr * u, updates))
+        finite = all_finite(loss, grads, params)
+        (params, opt_state), diverged = guarded_update(
+            learner.diverged, finite, (params, opt_state), (learner.params, learner.opt_state)
+        )
+        return Learner(params, opt_state, diverged), aux
+
+    def epoch(learner: Learner, epoch_key: jax.Array):
+        permutation = jax.random.permutation(epoch_key, config.batch_size)
+        minibatches = jax.tree.map(
+            lambda x: x[permutation].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
+        )
+        return jax.lax.scan(minibatch_step, learner, minibatches)
+
+    learner, aux = jax.lax.scan(epoch, learner, jax.random.split(key, config.update_epochs))
+    return learner, jax.tree.map(jnp.mean, aux)
+
+
+def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState, dict]:
+    """One PPO iteration; returns the new state and this iteration's scalar metrics."""
+    rng, rollout_key, update_key = jax.random.split(state.rng, 3)
+    runner, transitions, completed, advantages, targets = collect(
+        rollout_key, state.params, state.runner, config, parts
+    )
+    batch = flatten_batch(transitions, advantages, targets)
+    lr = learning_rate_at(state.iteration, config)
+    learner, losses = update(
+        update_key,
+        Learner(state.params, state.opt_state, state.diverged),
+        batch,
+        state.kl_beta,
+        lr,
+        config,
+        parts,
+    )
+    kl_beta = state.kl_beta
+    if config.objective == "kl_penalty":
+        new_logits = parts.network.apply(learner.params, batch.obs, method=ActorCritic.logits)
+        kl = categorical_kl(batch.logits, new_logits).mean()
+        kl_beta = kl_penalty_update(kl_beta, kl, config.kl_target)
+    episode_return, episode_length = mean_completed(
+        completed, state.last_return, state.last_length
+    )
+    iteration = state.iteration + 1
+    metrics = {
+        "env_steps": iteration * config.steps_per_iteration,
+        "episode_return": episode_return,
+        "episode_length": episode_length,
+        **losses,
+        "learning_rate": lr,
+        "kl_beta": kl_beta,
+        "diverged": learner.diverged,
+    }
+    new_state = TrainState(
+        params=learner.params,
+        opt_state=learner.opt_state,
+        runner=runner,
+        rng=rng,
+        iteration=iteration,
+        kl_beta=kl_beta,
+        diverged=learner.diverged,
+        last_return=episode_return,
+        last_length=episode_length,
+    )
+    return new_state, metrics
+
+
+# ---------------------------------------------------------------------------------------------
+# The contract: run, train, evaluate
+# ---------------------------------------------------------------------------------------------
+
+
+def run(
+    state: TrainState,
+    config: Config,
+    num_iterations: int,
+    progress: Callable[[dict], Any] | None = None,
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """`num_iterations` (a Python int) iterations as one `lax.scan`.
+
+    Returns the state and metrics with leading axis [num_iterations]. `progress`, if given,
+    receives each iteration's scalar metrics through `jax.debug.callback`.
+    """
+    parts = make_parts(config)
+
+    def body(state: TrainState, _):
+        state, metrics = iterate(state, config, parts)
+        if progress is not None:
+            jax.debug.callback(progress, metrics)
+        return state, metrics
+
+    return jax.lax.scan(body, state, None, length=num_iterations)
+
+
+def train(
+    rng: jax.Array, config: Config, progress: Callable[[dict], Any] | None = None
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
+    return run(init(rng, config), config, config.num_iterations, progress)
+
+
+def evaluate(
+    key: jax.Array,
+    config: Config,
+    state: TrainState,
+    num_episodes: int = 100,
+    greedy: bool = True,
+) -> jax.Array:
+    """Undiscounted returns float[num_episodes] of complete episodes under the trained policy.
+
+    `greedy` takes the most probable action, otherwise actions are sampled. Jittable with
+    `num_episodes` and `greedy` static, and vmappable over states.
+    """
+    parts = make_parts(config)
+
+    def act(params, obs, key):
+        logits = parts.network.apply(params, obs, method=ActorCritic.logits)
+        if greedy:
+            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+        return categorical_sample(key, logits)
+
+    return episode_returns(key, act, state.params, parts.env, parts.env_params, num_episodes)
