@@ -8,6 +8,7 @@ The contract (what the CLI, checkpoints, resume and sweeps rely on):
 - `metrics`: dict of arrays [iterations], at least env_steps, episode_return, episode_length,
   diverged.
 - `evaluate(key, config, state, num_episodes=100, greedy=True) -> float[num_episodes]`.
+- `act(config, state, obs [N, ...], key, greedy=True) -> int32[N]`: the trained agent's actions.
 """
 
 from __future__ import annotations

@@ -499,6 +499,14 @@ def train(
     return run(init(rng, config), config, config.num_iterations, progress)
 
 
+def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
+    """Actions int32[N] for observations [N, ...]: the most probable one, or sampled."""
+    logits = make_parts(config).network.apply(state.params, obs, method=ActorCritic.logits)
+    if greedy:
+        return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+    return categorical_sample(key, logits)
+
+
 def evaluate(
     key: jax.Array,
     config: Config,
@@ -512,11 +520,5 @@ def evaluate(
     `num_episodes` and `greedy` static, and vmappable over states.
     """
     parts = make_parts(config)
-
-    def act(params, obs, key):
-        logits = parts.network.apply(params, obs, method=ActorCritic.logits)
-        if greedy:
-            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
-        return categorical_sample(key, logits)
-
-    return episode_returns(key, act, state.params, parts.env, parts.env_params, num_episodes)
+    policy = lambda trained, obs, key: act(config, trained, obs, key, greedy)  # noqa: E731
+    return episode_returns(key, policy, state, parts.env, parts.env_params, num_episodes)
