@@ -6,10 +6,12 @@ from typing import Any, Callable
 
 from rljax.envs.acrobot import Acrobot
 from rljax.envs.cartpole import CartPole
+from rljax.envs.frozen_lake import FrozenLake
 
 _REGISTRY: dict[str, Callable[[], Any]] = {
     "CartPole-v1": CartPole,
     "Acrobot-v1": Acrobot,
+    "FrozenLake-v1": FrozenLake,
 }
 
 
@@ -54,4 +56,4 @@ def is_known(env_id: str) -> bool:
     return env_id in gymnax.registered_envs
 
 
-__all__ = ["Acrobot", "CartPole", "make", "register", "known_ids", "is_known"]
+__all__ = ["Acrobot", "CartPole", "FrozenLake", "make", "register", "known_ids", "is_known"]
