@@ -230,16 +230,21 @@ def make_params(
     )
 
 
-def _sample_index(key: jax.Array, probs: jax.Array) -> jax.Array:
-    """Inverse-CDF sample of an index of `probs` [K] (Gymnasium's `categorical_sample` rule).
+def inverse_cdf_index(u: jax.Array, probs: jax.Array) -> jax.Array:
+    """The index k of `probs` [K] that the uniform number `u` in [0, 1) selects (int32).
 
-    Gymnasium picks the first k with cumsum(probs)[k] > u for u ~ U[0, 1). Zero-probability
-    entries are never picked; when rounding leaves cumsum[-1] <= u the last positive entry is.
+    Gymnasium's `categorical_sample` rule: the first k with cumsum(probs)[k] > u, so
+    zero-probability entries are never picked. Where rounding leaves cumsum[-1] <= u, the last
+    positive entry is picked (Gymnasium would pick entry 0).
     """
     cdf = jnp.cumsum(probs)
-    u = jax.random.uniform(key, (), cdf.dtype)
     last_positive = probs.shape[-1] - 1 - jnp.argmax(probs[::-1] > 0)
     return jnp.minimum(jnp.sum(cdf <= u), last_positive).astype(jnp.int32)
+
+
+def _sample_index(key: jax.Array, probs: jax.Array) -> jax.Array:
+    """A random index of `probs` [K] by the inverse-CDF rule of `inverse_cdf_index`."""
+    return inverse_cdf_index(jax.random.uniform(key, (), probs.dtype), probs)
 
 
 class FrozenLake(DiscreteEnvironment):
