@@ -218,16 +218,18 @@ def make_params(
     table = build_table(codes, bool(is_slippery), float(success_rate), tuple(reward_schedule))
     start = (codes == START).astype(np.float64).ravel()
     dtype = float_dtype()
-    return EnvParams(
-        max_steps_in_episode=int(max_steps_in_episode),
-        desc=jnp.asarray(codes),
-        is_slippery=jnp.asarray(bool(is_slippery)),
-        transition_probs=jnp.asarray(table.probs, dtype),
-        transition_next_state=jnp.asarray(table.next_state),
-        transition_reward=jnp.asarray(table.reward, dtype),
-        transition_terminal=jnp.asarray(table.terminal),
-        initial_state_probs=jnp.asarray(start / start.sum(), dtype),
-    )
+    # Concrete arrays even when the env is made inside a traced function (no tracer leaks).
+    with jax.ensure_compile_time_eval():
+        return EnvParams(
+            max_steps_in_episode=int(max_steps_in_episode),
+            desc=jnp.asarray(codes),
+            is_slippery=jnp.asarray(bool(is_slippery)),
+            transition_probs=jnp.asarray(table.probs, dtype),
+            transition_next_state=jnp.asarray(table.next_state),
+            transition_reward=jnp.asarray(table.reward, dtype),
+            transition_terminal=jnp.asarray(table.terminal),
+            initial_state_probs=jnp.asarray(start / start.sum(), dtype),
+        )
 
 
 def inverse_cdf_index(u: jax.Array, probs: jax.Array) -> jax.Array:
