@@ -1,4 +1,4 @@
-"""FrozenLake-v1 against Gymnasium's `toy_text/frozen_lake.py`: the table, the steps, the time limit."""
+"""FrozenLake-v1 against Gymnasium's toy_text/frozen_lake.py: table, steps, time limit."""
 
 from __future__ import annotations
 
@@ -86,7 +86,8 @@ def test_make_default_is_the_slippery_4x4_lake_with_100_steps():
 
 def test_reset_starts_in_state_zero_with_an_int32_scalar_observation():
     env, params = rljax.make("FrozenLake-v1", map_name="8x8")
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), 8), params)
+    keys = jax.random.split(jax.random.key(0), 8)
+    obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
     assert obs.dtype == jnp.int32 and obs.shape == (8,)
     np.testing.assert_array_equal(obs, 0)
     np.testing.assert_array_equal(state.time, 0)
@@ -165,7 +166,9 @@ def test_walking_into_a_hole_terminates_with_zero_reward_and_auto_resets():
     _, state = env.reset(jax.random.key(0), params)
     obs, state, reward, terminated, truncated, _ = env.step(jax.random.key(1), state, RIGHT, params)
     assert int(obs) == 1 and not bool(terminated)
-    obs, state, reward, terminated, truncated, info = env.step(jax.random.key(2), state, DOWN, params)
+    obs, state, reward, terminated, truncated, info = env.step(
+        jax.random.key(2), state, DOWN, params
+    )
     assert int(info["final_observation"]) == 5  # the hole at (1, 1)
     assert float(reward) == 0.0 and bool(terminated) and not bool(truncated)
     assert int(obs) == 0 and int(state.time) == 0
@@ -226,7 +229,7 @@ def test_concrete_out_of_range_actions_raise_and_traced_ones_are_clipped():
     for bad in (4, -1, 1.5):
         with pytest.raises(ValueError, match="FrozenLake-v1"):
             env.step(jax.random.key(1), state, bad, params)
-    state = state.replace(pos=jnp.asarray(5 * 0 + 4, jnp.int32))  # (1, 0): UP leads to 0
+    state = state.replace(pos=jnp.asarray(4, jnp.int32))  # (1, 0): UP leads to 0, LEFT stays
     step = jax.jit(lambda action: env.step(jax.random.key(1), state, action, params)[0])
     assert int(step(jnp.int32(7))) == int(step(jnp.int32(UP))) == 0
     assert int(step(jnp.int32(-3))) == int(step(jnp.int32(LEFT))) == 4

@@ -1,4 +1,4 @@
-"""Tabular Q-learning and value iteration on FrozenLake-v1: correctness, convergence, the contract."""
+"""Tabular Q-learning and value iteration on FrozenLake-v1: correctness, convergence, contract."""
 
 from __future__ import annotations
 
@@ -198,7 +198,8 @@ def test_vmap_over_seeds_gives_each_member_its_own_run_independent_of_position()
 def test_vmap_over_a_stacked_config_sweeps_the_learning_rate():
     configs = [ql.Config(total_timesteps=2_000, num_envs=4, num_steps=10, learning_rate=lr)
                for lr in (0.05, 0.5)]
-    states, metrics = jax.jit(jax.vmap(ql.train, in_axes=(None, 0)))(jax.random.key(0), stack(configs))
+    sweep = jax.jit(jax.vmap(ql.train, in_axes=(None, 0)))
+    states, metrics = sweep(jax.random.key(0), stack(configs))
     chex.assert_shape(states.q_table, (2, 16, 4))
     np.testing.assert_allclose(metrics["learning_rate"][:, 0], [0.05 - 0.04 * 36 / 2000,
                                                                 0.5 - 0.49 * 36 / 2000], rtol=1e-5)

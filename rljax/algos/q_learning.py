@@ -8,7 +8,7 @@ one `lax.scan` over iterations, each a `lax.scan` over `num_steps` steps of the 
 from __future__ import annotations
 
 import functools
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +19,7 @@ import rljax.envs
 from rljax.config import check, check_choice, check_positive_int, config_dataclass, leaf, static
 from rljax.envs.frozen_lake import MAPS
 from rljax.evaluate import episode_returns
-from rljax.rollout import EnvRunner, init_runner, mean_completed, step_envs
+from rljax.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
 from rljax.training import all_finite, guarded_update
 
 
@@ -185,6 +185,23 @@ def init(rng: jax.Array, config: Config) -> TrainState:
     )
 
 
+class StepCarry(NamedTuple):
+    """What one step of the N envs passes to the next inside an iteration."""
+
+    q_table: jax.Array  # float [S, A]
+    runner: EnvRunner
+    diverged: jax.Array  # bool []
+
+
+class StepOutput(NamedTuple):
+    """Per-step values an iteration summarises into its metrics (leaves [num_steps, ...])."""
+
+    completed: CompletedEpisodes  # episodes that ended at this step, leaves [N]
+    td_error_abs: jax.Array  # float []: mean |TD error| over the N updates
+    epsilon: jax.Array  # float []: exploration rate used at this step
+    learning_rate: jax.Array  # float []: alpha used at this step
+
+
 def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str, jax.Array]]:
     """`num_steps` lock-step steps of the N envs, each followed by a table update."""
     env, env_params = make_env(config)
@@ -192,22 +209,22 @@ def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str,
     rng, step_keys = keys[0], keys[1:]
     first_step = state.iteration * config.num_steps  # steps per env before this iteration
 
-    def one_step(carry, inputs):
-        q_table, runner, diverged = carry
+    def one_step(carry: StepCarry, inputs: tuple[jax.Array, jax.Array]):
         step_key, step_index = inputs
         act_key, env_key = jax.random.split(step_key)
         # Fraction of the run done, measured in env steps (all envs) before this step.
-        done_fraction = step_index.astype(jnp.result_type(float)) * config.num_envs / config.total_timesteps
+        steps_before = step_index.astype(jnp.result_type(float)) * config.num_envs
+        done_fraction = steps_before / config.total_timesteps
         epsilon = linear_schedule(
             config.start_epsilon, config.end_epsilon, done_fraction / config.exploration_fraction
         )
         learning_rate = linear_schedule(
             config.learning_rate, config.final_learning_rate, done_fraction
         )
-        action = epsilon_greedy(act_key, q_table, runner.obs, epsilon)
-        runner, transition, completed = step_envs(env_key, runner, action, env, env_params)
+        action = epsilon_greedy(act_key, carry.q_table, carry.runner.obs, epsilon)
+        runner, transition, completed = step_envs(env_key, carry.runner, action, env, env_params)
         new_table, td_error = q_update(
-            q_table,
+            carry.q_table,
             transition.obs,
             transition.action,
             transition.reward,
@@ -216,26 +233,28 @@ def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str,
             config.gamma,
             learning_rate,
         )
-        q_table, diverged = guarded_update(diverged, all_finite(new_table), new_table, q_table)
-        outputs = (completed, jnp.mean(jnp.abs(td_error)), epsilon, learning_rate)
-        return (q_table, runner, diverged), outputs
+        q_table, diverged = guarded_update(
+            carry.diverged, all_finite(new_table), new_table, carry.q_table
+        )
+        output = StepOutput(completed, jnp.mean(jnp.abs(td_error)), epsilon, learning_rate)
+        return StepCarry(q_table, runner, diverged), output
 
     step_indices = first_step + jnp.arange(config.num_steps, dtype=jnp.int32)
-    (q_table, runner, diverged), (completed, td_abs, epsilon, learning_rate) = jax.lax.scan(
+    carry, steps = jax.lax.scan(
         one_step,
-        (state.q_table, state.runner, state.diverged),
+        StepCarry(state.q_table, state.runner, state.diverged),
         (step_keys, step_indices),
     )
     episode_return, episode_length = mean_completed(
-        completed, state.episode_return, state.episode_length
+        steps.completed, state.episode_return, state.episode_length
     )
     iteration = state.iteration + 1
     new_state = state.replace(
-        q_table=q_table,
-        runner=runner,
+        q_table=carry.q_table,
+        runner=carry.runner,
         rng=rng,
         iteration=iteration,
-        diverged=diverged,
+        diverged=carry.diverged,
         episode_return=episode_return,
         episode_length=episode_length,
     )
@@ -243,11 +262,11 @@ def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str,
         "env_steps": iteration * config.steps_per_iteration,
         "episode_return": episode_return,
         "episode_length": episode_length,
-        "diverged": diverged,
-        "td_error": jnp.mean(td_abs),
-        "epsilon": epsilon[-1],
-        "learning_rate": learning_rate[-1],
-        "max_q": jnp.max(q_table),
+        "diverged": carry.diverged,
+        "td_error": jnp.mean(steps.td_error_abs),
+        "epsilon": steps.epsilon[-1],
+        "learning_rate": steps.learning_rate[-1],
+        "max_q": jnp.max(carry.q_table),
     }
     return new_state, metrics
 

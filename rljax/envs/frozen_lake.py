@@ -1,4 +1,4 @@
-"""FrozenLake-v1 as a pure JAX function over Gymnasium's transition table (`toy_text/frozen_lake.py`).
+"""FrozenLake-v1 as a pure JAX function over Gymnasium's transition table (toy_text/frozen_lake.py).
 
 The whole MDP lives in `EnvParams` as arrays: `step` samples from the table `P[s, a]`, and planning
 code (`rljax.algos.q_learning.value_iteration`) reads the same arrays.
@@ -202,7 +202,9 @@ def make_params(
     if not isinstance(is_slippery, (bool, np.bool_)):
         raise ValueError(f"FrozenLake: is_slippery = {is_slippery!r} is invalid: must be a bool")
     if not 0.0 <= float(success_rate) <= 1.0:
-        raise ValueError(f"FrozenLake: success_rate = {success_rate!r} is invalid: must be in [0, 1]")
+        raise ValueError(
+            f"FrozenLake: success_rate = {success_rate!r} is invalid: must be in [0, 1]"
+        )
     if max_steps_in_episode is None:
         max_steps_in_episode = default_steps
     if (
