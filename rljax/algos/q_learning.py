@@ -307,6 +307,13 @@ def greedy_policy(q_table: jax.Array) -> jax.Array:
     return jnp.argmax(q_table, axis=-1).astype(jnp.int32)
 
 
+def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
+    """Actions int32[N] for states obs[N]: argmax Q (first maximiser), or eps-greedy (end_epsilon)."""
+    if greedy:
+        return greedy_policy(state.q_table)[obs]
+    return epsilon_greedy(key, state.q_table, obs, config.end_epsilon)
+
+
 def evaluate(
     key: jax.Array,
     config: Config,
@@ -320,13 +327,8 @@ def evaluate(
     `config.end_epsilon`. Jittable and vmappable over states.
     """
     env, env_params = make_env(config)
-
-    def act(q_table: jax.Array, obs: jax.Array, act_key: jax.Array) -> jax.Array:
-        if greedy:
-            return greedy_policy(q_table)[obs]
-        return epsilon_greedy(act_key, q_table, obs, config.end_epsilon)
-
-    return episode_returns(key, act, state.q_table, env, env_params, num_episodes)
+    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy)  # noqa: E731
+    return episode_returns(key, policy, state, env, env_params, num_episodes)
 
 
 def bellman_backup(env_params: Any, values: jax.Array, gamma: jax.Array) -> jax.Array:
