@@ -32,7 +32,9 @@ from rljax import sweep  # noqa: E402
 from rljax.algos import ppo  # noqa: E402
 from tests.tiny import tiny_config  # noqa: E402
 
-GRID = {"learning_rate": [2.5e-4, 1e3, 2.5e-4]}  # 3 points x 1 seed: 3 members, padded to 4
+# 3 points x 1 seed: 3 members, padded to 4 on 2 devices. 1e20 overflows float32 in two steps
+# (1e3 is ruinous but stays finite under Adam and the gradient clip: see tests/test_ppo.py).
+GRID = {"learning_rate": [2.5e-4, 1e20, 2.5e-4]}
 
 
 def summary(result):
