@@ -1,0 +1,329 @@
+"""Environment steps per second: rljax's envs and gymnax's (jit + lax.scan) against Gymnasium's numpy envs.
+
+Each implementation steps N environments with uniformly random actions, auto-resetting:
+- JAX (rljax, gymnax): one compiled program = reset N envs, then `lax.scan` over T steps of
+  `vmap(env.step)`, actions sampled inside the scan. Compile time (`.lower().compile()`) is
+  reported apart from run time (best of a few calls, `block_until_ready`).
+- Gymnasium: `make_vec(id, N, vectorization_mode="sync")` (a Python loop over N envs),
+  for CartPole also `vectorization_mode="vector_entry_point"` (numpy-vectorized
+  CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each measurement is time-boxed.
+
+    python benchmarks/env_throughput.py                 # full table, a few minutes
+    python benchmarks/env_throughput.py --quick         # small N, short runs (~30 s)
+    python benchmarks/env_throughput.py --envs CartPole-v1 --num-envs 1 1024
+
+Prints a table and writes results/env_throughput.json (machine, versions, every figure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.metadata
+import json
+import os
+import pathlib
+import platform
+import sys
+import time
+from typing import Any, Callable
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO_ROOT))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+ENV_IDS = ("CartPole-v1", "Acrobot-v1")
+NUM_ENVS = (1, 64, 1024, 4096)
+JAX_IMPLS = ("rljax", "gymnax")
+GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
+
+
+# ----------------------------------------------------------------------------- JAX envs
+
+
+def make_jax_env(impl: str, env_id: str) -> tuple[Any, Any]:
+    """`(env, params)` from rljax or from gymnax itself."""
+    if impl == "rljax":
+        import rljax
+
+        return rljax.make(env_id)
+    import gymnax
+
+    return gymnax.make(env_id)
+
+
+def random_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Callable:
+    """`run(key) -> (final obs [N, ...], reward sums [N], episodes ended [N])`.
+
+    Resets `num_envs` envs, then scans `num_steps` steps of the vmapped env under uniform
+    random actions drawn inside the scan. The summaries keep XLA from dropping any work.
+    """
+    reset = jax.vmap(env.reset, in_axes=(0, None))
+    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+
+    def run(key: jax.Array):
+        key, reset_key = jax.random.split(key)
+        obs, state = reset(jax.random.split(reset_key, num_envs), params)
+
+        def body(carry, _):
+            key, state, obs, reward_sum, episodes = carry
+            key, action_key, step_key = jax.random.split(key, 3)
+            action = jax.random.randint(action_key, (num_envs,), 0, env.num_actions)
+            obs, state, reward, terminated, truncated, _ = step(
+                jax.random.split(step_key, num_envs), state, action, params
+            )
+            done = jnp.logical_or(terminated, truncated)
+            return (key, state, obs, reward_sum + reward, episodes + done), None
+
+        carry = (
+            key,
+            state,
+            obs,
+            jnp.zeros((num_envs,), jnp.result_type(float)),
+            jnp.zeros((num_envs,), jnp.int32),
+        )
+        (_, _, obs, reward_sum, episodes), _ = jax.lax.scan(body, carry, None, num_steps)
+        return obs, reward_sum, episodes
+
+    return run
+
+
+def measure_jax(
+    impl: str, env_id: str, num_envs: int, num_steps: int, repeats: int
+) -> dict[str, Any]:
+    """Compile once, then time the compiled program; steps/s from the best repeat."""
+    env, params = make_jax_env(impl, env_id)
+    key = jax.random.key(0)
+    start = time.perf_counter()
+    compiled = jax.jit(random_rollout(env, params, num_envs, num_steps)).lower(key).compile()
+    compile_s = time.perf_counter() - start
+    jax.block_until_ready(compiled(key))  # first call: buffer allocation etc.
+    run_times = []
+    for repeat in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(jax.random.key(repeat + 1)))
+        run_times.append(time.perf_counter() - start)
+    best = min(run_times)
+    return {
+        "num_steps": num_steps,
+        "env_steps": num_steps * num_envs,
+        "compile_s": compile_s,
+        "run_s": run_times,
+        "steps_per_second": num_steps * num_envs / best,
+    }
+
+
+# ----------------------------------------------------------------------------- Gymnasium
+
+
+def make_gym_env(impl: str, env_id: str, num_envs: int) -> Any:
+    import gymnasium
+
+    if impl == "gymnasium-single":
+        return gymnasium.make(env_id)
+    mode = {"gymnasium-sync": "sync", "gymnasium-vector": "vector_entry_point"}[impl]
+    return gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
+
+
+def gym_supports(impl: str, env_id: str, num_envs: int) -> bool:
+    """Which Gymnasium variants exist: CartPole alone has a numpy vector env; single is N = 1."""
+    if impl == "gymnasium-vector":
+        return env_id == "CartPole-v1"
+    if impl == "gymnasium-single":
+        return num_envs == 1
+    return True
+
+
+def measure_gym(
+    impl: str, env_id: str, num_envs: int, seconds: float, max_steps: int
+) -> dict[str, Any]:
+    """Step until `seconds` have passed (or `max_steps` calls); steps/s over that span."""
+    env = make_gym_env(impl, env_id, num_envs)
+    rng = np.random.default_rng(0)
+    num_actions = int(
+        env.single_action_space.n if impl != "gymnasium-single" else env.action_space.n
+    )
+    actions = rng.integers(0, num_actions, size=(1024, num_envs))
+    env.reset(seed=0)
+    single = impl == "gymnasium-single"
+
+    def one_step(i: int) -> None:
+        if single:
+            _, _, terminated, truncated, _ = env.step(int(actions[i % 1024, 0]))
+            if terminated or truncated:
+                env.reset()
+        else:
+            env.step(actions[i % 1024])
+
+    for i in range(min(10, max_steps)):  # warm-up
+        one_step(i)
+    calls = 0
+    start = time.perf_counter()
+    while calls < max_steps:
+        one_step(calls)
+        calls += 1
+        if calls % 16 == 0 and time.perf_counter() - start > seconds:
+            break
+    elapsed = time.perf_counter() - start
+    env.close()
+    return {
+        "num_steps": calls,
+        "env_steps": calls * num_envs,
+        "compile_s": None,
+        "run_s": [elapsed],
+        "steps_per_second": calls * num_envs / elapsed,
+    }
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def machine_info() -> dict[str, Any]:
+    cpu_model = platform.processor() or "unknown"
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu_model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+
+    def version(package: str) -> str | None:
+        try:
+            return importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    try:
+        load = os.getloadavg()
+    except OSError:
+        load = None
+    return {
+        "cpu_model": cpu_model,
+        "cpu_count": os.cpu_count(),
+        "jax_devices": [str(d) for d in jax.devices()],
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "versions": {p: version(p) for p in ("jax", "jaxlib", "gymnax", "gymnasium", "numpy")},
+        "load_average_at_start": load,
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def fmt_rate(rate: float | None) -> str:
+    if rate is None:
+        return "-"
+    if rate >= 1e6:
+        return f"{rate / 1e6:.2f}M"
+    if rate >= 1e3:
+        return f"{rate / 1e3:.1f}k"
+    return f"{rate:.0f}"
+
+
+def fmt_ratio(a: float | None, b: float | None) -> str:
+    return "-" if a is None or b is None else f"{a / b:.2f}x" if a / b < 100 else f"{a / b:.0f}x"
+
+
+def print_table(results: list[dict[str, Any]]) -> None:
+    rate = {(r["env_id"], r["impl"], r["num_envs"]): r["steps_per_second"] for r in results}
+    compile_s = {(r["env_id"], r["impl"], r["num_envs"]): r["compile_s"] for r in results}
+    keys = sorted({(r["env_id"], r["num_envs"]) for r in results}, key=lambda k: (ENV_IDS.index(k[0]) if k[0] in ENV_IDS else 99, k[1]))
+    header = (
+        f"{'env':<12} {'N':>5} | {'rljax':>8} {'gymnax':>8} {'gym sync':>9} {'gym vec':>8}"
+        f" {'gym 1':>7} | {'/gymnax':>7} {'/sync':>7} {'/vec':>7} | {'compile s':>9}"
+    )
+    print("environment steps per second (random actions, auto-reset)")
+    print(header)
+    print("-" * len(header))
+    for env_id, n in keys:
+        get = lambda impl: rate.get((env_id, impl, n))  # noqa: E731
+        ours = get("rljax")
+        c = compile_s.get((env_id, "rljax", n))
+        print(
+            f"{env_id:<12} {n:>5} | {fmt_rate(ours):>8} {fmt_rate(get('gymnax')):>8}"
+            f" {fmt_rate(get('gymnasium-sync')):>9} {fmt_rate(get('gymnasium-vector')):>8}"
+            f" {fmt_rate(get('gymnasium-single')):>7} | {fmt_ratio(ours, get('gymnax')):>7}"
+            f" {fmt_ratio(ours, get('gymnasium-sync')):>7}"
+            f" {fmt_ratio(ours, get('gymnasium-vector')):>7} | "
+            f"{'-' if c is None else f'{c:.2f}':>9}"
+        )
+    print("ratios are rljax's steps/s over the other's; compile s is rljax's XLA compile time")
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="N in {1, 64}, short runs (~30 s)")
+    parser.add_argument("--envs", nargs="+", default=list(ENV_IDS), choices=ENV_IDS)
+    parser.add_argument("--num-envs", nargs="+", type=int, default=None, help="N values")
+    parser.add_argument(
+        "--impls", nargs="+", default=list(JAX_IMPLS + GYM_IMPLS), choices=JAX_IMPLS + GYM_IMPLS
+    )
+    parser.add_argument(
+        "--steps-budget", type=int, default=None,
+        help="env steps per JAX measurement (T = budget / N, clamped); default 2**23, quick 2**18",
+    )
+    parser.add_argument("--repeats", type=int, default=None, help="timed JAX calls (best kept)")
+    parser.add_argument("--gym-seconds", type=float, default=None, help="time box per Gymnasium run")
+    parser.add_argument("--out", default=str(REPO_ROOT / "results" / "env_throughput.json"))
+    args = parser.parse_args(argv)
+
+    num_envs_list = args.num_envs or ([1, 64] if args.quick else list(NUM_ENVS))
+    budget = args.steps_budget or (2**18 if args.quick else 2**23)
+    repeats = args.repeats or (2 if args.quick else 5)
+    gym_seconds = args.gym_seconds or (0.5 if args.quick else 3.0)
+    min_steps, max_steps = (100, 20_000) if args.quick else (200, 200_000)
+
+    machine = machine_info()
+    print(
+        f"{machine['cpu_model']}, {machine['cpu_count']} cores, jax {machine['versions']['jax']},"
+        f" load average {machine['load_average_at_start']}"
+    )
+    results = []
+    for env_id in args.envs:
+        for num_envs in num_envs_list:
+            for impl in args.impls:
+                if impl in JAX_IMPLS:
+                    num_steps = int(np.clip(budget // num_envs, min_steps, max_steps))
+                    figures = measure_jax(impl, env_id, num_envs, num_steps, repeats)
+                elif gym_supports(impl, env_id, num_envs):
+                    figures = measure_gym(impl, env_id, num_envs, gym_seconds, max_steps)
+                else:
+                    continue
+                results.append({"env_id": env_id, "impl": impl, "num_envs": num_envs, **figures})
+                compile_text = (
+                    "" if figures["compile_s"] is None else f", compile {figures['compile_s']:.2f} s"
+                )
+                print(
+                    f"  {env_id} {impl} N={num_envs}: {fmt_rate(figures['steps_per_second'])}"
+                    f" steps/s ({figures['env_steps']} steps{compile_text})",
+                    flush=True,
+                )
+    print()
+    print_table(results)
+    try:
+        machine["load_average_at_end"] = os.getloadavg()
+    except OSError:
+        pass
+    report = {
+        "machine": machine,
+        "settings": {
+            "quick": args.quick,
+            "steps_budget": budget,
+            "repeats": repeats,
+            "gym_seconds": gym_seconds,
+            "command": " ".join([pathlib.Path(sys.argv[0]).name] + (argv if argv is not None else sys.argv[1:])),
+        },
+        "results": results,
+    }
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {out}")
+    return report
+
+
+if __name__ == "__main__":
+    main()
