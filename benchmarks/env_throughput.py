@@ -9,6 +9,7 @@ Each implementation steps N environments with uniformly random actions, auto-res
   CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each measurement is time-boxed.
 
     python benchmarks/env_throughput.py                 # full table, a few minutes
+    python benchmarks/env_throughput.py --steps-budget 8388608 --repeats 5   # steadier figures
     python benchmarks/env_throughput.py --quick         # small N, short runs (~30 s)
     python benchmarks/env_throughput.py --envs CartPole-v1 --num-envs 1 1024
 
@@ -263,7 +264,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     parser.add_argument(
         "--steps-budget", type=int, default=None,
-        help="env steps per JAX measurement (T = budget / N, clamped); default 2**23, quick 2**18",
+        help="env steps per JAX measurement (T = budget / N, clamped); default 2**21, quick 2**18",
     )
     parser.add_argument("--repeats", type=int, default=None, help="timed JAX calls (best kept)")
     parser.add_argument("--gym-seconds", type=float, default=None, help="time box per Gymnasium run")
@@ -271,9 +272,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
 
     num_envs_list = args.num_envs or ([1, 64] if args.quick else list(NUM_ENVS))
-    budget = args.steps_budget or (2**18 if args.quick else 2**23)
-    repeats = args.repeats or (2 if args.quick else 5)
-    gym_seconds = args.gym_seconds or (0.5 if args.quick else 3.0)
+    budget = args.steps_budget or (2**18 if args.quick else 2**21)
+    repeats = args.repeats or (2 if args.quick else 3)
+    gym_seconds = args.gym_seconds or (0.5 if args.quick else 2.0)
     min_steps, max_steps = (100, 20_000) if args.quick else (200, 200_000)
 
     machine = machine_info()
