@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -44,6 +44,10 @@ class EnvParams(environment.EnvParams):
     max_steps_in_episode: int = 500
 
 
+# (a1, a2, v1, v2): joint angles and angular velocities, one array each.
+State4 = tuple[jax.Array, jax.Array, jax.Array, jax.Array]
+
+
 def wrap(x: jax.Array, low: float, high: float) -> jax.Array:
     """Gymnasium's `wrap`: shift x by whole multiples of (high - low) into [low, high]."""
     diff = high - low
@@ -78,9 +82,10 @@ class Acrobot(DiscreteEnvironment):
         dtype = float_dtype()
         action = self.clip_action(action)
         torque = jnp.asarray(params.available_torque, dtype)[action]
-        s = jnp.stack(
-            [state.joint_angle1, state.joint_angle2, state.velocity_1, state.velocity_2]
-        )
+        # A tuple of four arrays, not one stacked array: under vmap a stack becomes an
+        # interleaved [N, 4] buffer that every rk4 stage writes and re-slices. The float
+        # operations, and so the results, are the same bit for bit.
+        s = (state.joint_angle1, state.joint_angle2, state.velocity_1, state.velocity_2)
         ns = rk4_step(lambda y: dsdt(y, torque, params), s, params.dt)
         new_state = EnvState(
             joint_angle1=wrap(ns[0], -math.pi, math.pi),
@@ -150,14 +155,14 @@ class Acrobot(DiscreteEnvironment):
         )
 
 
-def dsdt(s: jax.Array, torque: jax.Array, params: EnvParams) -> jax.Array:
+def dsdt(s: State4, torque: jax.Array, params: EnvParams) -> State4:
     """Time derivative of (a1, a2, v1, v2) under Gymnasium's "book" equations of motion."""
     m1, m2 = params.link_mass_1, params.link_mass_2
     l1 = params.link_length_1
     lc1, lc2 = params.link_com_pos_1, params.link_com_pos_2
     i1 = i2 = params.link_moi
     g = 9.8
-    theta1, theta2, dtheta1, dtheta2 = s[0], s[1], s[2], s[3]
+    theta1, theta2, dtheta1, dtheta2 = s
     d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * jnp.cos(theta2)) + i1 + i2
     d2 = m2 * (lc2**2 + l1 * lc2 * jnp.cos(theta2)) + i2
     phi2 = m2 * lc2 * g * jnp.cos(theta1 + theta2 - math.pi / 2.0)
@@ -171,14 +176,23 @@ def dsdt(s: jax.Array, torque: jax.Array, params: EnvParams) -> jax.Array:
         torque + d2 / d1 * phi1 - m2 * l1 * lc2 * dtheta1**2 * jnp.sin(theta2) - phi2
     ) / (m2 * lc2**2 + i2 - d2**2 / d1)
     ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
-    return jnp.stack([dtheta1, dtheta2, ddtheta1, ddtheta2])
+    return (dtheta1, dtheta2, ddtheta1, ddtheta2)
 
 
-def rk4_step(derivs: Any, y0: jax.Array, dt: float) -> jax.Array:
-    """One classical Runge-Kutta step from t = 0 to t = dt (Gymnasium's `rk4` with t=[0, dt])."""
+def rk4_step(derivs: Callable[[Any], Any], y0: Any, dt: float) -> Any:
+    """One classical Runge-Kutta step from t = 0 to t = dt (Gymnasium's `rk4` with t=[0, dt]).
+
+    `y0` is any pytree of arrays (here a `State4` tuple); `derivs` maps it to one alike.
+    """
     dt2 = dt / 2.0
+
+    def shifted(h: float, k: Any) -> Any:
+        return jax.tree.map(lambda y, dy: y + h * dy, y0, k)
+
     k1 = derivs(y0)
-    k2 = derivs(y0 + dt2 * k1)
-    k3 = derivs(y0 + dt2 * k2)
-    k4 = derivs(y0 + dt * k3)
-    return y0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    k2 = derivs(shifted(dt2, k1))
+    k3 = derivs(shifted(dt2, k2))
+    k4 = derivs(shifted(dt, k3))
+    return jax.tree.map(
+        lambda y, a, b, c, d: y + dt / 6.0 * (a + 2 * b + 2 * c + d), y0, k1, k2, k3, k4
+    )
