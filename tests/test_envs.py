@@ -158,7 +158,7 @@ def test_auto_reset_returns_final_observation_and_fresh_state(env_id):
     assert bool(terminated) and not bool(truncated)
     expected_final, expected_state, *_ = env.step_env(key, state, policy(state, key), params)
     chex.assert_trees_all_close(info["final_observation"], expected_final)
-    reset_obs, reset_state = env.reset_env(jax.random.split(key)[1], params)
+    reset_obs, reset_state = env.reset_env(env.split_step_key(key)[1], params)
     chex.assert_trees_all_close(obs, reset_obs)
     chex.assert_trees_all_close(next_state, reset_state)
     assert int(next_state.time) == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import jax
@@ -24,10 +25,40 @@ class DiscreteEnvironment(environment.Environment):
     `[0, num_actions - 1]`, so action 2 in CartPole pushes right, never with 30 N.
     """
 
+    # Whether `step_env` draws random numbers. CartPole's and Acrobot's dynamics are
+    # deterministic, so their `step` hands the whole key to the auto-reset instead of splitting
+    # it first: one threefry call fewer per env step (RNG, not physics, dominates on CPU).
+    step_uses_key: bool = True
+
     def step(self, key: jax.Array, state: Any, action: Any, params: Any = None):
-        """gymnax 1.0 step: `(obs, state, reward, terminated, truncated, info)`, auto-reset."""
+        """gymnax 1.0 step: `(obs, state, reward, terminated, truncated, info)`, auto-reset.
+
+        Where an episode ends (terminated or truncated) the returned obs and state are a fresh
+        reset's and `info["final_observation"]` is the observation the step reached.
+        """
         check_action(action, self.num_actions, self.name)
-        return super().step(key, state, action, params)
+        if params is None:
+            params = self.default_params
+        return self._step(key, state, action, params)
+
+    def split_step_key(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(key for `step_env`, key for the auto-reset) as `step` derives them."""
+        if self.step_uses_key:
+            step_key, reset_key = jax.random.split(key)
+            return step_key, reset_key
+        return key, key
+
+    @partial(jax.jit, static_argnames=("self",))
+    def _step(self, key: jax.Array, state: Any, action: Any, params: Any):
+        step_key, reset_key = self.split_step_key(key)
+        obs_step, state_step, reward, terminated, info = self.step_env(step_key, state, action, params)
+        truncated = self.is_truncated(state_step, params)
+        done = jnp.logical_or(terminated, truncated)
+        obs_reset, state_reset = self.reset_env(reset_key, params)
+        state = jax.tree.map(lambda r, s: jax.lax.select(done, r, s), state_reset, state_step)
+        obs = jax.tree.map(lambda r, s: jax.lax.select(done, r, s), obs_reset, obs_step)
+        info = {**info, "terminated": terminated, "truncated": truncated, "final_observation": obs_step}
+        return obs, state, reward, terminated, truncated, info
 
     def clip_action(self, action: jax.Array) -> jax.Array:
         """The documented rule for traced actions: clip into `[0, num_actions - 1]`."""

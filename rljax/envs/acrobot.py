@@ -67,6 +67,8 @@ class Acrobot(DiscreteEnvironment):
     Observations are `float[6]` = (cos a1, sin a1, cos a2, sin a2, v1, v2).
     """
 
+    step_uses_key = False  # deterministic dynamics: the step's key is the auto-reset's
+
     def __init__(self) -> None:
         super().__init__()
         self.obs_shape = (6,)

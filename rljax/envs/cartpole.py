@@ -49,6 +49,8 @@ class CartPole(DiscreteEnvironment):
     Observations are `float[4]` = (x, x_dot, theta, theta_dot), float32 unless x64 is enabled.
     """
 
+    step_uses_key = False  # deterministic dynamics: the step's key is the auto-reset's
+
     def __init__(self) -> None:
         super().__init__()
         self.obs_shape = (4,)
