@@ -1,0 +1,373 @@
+"""REINFORCE (Monte-Carlo policy gradient), with or without a learned state-value baseline.
+
+Sutton and Barto's episodic algorithm, batched: every update, each of `num_envs` environments
+plays ONE complete episode from a fresh reset under the current policy, and the policy moves along
+
+    g = (1/N) sum_episodes sum_t  gamma^t * w_t * grad ln pi(A_t | S_t),
+    w_t = G_t                  (baseline="none")
+    w_t = G_t - V(S_t)         (baseline="value"; V is fit to G_t by least squares)
+
+with G_t = sum_{k>=t} gamma^(k-t) R_{k+1} the exact return-to-go of the episode
+(`rljax.returns.discounted_returns`, never bootstrapped). The gamma^t factor is the textbook's
+(`discount_weighting=True`); most implementations drop it, which `discount_weighting=False` does.
+With `normalize_returns` the weights w_t are shifted and scaled to zero mean and unit standard
+deviation over the real steps of the batch before they multiply the gradient.
+
+Fixed shapes: an episode is at most `max_steps_in_episode` (500) steps, so an update is a
+`lax.scan` of 500 steps of N environments; once an env's episode has ended, its later steps
+(the rollout helper has auto-reset it) are masked out of the loss, the metrics and `env_steps`.
+That costs a whole 500-step scan per update even while episodes are short: it is inherent in
+one-episode-per-update Monte-Carlo with fixed shapes, and is why `total_timesteps` counts step
+*slots* (num_envs x 500 per update), an upper bound on the real steps in `metrics["env_steps"]`.
+
+The 500-step time limit: the episode generated is what the estimator sees, so a cut episode's
+return-to-go is the sum of the rewards actually received, not bootstrapped from V(final obs).
+REINFORCE is a Monte-Carlo method (the plain variant has no V to bootstrap from), and with the
+cut counted as the episode's end the estimator is exactly unbiased for the objective it
+optimises, the expected discounted return of the first 500 steps. The tail it ignores,
+gamma^(500-t) * V(S_500), matters only for the last ~1/(1-gamma) steps of a maximal episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+import rljax.envs
+from rljax.config import (
+    check,
+    check_choice,
+    check_hidden_sizes,
+    check_positive_int,
+    config_dataclass,
+    leaf,
+    static,
+)
+from rljax.evaluate import episode_returns
+from rljax.networks import (
+    PolicyNetwork,
+    ValueNetwork,
+    categorical_entropy,
+    categorical_log_prob,
+    categorical_sample,
+)
+from rljax.returns import discounted_returns
+from rljax.rollout import init_runner, rollout
+from rljax.training import all_finite, guarded_update
+
+
+@config_dataclass
+class Config:
+    """REINFORCE hyperparameters. Static fields fix the program; the others are vmappable leaves.
+
+    env_id, num_envs (episodes per update), total_timesteps (step slots: num_envs x 500 per
+    update), optimizer ("adam" or "sgd", for the policy), baseline ("none" or "value"),
+    normalize_returns, discount_weighting (the textbook's gamma^t factor), network sizes and
+    activation are static; learning_rate, value_learning_rate and gamma are leaves.
+    """
+
+    env_id: str = static("CartPole-v1", "environment id (rljax.make)")
+    num_envs: int = static(8, "parallel environments = complete episodes per update")
+    total_timesteps: int = static(
+        1_000_000, "budget of env-step slots; each update uses num_envs x max_steps_in_episode"
+    )
+    optimizer: str = static("adam", "policy optimizer: 'adam' or 'sgd' (plain gradient ascent)")
+    baseline: str = static("value", "'none' (plain REINFORCE) or 'value' (learned V(s) baseline)")
+    normalize_returns: bool = static(
+        True, "standardise the weights G_t (- V(S_t)) over the batch's real steps"
+    )
+    discount_weighting: bool = static(
+        True, "multiply step t's term by gamma^t as in Sutton and Barto (False: drop it)"
+    )
+    policy_hidden: tuple = static((64, 64), "policy MLP hidden sizes")
+    value_hidden: tuple = static((64, 64), "baseline MLP hidden sizes")
+    activation: str = static("tanh", "hidden activation: 'tanh' or 'relu'")
+    learning_rate: float = leaf(3e-3, "policy step size alpha")
+    value_learning_rate: float = leaf(
+        3e-3, "baseline step size (always Adam, so a policy step-size sweep leaves V sane)"
+    )
+    gamma: float = leaf(0.99, "discount factor in (0, 1]")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env_id, str) or not rljax.envs.is_known(self.env_id):
+            raise ValueError(
+                f"Config.env_id = {self.env_id!r} is invalid: known ids are "
+                + ", ".join(repr(i) for i in rljax.envs.known_ids())
+            )
+        check_positive_int(self, "num_envs", "total_timesteps")
+        check_choice(self, "optimizer", ("adam", "sgd"))
+        check_choice(self, "baseline", ("none", "value"))
+        check_choice(self, "normalize_returns", (True, False))
+        check_choice(self, "discount_weighting", (True, False))
+        check_choice(self, "activation", ("tanh", "relu"))
+        check_hidden_sizes(self, "policy_hidden")
+        check_hidden_sizes(self, "value_hidden")
+        if self.total_timesteps < self.steps_per_iteration:
+            raise ValueError(
+                f"Config.total_timesteps = {self.total_timesteps} is invalid: must be at least "
+                f"num_envs x max_steps_in_episode = {self.steps_per_iteration} (one update)"
+            )
+        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
+        check(self, "value_learning_rate", lambda v: v > 0, "must be > 0")
+        check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
+
+    @property
+    def max_steps_in_episode(self) -> int:
+        """The env's time limit: the length of the per-update scan."""
+        return int(rljax.make(self.env_id)[1].max_steps_in_episode)
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Env-step slots per update, all envs (real steps are fewer when episodes end early)."""
+        return self.num_envs * self.max_steps_in_episode
+
+    @property
+    def num_iterations(self) -> int:
+        """Updates in a full run: one complete episode per env each."""
+        return self.total_timesteps // self.steps_per_iteration
+
+
+@flax.struct.dataclass
+class TrainState:
+    """Everything a run needs to resume bit-identically.
+
+    There is no EnvRunner: every update starts N fresh episodes, so nothing about the
+    environments carries from one update to the next.
+    """
+
+    params: dict  # {"policy": ..., "value": ... (baseline="value" only)}
+    opt_state: Any  # the policy optimizer's state
+    value_opt_state: Any  # the baseline's Adam state (None without a baseline)
+    rng: jax.Array  # typed key; each update splits its key off this
+    iteration: jax.Array  # int32[]: updates done
+    env_steps: jax.Array  # int32[]: real (unmasked) env steps so far, all envs
+    diverged: jax.Array  # bool[]: a non-finite loss, gradient or parameter was seen
+    last_return: jax.Array  # float[]: mean return of the last update's episodes
+    last_length: jax.Array  # float[]: their mean length
+
+
+def _networks(config: Config, num_actions: int) -> tuple[PolicyNetwork, ValueNetwork]:
+    policy = PolicyNetwork(num_actions, config.policy_hidden, config.activation)
+    value = ValueNetwork(config.value_hidden, config.activation)
+    return policy, value
+
+
+def _policy_optimizer(config: Config) -> optax.GradientTransformation:
+    if config.optimizer == "adam":
+        return optax.adam(config.learning_rate)
+    return optax.sgd(config.learning_rate)
+
+
+def _value_optimizer(config: Config) -> optax.GradientTransformation:
+    return optax.adam(config.value_learning_rate)
+
+
+def init(rng: jax.Array, config: Config) -> TrainState:
+    """A fresh TrainState: initialised networks and optimizers, counters at zero."""
+    env, env_params = rljax.make(config.env_id)
+    policy_net, value_net = _networks(config, env.num_actions)
+    rng, policy_key, value_key = jax.random.split(rng, 3)
+    dummy_obs = jnp.zeros(env.observation_space(env_params).shape, jnp.result_type(float))
+    params = {"policy": policy_net.init(policy_key, dummy_obs)}
+    value_opt_state = None
+    if config.baseline == "value":
+        params["value"] = value_net.init(value_key, dummy_obs)
+        value_opt_state = _value_optimizer(config).init(params["value"])
+    dtype = jnp.result_type(float)
+    return TrainState(
+        params=params,
+        opt_state=_policy_optimizer(config).init(params["policy"]),
+        value_opt_state=value_opt_state,
+        rng=rng,
+        iteration=jnp.zeros((), jnp.int32),
+        env_steps=jnp.zeros((), jnp.int32),
+        diverged=jnp.zeros((), bool),
+        last_return=jnp.zeros((), dtype),
+        last_length=jnp.zeros((), dtype),
+    )
+
+
+def alive_mask(terminated: jax.Array, truncated: jax.Array) -> jax.Array:
+    """bool[T, N]: step t belongs to the env's first episode (it has not ended before t)."""
+    done = jnp.logical_or(terminated, truncated).astype(jnp.int32)
+    ended_before = jnp.cumsum(done, axis=0) - done
+    return ended_before == 0
+
+
+def policy_gradient_loss(
+    log_probs: jax.Array,
+    weights: jax.Array,
+    mask: jax.Array,
+    gamma: float | jax.Array,
+    discount_weighting: bool,
+) -> jax.Array:
+    """The REINFORCE surrogate, float[]: its gradient is minus the estimator g above.
+
+        L = -(1/N) sum_n sum_t mask_tn * gamma^t * w_tn * ln pi(A_tn | S_tn)
+
+    `log_probs`, `weights` (held constant) and `mask` are [T, N], with t the step within
+    the episode (every episode starts at t = 0).
+    """
+    num_steps, num_episodes = log_probs.shape
+    weights = jax.lax.stop_gradient(weights)
+    if discount_weighting:
+        step = jnp.arange(num_steps, dtype=log_probs.dtype)
+        weights = weights * (gamma ** step)[:, None]
+    return -jnp.sum(jnp.where(mask, weights * log_probs, 0.0)) / num_episodes
+
+
+def masked_standardise(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """(x - mean) / (std + 1e-8) with mean and std over the entries where `mask` is True."""
+    count = jnp.maximum(jnp.sum(mask), 1)
+    mean = jnp.sum(jnp.where(mask, x, 0.0)) / count
+    var = jnp.sum(jnp.where(mask, (x - mean) ** 2, 0.0)) / count
+    return (x - mean) / (jnp.sqrt(var) + 1e-8)
+
+
+def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
+    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
+    policy_net, value_net = _networks(config, env.num_actions)
+    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
+    rng, reset_key, rollout_key = jax.random.split(state.rng, 3)
+
+    def act(params, obs, key):
+        return categorical_sample(key, policy_net.apply(params, obs)), None
+
+    runner = init_runner(reset_key, env, env_params, config.num_envs)
+    _, batch, completed = rollout(
+        rollout_key, runner, act, state.params["policy"], env, env_params,
+        config.max_steps_in_episode,
+    )
+    mask = alive_mask(batch.terminated, batch.truncated)  # [T, N]
+    returns = discounted_returns(
+        batch.reward, batch.terminated, batch.truncated, jnp.zeros_like(batch.reward), config.gamma
+    )
+    ended = jnp.logical_and(mask, completed.done)  # the first episode's last step
+    episode_return = jnp.sum(jnp.where(ended, completed.returns, 0.0), axis=0)  # [N]
+    episode_length = jnp.sum(mask, axis=0)  # [N] int32
+    real_steps = jnp.sum(episode_length).astype(jnp.int32)
+    count = jnp.maximum(jnp.sum(mask), 1)
+
+    def value_loss_fn(value_params):
+        values = value_net.apply(value_params, batch.obs)
+        return jnp.sum(jnp.where(mask, (values - returns) ** 2, 0.0)) / count, values
+
+    if config.baseline == "value":
+        (value_loss, values), value_grads = jax.value_and_grad(value_loss_fn, has_aux=True)(
+            state.params["value"]
+        )
+        weights = returns - values
+    else:
+        value_loss, value_grads, weights = jnp.zeros((), returns.dtype), None, returns
+    if config.normalize_returns:
+        weights = masked_standardise(weights, mask)
+
+    def policy_loss_fn(policy_params):
+        logits = policy_net.apply(policy_params, batch.obs)
+        log_probs = categorical_log_prob(logits, batch.action)
+        loss = policy_gradient_loss(
+            log_probs, weights, mask, config.gamma, config.discount_weighting
+        )
+        entropy = jnp.sum(jnp.where(mask, categorical_entropy(logits), 0.0)) / count
+        return loss, entropy
+
+    (policy_loss, entropy), policy_grads = jax.value_and_grad(policy_loss_fn, has_aux=True)(
+        state.params["policy"]
+    )
+    updates, opt_state = policy_opt.update(policy_grads, state.opt_state, state.params["policy"])
+    new_params = {"policy": optax.apply_updates(state.params["policy"], updates)}
+    value_opt_state = state.value_opt_state
+    if config.baseline == "value":
+        updates, value_opt_state = value_opt.update(
+            value_grads, state.value_opt_state, state.params["value"]
+        )
+        new_params["value"] = optax.apply_updates(state.params["value"], updates)
+
+    finite = all_finite(policy_loss, value_loss, policy_grads, value_grads, new_params)
+    (params, opt_state, value_opt_state), diverged = guarded_update(
+        state.diverged,
+        finite,
+        (new_params, opt_state, value_opt_state),
+        (state.params, state.opt_state, state.value_opt_state),
+    )
+    dtype = jnp.result_type(float)
+    mean_return = jnp.mean(episode_return).astype(dtype)
+    mean_length = jnp.mean(episode_length.astype(dtype))
+    env_steps = state.env_steps + real_steps
+    state = state.replace(
+        params=params,
+        opt_state=opt_state,
+        value_opt_state=value_opt_state,
+        rng=rng,
+        iteration=state.iteration + 1,
+        env_steps=env_steps,
+        diverged=diverged,
+        last_return=mean_return,
+        last_length=mean_length,
+    )
+    metrics = {
+        "env_steps": env_steps,
+        "episode_return": mean_return,
+        "episode_length": mean_length,
+        "policy_loss": policy_loss,
+        "value_loss": value_loss,
+        "entropy": entropy,
+        "diverged": diverged,
+        "learning_rate": jnp.asarray(config.learning_rate, dtype),
+        # per-env return of this update's episode, in env order: the episode sequence
+        "episode_returns": episode_return.astype(dtype),
+    }
+    return state, metrics
+
+
+def run(
+    state: TrainState,
+    config: Config,
+    num_iterations: int,
+    progress: Callable[[dict], Any] | None = None,
+) -> tuple[TrainState, dict]:
+    """`num_iterations` updates as one `lax.scan`; metrics have leading axis [num_iterations].
+
+    Besides the scalar metrics, `metrics["episode_returns"]` is float[num_iterations, num_envs]:
+    the return of each env's episode in each update (progress gets only the scalar metrics).
+    """
+    env, env_params = rljax.make(config.env_id)
+
+    def body(state, _):
+        state, metrics = _iteration(config, env, env_params, state)
+        if progress is not None:
+            scalars = {k: v for k, v in metrics.items() if k != "episode_returns"}
+            jax.debug.callback(progress, scalars)
+        return state, metrics
+
+    return jax.lax.scan(body, state, None, length=num_iterations)
+
+
+def train(
+    rng: jax.Array, config: Config, progress: Callable[[dict], Any] | None = None
+) -> tuple[TrainState, dict]:
+    """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
+    return run(init(rng, config), config, config.num_iterations, progress)
+
+
+def evaluate(
+    key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100, greedy: bool = True
+) -> jax.Array:
+    """Undiscounted returns float[num_episodes] of complete episodes under the trained policy.
+
+    `greedy` takes the most probable action; otherwise actions are sampled. Jittable, vmappable.
+    """
+    env, env_params = rljax.make(config.env_id)
+    policy_net, _ = _networks(config, env.num_actions)
+
+    def act(params, obs, key):
+        logits = policy_net.apply(params, obs)
+        if greedy:
+            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+        return categorical_sample(key, logits)
+
+    return episode_returns(key, act, state.params["policy"], env, env_params, num_episodes)
