@@ -30,7 +30,7 @@ gamma^(500-t) * V(S_500), matters only for the last ~1/(1-gamma) steps of a maxi
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import flax.struct
 import jax
@@ -101,8 +101,11 @@ class Config:
         check_positive_int(self, "num_envs", "total_timesteps")
         check_choice(self, "optimizer", ("adam", "sgd"))
         check_choice(self, "baseline", ("none", "value"))
-        check_choice(self, "normalize_returns", (True, False))
-        check_choice(self, "discount_weighting", (True, False))
+        for name in ("normalize_returns", "discount_weighting"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"Config.{name} = {getattr(self, name)!r} is invalid: must be True or False"
+                )
         check_choice(self, "activation", ("tanh", "relu"))
         check_hidden_sizes(self, "policy_hidden")
         check_hidden_sizes(self, "value_hidden")
@@ -228,28 +231,57 @@ def masked_standardise(x: jax.Array, mask: jax.Array) -> jax.Array:
     return (x - mean) / (jnp.sqrt(var) + 1e-8)
 
 
-def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
-    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
-    policy_net, value_net = _networks(config, env.num_actions)
-    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
-    rng, reset_key, rollout_key = jax.random.split(state.rng, 3)
+class Episodes(NamedTuple):
+    """One complete episode per env, padded to the time limit T; leaves [T, N] unless noted."""
+
+    obs: jax.Array  # [T, N, *obs_shape]
+    action: jax.Array  # [T, N] int32
+    reward: jax.Array  # [T, N]
+    mask: jax.Array  # [T, N] bool: the step belongs to the env's episode (not after its end)
+    returns: jax.Array  # [T, N]: exact returns-to-go G_t (meaningful where mask)
+    episode_return: jax.Array  # [N]: undiscounted return of each env's episode
+    episode_length: jax.Array  # [N] int32: its length = real steps
+
+
+def collect_episodes(
+    key: jax.Array, config: Config, policy_params: Any, env: Any, env_params: Any
+) -> Episodes:
+    """Reset N envs and play one whole episode each under the policy (a T-step `lax.scan`)."""
+    policy_net, _ = _networks(config, env.num_actions)
+    reset_key, rollout_key = jax.random.split(key)
 
     def act(params, obs, key):
         return categorical_sample(key, policy_net.apply(params, obs)), None
 
     runner = init_runner(reset_key, env, env_params, config.num_envs)
     _, batch, completed = rollout(
-        rollout_key, runner, act, state.params["policy"], env, env_params,
-        config.max_steps_in_episode,
+        rollout_key, runner, act, policy_params, env, env_params, config.max_steps_in_episode
     )
-    mask = alive_mask(batch.terminated, batch.truncated)  # [T, N]
+    mask = alive_mask(batch.terminated, batch.truncated)
+    # Pure Monte-Carlo: zeros for next_values, so neither termination nor the cut bootstraps.
     returns = discounted_returns(
         batch.reward, batch.terminated, batch.truncated, jnp.zeros_like(batch.reward), config.gamma
     )
-    ended = jnp.logical_and(mask, completed.done)  # the first episode's last step
-    episode_return = jnp.sum(jnp.where(ended, completed.returns, 0.0), axis=0)  # [N]
-    episode_length = jnp.sum(mask, axis=0)  # [N] int32
-    real_steps = jnp.sum(episode_length).astype(jnp.int32)
+    ended = jnp.logical_and(mask, completed.done)  # the episode's last step
+    return Episodes(
+        obs=batch.obs,
+        action=batch.action,
+        reward=batch.reward,
+        mask=mask,
+        returns=returns,
+        episode_return=jnp.sum(jnp.where(ended, completed.returns, 0.0), axis=0),
+        episode_length=jnp.sum(mask, axis=0).astype(jnp.int32),
+    )
+
+
+def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
+    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
+    policy_net, value_net = _networks(config, env.num_actions)
+    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
+    rng, episodes_key = jax.random.split(state.rng)
+    batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
+    mask, returns = batch.mask, batch.returns
+    real_steps = jnp.sum(batch.episode_length).astype(jnp.int32)
     count = jnp.maximum(jnp.sum(mask), 1)
 
     def value_loss_fn(value_params):
@@ -295,8 +327,8 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
         (state.params, state.opt_state, state.value_opt_state),
     )
     dtype = jnp.result_type(float)
-    mean_return = jnp.mean(episode_return).astype(dtype)
-    mean_length = jnp.mean(episode_length.astype(dtype))
+    mean_return = jnp.mean(batch.episode_return).astype(dtype)
+    mean_length = jnp.mean(batch.episode_length.astype(dtype))
     env_steps = state.env_steps + real_steps
     state = state.replace(
         params=params,
@@ -319,7 +351,7 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
         "diverged": diverged,
         "learning_rate": jnp.asarray(config.learning_rate, dtype),
         # per-env return of this update's episode, in env order: the episode sequence
-        "episode_returns": episode_return.astype(dtype),
+        "episode_returns": batch.episode_return.astype(dtype),
     }
     return state, metrics
 

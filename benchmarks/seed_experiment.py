@@ -1,0 +1,59 @@
+"""The lecture's experiment as one command: REINFORCE, REINFORCE + baseline and PPO on
+CartPole-v1 and Acrobot-v1, learning rates {0.01, 0.1, 1.0} x 8 seeds, each algorithm's grid one
+vmapped program. Writes results/seed_experiment.json and results/seed_experiment_<env>.png and
+prints the table and the notes' claims with verdicts. The library side is rljax/experiment.py.
+
+    python benchmarks/seed_experiment.py            # the full grid
+    python benchmarks/seed_experiment.py --quick    # 2 seeds, small budgets (rljax reproduce --quick)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from rljax import experiment  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="2 seeds, small budgets")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (8; quick: 2)")
+    parser.add_argument("--out-dir", default="results")
+    parser.add_argument("--envs", nargs="+", default=list(experiment.ENVS))
+    parser.add_argument("--algorithms", nargs="+", default=list(experiment.ALGORITHMS),
+                        choices=experiment.ALGORITHMS)
+    parser.add_argument("--reinforce-optimizer", default="adam", choices=("adam", "sgd"))
+    parser.add_argument("--seed", type=int, default=0)
+    for env_id in experiment.ENVS:
+        short = env_id.split("-")[0].lower()
+        for algo in ("reinforce", "ppo"):
+            parser.add_argument(
+                f"--{short}-{algo}-steps", type=int, default=None,
+                help=f"steps per {algo} run on {env_id} (full: "
+                     f"{experiment.FULL_BUDGETS[(env_id, algo)]:,}, quick: "
+                     f"{experiment.QUICK_BUDGETS[(env_id, algo)]:,})",
+            )
+    args = parser.parse_args()
+    budgets = {}
+    for env_id in experiment.ENVS:
+        short = env_id.split("-")[0].lower()
+        for algo in ("reinforce", "ppo"):
+            value = getattr(args, f"{short}_{algo}_steps")
+            if value is not None:
+                budgets[(env_id, algo)] = value
+    results = experiment.run_experiment(
+        quick=args.quick, out_dir=args.out_dir, num_seeds=args.seeds, envs=tuple(args.envs),
+        algorithms=tuple(args.algorithms), budgets=budgets, seed=args.seed,
+        reinforce_optimizer=args.reinforce_optimizer,
+    )
+    print()
+    print(results["markdown"])
+    print("\nwrote", os.path.join(args.out_dir, "seed_experiment.json"), *results["figures"])
+
+
+if __name__ == "__main__":
+    main()
