@@ -28,6 +28,8 @@ def main() -> None:
                         choices=experiment.ALGORITHMS)
     parser.add_argument("--reinforce-optimizer", default="adam", choices=("adam", "sgd"))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cache-dir", default=None,
+                        help="store each algorithm's grid here and reuse it on a rerun")
     for env_id in experiment.ENVS:
         short = env_id.split("-")[0].lower()
         for algo in ("reinforce", "ppo"):
@@ -48,7 +50,7 @@ def main() -> None:
     results = experiment.run_experiment(
         quick=args.quick, out_dir=args.out_dir, num_seeds=args.seeds, envs=tuple(args.envs),
         algorithms=tuple(args.algorithms), budgets=budgets, seed=args.seed,
-        reinforce_optimizer=args.reinforce_optimizer,
+        reinforce_optimizer=args.reinforce_optimizer, cache_dir=args.cache_dir,
     )
     print()
     print(results["markdown"])

@@ -82,6 +82,30 @@ def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tupl
     return metrics, compile_s, time.perf_counter() - start
 
 
+def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
+    """`run_grid`, or its stored result for exactly these configs, seeds and seed."""
+    if cache_dir is None:
+        return run_grid(module, configs, key, num_seeds)
+    import hashlib
+
+    spec = json.dumps({"module": module.__name__, "configs": [to_dict(c) for c in configs],
+                       "num_seeds": num_seeds, "seed": seed}, sort_keys=True)
+    name = os.path.join(cache_dir, hashlib.sha256(spec.encode()).hexdigest()[:16])
+    if os.path.exists(name + ".npz") and os.path.exists(name + ".json"):
+        with open(name + ".json") as f:
+            info = json.load(f)
+        with np.load(name + ".npz", allow_pickle=False) as data:
+            metrics = {k: data[k] for k in data.files}
+        log(f"reusing {name}.npz")
+        return metrics, info["compile_s"], info["run_s"]
+    metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
+    os.makedirs(cache_dir, exist_ok=True)
+    np.savez(name + ".npz", **metrics)
+    with open(name + ".json", "w") as f:
+        json.dump({"spec": json.loads(spec), "compile_s": compile_s, "run_s": run_s}, f)
+    return metrics, compile_s, run_s
+
+
 def episode_sequences(algorithm: str, metrics: dict, config: Any) -> list[list[tuple]]:
     """Per lr, per seed: (returns float[E], env steps at each episode's update int[E])."""
     out = []
@@ -204,6 +228,8 @@ def claims(summary: dict) -> list[dict]:
         ppo = _best(cells(env_id, "ppo"), key)
         for algorithm in ("reinforce", "reinforce_baseline"):
             ref = _best(cells(env_id, algorithm), key)
+            if not cells(env_id, "ppo") or not cells(env_id, algorithm):
+                continue
             if ppo is None or ref is None:
                 verdict = "undecided: " + (
                     "PPO" if ppo is None else LABELS[algorithm]
@@ -346,7 +372,8 @@ def plot(results: dict, sequences_summary: dict, out_dir: str) -> list[str]:
             ax.axhline(ENVS[env_id]["threshold"], color="grey", ls="--", lw=0.8)
             ax.set_title(f"{LABELS[algorithm]}, {env_id}")
             ax.set_xlabel("episode")
-            ax.legend(fontsize=8)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=8)
         axes[0].set_ylabel(f"mean reward of the previous {WINDOW} episodes")
         fig.suptitle(f"{env_id}: mean and 95% CI over {results['num_seeds']} seeds")
         fig.tight_layout()
@@ -367,11 +394,14 @@ def run_experiment(
     seed: int = 0,
     reinforce_optimizer: str = "adam",
     log: Any = print,
+    cache_dir: str | None = None,
 ) -> dict:
     """Run the grid, write `seed_experiment.json` and one figure per env under `out_dir`.
 
     `budgets` maps (env_id, "reinforce" | "ppo") to steps per run (REINFORCE's budget is shared
-    by both variants). Returns the results dict, with "markdown" the report text.
+    by both variants). With `cache_dir`, each algorithm's grid is stored there (npz + json,
+    no pickle) and reused when the same configs, seeds and seed come again. Returns the results
+    dict, with "markdown" the report text.
     """
     num_seeds = num_seeds or (2 if quick else 8)
     budgets = {**(QUICK_BUDGETS if quick else FULL_BUDGETS), **(budgets or {})}
@@ -386,7 +416,9 @@ def run_experiment(
             made = [make_config(algorithm, env_id, lr, budget, reinforce_optimizer)
                     for lr in LEARNING_RATES]
             module, configs = made[0][0], [c for _, c in made]
-            metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
+            metrics, compile_s, run_s = _cached_grid(
+                module, configs, key, num_seeds, seed, cache_dir, log
+            )
             real = metrics["env_steps"][..., -1]
             timings[f"{env_id}/{algorithm}"] = {
                 "compile_s": compile_s, "run_s": run_s,
