@@ -85,7 +85,7 @@ def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tupl
 def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
     """`run_grid`, or its stored result for exactly these configs, seeds and seed."""
     if cache_dir is None:
-        return run_grid(module, configs, key, num_seeds)
+        return (*run_grid(module, configs, key, num_seeds), False)
     import hashlib
 
     spec = json.dumps({"module": module.__name__, "configs": [to_dict(c) for c in configs],
@@ -97,13 +97,13 @@ def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
         with np.load(name + ".npz", allow_pickle=False) as data:
             metrics = {k: data[k] for k in data.files}
         log(f"reusing {name}.npz")
-        return metrics, info["compile_s"], info["run_s"]
+        return metrics, info["compile_s"], info["run_s"], True
     metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
     os.makedirs(cache_dir, exist_ok=True)
     np.savez(name + ".npz", **metrics)
     with open(name + ".json", "w") as f:
         json.dump({"spec": json.loads(spec), "compile_s": compile_s, "run_s": run_s}, f)
-    return metrics, compile_s, run_s
+    return metrics, compile_s, run_s, False
 
 
 def episode_sequences(algorithm: str, metrics: dict, config: Any) -> list[list[tuple]]:
@@ -241,7 +241,7 @@ def claims(summary: dict) -> list[dict]:
                     verdict = "held"
                 elif ratio < claimed / 2:
                     verdict = "held in direction, stronger than claimed"
-                elif ratio < 1:
+                elif ratio < 0.8:
                     verdict = "held in direction, weaker than claimed"
                 else:
                     verdict = "did not hold"
@@ -344,9 +344,10 @@ def report_markdown(results: dict) -> str:
         if c.get("measured_ratio") is not None:
             extra = f" measured ratio {c['measured_ratio']:.3f} (claimed {c['claimed_ratio']:.3f});"
         lines.append(f"- {c['claim']}:{extra} **{c['verdict']}**")
-    lines += ["", f"Wall time of the whole grid: {results['wall_s']:.0f} s "
+    lines += ["", f"Time of the whole grid: {results['grid_s']:.0f} s "
               f"(compile {results['compile_s']:.0f} s, run {results['run_s']:.0f} s) on "
-              f"{results['machine']}."]
+              f"{results['machine']}; this invocation took {results['wall_s']:.0f} s"
+              + (" (some grids reused from the cache)." if results["reused"] else ".")]
     return "\n".join(lines)
 
 
@@ -371,7 +372,8 @@ def plot(results: dict, sequences_summary: dict, out_dir: str) -> list[str]:
                                 color=line.get_color())
             ax.axhline(ENVS[env_id]["threshold"], color="grey", ls="--", lw=0.8)
             ax.set_title(f"{LABELS[algorithm]}, {env_id}")
-            ax.set_xlabel("episode")
+            ax.set_xscale("log")  # a failing run plays many short episodes; log keeps all visible
+            ax.set_xlabel("episode (log scale)")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
         axes[0].set_ylabel(f"mean reward of the previous {WINDOW} episodes")
@@ -407,7 +409,7 @@ def run_experiment(
     budgets = {**(QUICK_BUDGETS if quick else FULL_BUDGETS), **(budgets or {})}
     os.makedirs(out_dir, exist_ok=True)
     key = jax.random.key(seed)
-    summary, timings = {}, {}
+    summary, timings, reused = {}, {}, False
     start = time.perf_counter()
     for env_id in envs:
         summary[env_id] = []
@@ -416,9 +418,10 @@ def run_experiment(
             made = [make_config(algorithm, env_id, lr, budget, reinforce_optimizer)
                     for lr in LEARNING_RATES]
             module, configs = made[0][0], [c for _, c in made]
-            metrics, compile_s, run_s = _cached_grid(
+            metrics, compile_s, run_s, from_cache = _cached_grid(
                 module, configs, key, num_seeds, seed, cache_dir, log
             )
+            reused = reused or from_cache
             real = metrics["env_steps"][..., -1]
             timings[f"{env_id}/{algorithm}"] = {
                 "compile_s": compile_s, "run_s": run_s,
@@ -445,6 +448,8 @@ def run_experiment(
         "wall_s": wall,
         "compile_s": sum(t["compile_s"] for t in timings.values()),
         "run_s": sum(t["run_s"] for t in timings.values()),
+        "grid_s": sum(t["compile_s"] + t["run_s"] for t in timings.values()),
+        "reused": reused,
         "machine": f"{platform.machine()} {os.cpu_count()} CPUs, {jax.devices()[0].platform}, "
                    f"jax {jax.__version__}",
         "episode_order_note": __doc__.split("\n\n")[1].replace("\n", " "),
