@@ -386,6 +386,16 @@ def train(
     return run(init(rng, config), config, config.num_iterations, progress)
 
 
+def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
+    """Actions int32[N] for observations [N, ...]: the most probable one, or sampled."""
+    env, _ = rljax.make(config.env_id)
+    policy_net, _ = _networks(config, env.num_actions)
+    logits = policy_net.apply(state.params["policy"], obs)
+    if greedy:
+        return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+    return categorical_sample(key, logits)
+
+
 def evaluate(
     key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100, greedy: bool = True
 ) -> jax.Array:
@@ -394,12 +404,5 @@ def evaluate(
     `greedy` takes the most probable action; otherwise actions are sampled. Jittable, vmappable.
     """
     env, env_params = rljax.make(config.env_id)
-    policy_net, _ = _networks(config, env.num_actions)
-
-    def act(params, obs, key):
-        logits = policy_net.apply(params, obs)
-        if greedy:
-            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
-        return categorical_sample(key, logits)
-
-    return episode_returns(key, act, state.params["policy"], env, env_params, num_episodes)
+    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy)  # noqa: E731
+    return episode_returns(key, policy, state, env, env_params, num_episodes)
