@@ -132,3 +132,13 @@ def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatc
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert cli.main(["resume", str(cut), "--no-progress"]) == 0
     assert (cut / "metrics.csv").read_text() == (whole / "metrics.csv").read_text()
+
+
+@pytest.mark.parametrize("algo_name", ["reinforce", "q_learning"])
+def test_every_algorithm_trains_and_evaluates_from_the_command_line(algo_name, tmp_path, capsys):
+    out = tmp_path / algo_name
+    argv = ["train", algo_name, "--seeds", "2", "--no-progress", "--eval-episodes", "2",
+            "--out", str(out), *tiny_flags(algo_name)]
+    assert cli.main(argv) == 0
+    assert cli.main(["eval", str(out), "--episodes", "2"]) == 0
+    assert "seed 1:" in capsys.readouterr().out

@@ -6,6 +6,8 @@ from rljax import algos
 
 TINY = {
     "ppo": dict(num_envs=2, num_steps=16, total_timesteps=2 * 16 * 3, num_minibatches=2, update_epochs=1),
+    "reinforce": dict(num_envs=2, total_timesteps=2 * 500 * 2, policy_hidden=(8,), value_hidden=(8,)),
+    "q_learning": dict(num_envs=2, num_steps=10, total_timesteps=2 * 10 * 3),
 }
 
 
@@ -19,7 +21,8 @@ def tiny_flags(algo_name: str) -> list[str]:
     """The same tiny config as command-line flags."""
     flags = []
     for name, value in TINY[algo_name].items():
-        flags += ["--" + name.replace("_", "-"), str(value)]
+        values = [str(v) for v in value] if isinstance(value, tuple) else [str(value)]
+        flags += ["--" + name.replace("_", "-"), *values]
     return flags
 
 
