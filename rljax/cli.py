@@ -651,11 +651,14 @@ def command_reproduce(args: list[str]) -> int:
     out = Path(values.out)
     if out.exists() and any(out.iterdir()) and not values.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    if out.exists() and values.overwrite:
+        shutil.rmtree(out)
     result = experiment.run_experiment(quick=values.quick, out_dir=str(out))
-    report = Path(result.get("report_path", out / "report.md"))
-    if report.is_file():
-        print(report.read_text())
-    print(f"written to {out}")
+    report = out / "report.md"
+    report.write_text(result["markdown"])
+    print(result["markdown"])
+    print(f"written to {out}: report.md, seed_experiment.json, " + ", ".join(
+        os.path.basename(p) for p in result.get("figures", [])))
     return 0
 
 
