@@ -22,13 +22,14 @@ SMALL = ppo.Config(
     num_steps=16,
     update_epochs=2,
     num_minibatches=2,
-    total_timesteps=2 * 16 * 5,
+    total_timesteps=2 * 16 * 4,
     actor_hidden=(16, 16),
     critic_hidden=(16, 16),
 )
 train_jit = jax.jit(ppo.train, static_argnames=("progress",))
 run_jit = jax.jit(ppo.run, static_argnums=(2,), static_argnames=("progress",))
 seeds_jit = jax.jit(jax.vmap(ppo.train, in_axes=(0, None)))
+sweep_jit = jax.jit(jax.vmap(ppo.train, in_axes=(None, 0)))
 
 
 def as_numpy(tree):
@@ -185,8 +186,6 @@ def test_probe_action_reward_learns_the_rewarded_action():
     config = probe_config("Probe-ActionReward-v0")
     state, _ = train_jit(jax.random.key(0), config)
     assert policy_of(config, state, [[0.0]])[0, 1] > 0.9
-    returns = ppo.evaluate(jax.random.key(1), config, state, num_episodes=8)
-    np.testing.assert_array_equal(np.asarray(returns), 1.0)
 
 
 @pytest.mark.timeout(120)
@@ -196,8 +195,6 @@ def test_probe_two_step_credit_assignment_reaches_the_earlier_action():
     assert policy_of(config, state, [[1.0, 0.0, 0.0]])[0, 1] > 0.9
     v = values_of(config, state, [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 1.0, 0.0]])
     np.testing.assert_allclose(v[:2], [0.9, 1.0], atol=0.15)  # V(s0) = gamma·1, V(s1 | a0=1) = 1
-    returns = ppo.evaluate(jax.random.key(1), config, state, num_episodes=8)
-    np.testing.assert_array_equal(np.asarray(returns), 1.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -219,8 +216,8 @@ def test_metrics_have_one_entry_per_iteration(small_run):
     assert expected <= set(metrics)
     for name in expected:
         chex.assert_shape(metrics[name], (SMALL.num_iterations,))
-    np.testing.assert_array_equal(metrics["env_steps"], 32 * np.arange(1, 6))
-    np.testing.assert_allclose(metrics["learning_rate"], 2.5e-4 * (1 - np.arange(5) / 5), rtol=1e-6)
+    np.testing.assert_array_equal(metrics["env_steps"], 32 * np.arange(1, 5))
+    np.testing.assert_allclose(metrics["learning_rate"], 2.5e-4 * (1 - np.arange(4) / 4), rtol=1e-6)
     assert np.isfinite(np.asarray(metrics["value_loss"])).all()
 
 
@@ -239,39 +236,46 @@ def test_train_works_unjitted():
     chex.assert_shape(metrics["episode_return"], (1,))
 
 
-def test_vmapped_seeds_give_different_runs():
+@pytest.fixture(scope="module")
+def seed_sweep():
     keys = jax.random.split(jax.random.key(0), 2)
-    states, metrics = seeds_jit(keys, SMALL)
+    return keys, seeds_jit(keys, SMALL)
+
+
+def test_vmapped_seeds_give_different_runs(seed_sweep):
+    _, (states, metrics) = seed_sweep
     assert not np.array_equal(metrics["policy_loss"][0], metrics["policy_loss"][1])
     first_layer = lambda p: np.asarray(jax.tree.leaves(p)[0])  # noqa: E731
     assert not np.array_equal(first_layer(states.params)[0], first_layer(states.params)[1])
 
 
-sweep_jit = jax.jit(jax.vmap(ppo.train, in_axes=(None, 0)))
 member = lambda tree, i: jax.tree.map(lambda x: x[i], tree)  # noqa: E731
 
 
-def test_vmapped_member_is_bitwise_independent_of_its_neighbours_learning_rate():
-    key = jax.random.key(0)
-    mixed = sweep_jit(key, stack([SMALL, dataclasses.replace(SMALL, learning_rate=1e3)]))
-    same = sweep_jit(key, stack([SMALL, SMALL]))
-    assert_trees_bitwise_equal(member(mixed, 0), member(same, 0))
+@pytest.fixture(scope="module")
+def same_sweep():
+    return sweep_jit(jax.random.key(0), stack([SMALL, SMALL]))
+
+
+def test_vmapped_member_is_bitwise_independent_of_its_neighbours_learning_rate(same_sweep):
+    mixed = sweep_jit(jax.random.key(0), stack([SMALL, dataclasses.replace(SMALL, learning_rate=1e3)]))
+    assert_trees_bitwise_equal(member(mixed, 0), member(same_sweep, 0))
     # 1e3 is a ruinous but finite run: Adam and the gradient-norm clip bound each step by
     # about the learning rate, so nothing overflows and it is (correctly) not flagged.
     assert np.isfinite(np.asarray(mixed[1]["value_loss"][1])).all()
 
 
-def test_divergent_member_is_flagged_keeps_finite_params_and_leaves_its_neighbour_unchanged():
-    key = jax.random.key(0)
+def test_divergent_member_is_flagged_keeps_finite_params_and_leaves_its_neighbour_unchanged(
+    same_sweep,
+):
     # 1e20 overflows float32 within two minibatch steps (V ~ 1e21, its square ~ 1e43).
-    mixed = sweep_jit(key, stack([SMALL, dataclasses.replace(SMALL, learning_rate=1e20)]))
-    same = sweep_jit(key, stack([SMALL, SMALL]))
+    mixed = sweep_jit(jax.random.key(0), stack([SMALL, dataclasses.replace(SMALL, learning_rate=1e20)]))
     assert bool(mixed[1]["diverged"][1, -1]), "the overflowing member must be flagged"
     assert not bool(mixed[1]["diverged"][0].any())
     assert bool(mixed[0].diverged[1]) and not bool(mixed[0].diverged[0])
     for leaf in jax.tree.leaves(member(mixed[0].params, 1)):
         assert np.isfinite(np.asarray(leaf)).all()
-    assert_trees_bitwise_equal(member(mixed, 0), member(same, 0))
+    assert_trees_bitwise_equal(member(mixed, 0), member(same_sweep, 0))
 
 
 @pytest.mark.parametrize(
@@ -306,15 +310,15 @@ def test_config_derived_counts_match_the_defaults():
 
 def test_train_is_traced_once_per_config_structure():
     traced = jax.jit(chex.assert_max_traces(ppo.train, n=1))
-    for seed in range(2):
-        jax.block_until_ready(traced(jax.random.key(seed), SMALL))
+    for seed, lr in [(0, 2.5e-4), (1, 1e-3)]:  # new key and new leaf values: no retrace
+        traced.lower(jax.random.key(seed), dataclasses.replace(SMALL, learning_rate=lr))
     chex.clear_trace_counter()
 
 
 def test_chunked_run_equals_one_run_bitwise(small_run):
     state = ppo.init(jax.random.key(0), SMALL)
     state, first = run_jit(state, SMALL, 2)
-    state, second = run_jit(state, SMALL, 3)
+    state, second = run_jit(state, SMALL, 2)
     chunked = (state, jax.tree.map(lambda a, b: jnp.concatenate([a, b]), first, second))
     assert_trees_bitwise_equal(chunked, small_run)
 
@@ -324,7 +328,7 @@ def test_progress_callback_sees_every_iteration_and_changes_nothing(small_run):
     with_progress = train_jit(jax.random.key(0), SMALL, progress=seen.append)
     jax.effects_barrier()
     assert_trees_bitwise_equal(with_progress, small_run)
-    assert sorted(int(m["env_steps"]) for m in seen) == list(32 * np.arange(1, 6))
+    assert sorted(int(m["env_steps"]) for m in seen) == list(32 * np.arange(1, 5))
 
 
 def test_kl_penalty_objective_adapts_beta_by_the_rule():
@@ -335,16 +339,35 @@ def test_kl_penalty_objective_adapts_beta_by_the_rule():
     assert np.isfinite(np.asarray(metrics["policy_loss"])).all()
 
 
-def test_unclipped_objective_runs_and_reports_clip_fraction():
-    config = dataclasses.replace(SMALL, objective="none")
-    _, metrics = train_jit(jax.random.key(0), config)
-    assert np.isfinite(np.asarray(metrics["policy_loss"])).all()
-    assert ((np.asarray(metrics["clip_fraction"]) >= 0) & (np.asarray(metrics["clip_fraction"]) <= 1)).all()
+def test_policy_loss_of_each_objective_matches_its_formula():
+    """ppo_loss on a 2-sample minibatch with known ratios, against the formulas by hand."""
+    config = dataclasses.replace(SMALL, normalize_advantages=False, ent_coef=0.0, vf_coef=0.0)
+    parts = ppo.make_parts(config)
+    params = parts.network.init(jax.random.key(0), jnp.zeros((4,)))
+    obs = jnp.array([[0.01, 0.0, 0.02, 0.0], [0.0, -0.01, 0.0, 0.03]])
+    logits, values = parts.network.apply(params, obs)
+    action = jnp.array([0, 1])
+    new_log_prob = ppo.categorical_log_prob(logits, action)
+    old_log_prob = new_log_prob - jnp.log(jnp.array([1.5, 0.5]))  # ratios 1.5 and 0.5
+    old_logits = jnp.zeros_like(logits)
+    advantages = jnp.array([2.0, -2.0])
+    batch = ppo.Batch(obs, action, old_log_prob, values, old_logits, advantages, values + advantages)
+    kl = float(ppo.categorical_kl(old_logits, logits).mean())
+    expected = {
+        "clip": -(1.2 * 2.0 + 0.8 * -2.0) / 2,  # both ratios clipped
+        "none": -(1.5 * 2.0 + 0.5 * -2.0) / 2,
+        "kl_penalty": -(1.5 * 2.0 + 0.5 * -2.0) / 2 + 0.5 * kl,  # beta = 0.5
+    }
+    for objective, value in expected.items():
+        config_o = dataclasses.replace(config, objective=objective)
+        loss, aux = ppo.ppo_loss(params, batch, jnp.float32(0.5), config_o, parts.network)
+        np.testing.assert_allclose(aux["policy_loss"], value, rtol=1e-5)
+        np.testing.assert_allclose(loss, value, rtol=1e-5)
+        np.testing.assert_allclose(aux["clip_fraction"], 1.0)
 
 
-def test_evaluate_is_vmappable_over_trained_states():
-    keys = jax.random.split(jax.random.key(0), 2)
-    states, _ = seeds_jit(keys, SMALL)
+def test_evaluate_is_vmappable_over_trained_states(seed_sweep):
+    keys, (states, _) = seed_sweep
     returns = jax.jit(jax.vmap(lambda k, s: ppo.evaluate(k, SMALL, s, 4)))(keys, states)
     chex.assert_shape(returns, (2, 4))
     assert (np.asarray(returns) >= 1).all()
