@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
+import time
 import types
 from pathlib import Path
 
@@ -218,7 +219,7 @@ def profile(config: ppo.Config, iterations: int, trace_dir: str | None) -> dict:
             )
             return learner, losses["policy_loss"]
 
-        learner = ppo.Learner(state.params, state.opt_state, state.diverged)
+        learner = ppo.Learner(state.params, state.opt_state, jnp.ones((), bool))
         return jax.lax.scan(body, learner, jax.random.split(state.rng, iterations))
 
     def full(state):
@@ -313,13 +314,19 @@ def main() -> None:
         result["purejaxrl"] = {"path": args.purejaxrl, "stubbed_modules": stubbed}
 
     def measure(name, compiled, keys, num_seeds):
-        best, out = None, None
+        # CPU seconds of this process are reported beside wall seconds: on a shared machine
+        # they are far less sensitive to other load than wall time.
+        best, best_cpu, out = None, None, None
         for _ in range(args.repeats):
+            cpu_start = time.process_time()
             out, seconds = _common.timed(lambda: compiled(keys))
+            cpu = time.process_time() - cpu_start
             best = seconds if best is None else min(best, seconds)
+            best_cpu = cpu if best_cpu is None else min(best_cpu, cpu)
         rate = num_seeds * steps_per_seed / best
-        print(f"  {name:28s} run {best:7.2f} s  {rate:10.0f} env steps/s")
-        return out, best, rate
+        print(f"  {name:28s} run {best:7.2f} s  {rate:10.0f} env steps/s   "
+              f"(cpu {best_cpu:7.2f} s: {num_seeds * steps_per_seed / best_cpu:10.0f} steps/cpu-s)")
+        return out, best, rate, best_cpu
 
     timings = {}
     keys8 = jax.random.split(jax.random.key(args.seed), args.num_seeds)
@@ -338,15 +345,20 @@ def main() -> None:
     for name, build, keys, num_seeds in programs:
         compiled, compile_s = build()
         print(f"  {name:28s} compile {compile_s:6.2f} s")
-        outputs[name], run_s, rate = measure(name, compiled, keys, num_seeds)
+        outputs[name], run_s, rate, cpu_s = measure(name, compiled, keys, num_seeds)
         timings[name] = {"compile_s": compile_s, "run_s": run_s, "env_steps_per_s": rate,
+                         "process_cpu_s": cpu_s,
+                         "env_steps_per_cpu_s": num_seeds * steps_per_seed / cpu_s,
                          "num_seeds": num_seeds}
         del compiled
     if peers:
         for n in ("1_seed", "8_seeds"):
             ratio = timings[f"rljax_{n}"]["env_steps_per_s"] / timings[f"purejaxrl_{n}"]["env_steps_per_s"]
+            cpu_ratio = (timings[f"purejaxrl_{n}"]["process_cpu_s"]
+                         / timings[f"rljax_{n}"]["process_cpu_s"])
             timings[f"speed_ratio_rljax_over_purejaxrl_{n}"] = ratio
-            print(f"  rljax / PureJaxRL steps/s ({n}): {ratio:.2f}x")
+            timings[f"cpu_time_ratio_purejaxrl_over_rljax_{n}"] = cpu_ratio
+            print(f"  rljax / PureJaxRL steps/s ({n}): {ratio:.2f}x wall, {cpu_ratio:.2f}x cpu time")
     result["timing"] = timings
 
     states, metrics = outputs["rljax_8_seeds"]
@@ -382,7 +394,9 @@ def main() -> None:
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     png = out_dir / f"ppo_{args.env}.png"
-    plot_curve(png, args.env, env_steps, curves, "rljax PPO", extra)
+    # Before the first episode ends the metric holds its initial 0: leave those points out.
+    shown = np.where(np.asarray(metrics["episode_length"]) > 0, curves, np.nan)
+    plot_curve(png, args.env, env_steps, shown, "rljax PPO", extra)
     result["machine"]["load_average_at_end"] = list(__import__("os").getloadavg())
     json_path = out_dir / f"ppo_{args.env}.json"
     _common.write_json(json_path, result)

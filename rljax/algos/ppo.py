@@ -219,7 +219,7 @@ class Batch(NamedTuple):
     action: jax.Array  # [B] int32
     log_prob: jax.Array  # [B] log pi_old(action | obs)
     value: jax.Array  # [B] V_old(obs)
-    logits: jax.Array  # [B, A] pi_old's logits
+    logits: jax.Array | None  # [B, A] pi_old's logits ("kl_penalty" only, else None)
     advantage: jax.Array  # [B] GAE advantage
     target: jax.Array  # [B] value target = advantage + V_old(obs)
 
@@ -229,7 +229,7 @@ class Learner(NamedTuple):
 
     params: Any
     opt_state: Any
-    diverged: jax.Array
+    finite: jax.Array  # bool: every loss and gradient of this iteration so far was finite
 
 
 class Parts(NamedTuple):
@@ -298,11 +298,9 @@ def collect(
     def policy(params, obs, key):
         logits, value = network.apply(params, obs)
         action = categorical_sample(key, logits)
-        extras = {
-            "log_prob": categorical_log_prob(logits, action),
-            "value": value,
-            "logits": logits,
-        }
+        extras = {"log_prob": categorical_log_prob(logits, action), "value": value}
+        if config.objective == "kl_penalty":  # the exact KL needs pi_old's whole distribution
+            extras["logits"] = logits
         return action, extras
 
     runner, transitions, completed = rollout(
@@ -328,7 +326,7 @@ def flatten_batch(transitions: Transition, advantages: jax.Array, targets: jax.A
         action=transitions.action,
         log_prob=transitions.extras["log_prob"],
         value=transitions.extras["value"],
-        logits=transitions.extras["logits"],
+        logits=transitions.extras.get("logits"),
         advantage=advantages,
         target=targets,
     )
@@ -389,9 +387,11 @@ def update(
     config: Config,
     parts: Parts,
 ) -> tuple[Learner, dict[str, jax.Array]]:
-    """`update_epochs` shuffled passes of `num_minibatches` Adam steps, with the divergence rule.
+    """`update_epochs` shuffled passes of `num_minibatches` Adam steps.
 
-    Returns the learner and each loss part averaged over all minibatch steps.
+    Returns the learner (with `finite` False if any loss or gradient was non-finite) and each
+    loss part averaged over all minibatch steps. The divergence rule is applied by the caller
+    once per iteration, which is cheaper than selecting the whole state after every step.
     """
 
     def minibatch_step(learner: Learner, minibatch: Batch):
@@ -399,11 +399,9 @@ def update(
         (loss, aux), grads = grad_fn(learner.params, minibatch, kl_beta, config, parts.network)
         updates, opt_state = parts.optimizer.update(grads, learner.opt_state, learner.params)
         params = optax.apply_updates(learner.params, jax.tree.map(lambda u: -lr * u, updates))
-        finite = all_finite(loss, grads, params)
-        (params, opt_state), diverged = guarded_update(
-            learner.diverged, finite, (params, opt_state), (learner.params, learner.opt_state)
-        )
-        return Learner(params, opt_state, diverged), aux
+        # one scalar test covers every gradient entry: a NaN or inf makes the norm non-finite
+        finite = learner.finite & jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
+        return Learner(params, opt_state, finite), aux
 
     def epoch(learner: Learner, epoch_key: jax.Array):
         permutation = jax.random.permutation(epoch_key, config.batch_size)
@@ -426,18 +424,24 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     lr = learning_rate_at(state.iteration, config)
     learner, losses = update(
         update_key,
-        Learner(state.params, state.opt_state, state.diverged),
+        Learner(state.params, state.opt_state, jnp.ones((), bool)),
         batch,
         state.kl_beta,
         lr,
         config,
         parts,
     )
+    # The divergence rule: a non-finite loss, gradient or parameter anywhere in this iteration
+    # returns the run to its state before the iteration, and it never updates again.
+    finite = learner.finite & all_finite(learner.params)
+    (params, opt_state), diverged = guarded_update(
+        state.diverged, finite, (learner.params, learner.opt_state), (state.params, state.opt_state)
+    )
     kl_beta = state.kl_beta
     if config.objective == "kl_penalty":
-        new_logits = parts.network.apply(learner.params, batch.obs, method=ActorCritic.logits)
+        new_logits = parts.network.apply(params, batch.obs, method=ActorCritic.logits)
         kl = categorical_kl(batch.logits, new_logits).mean()
-        kl_beta = kl_penalty_update(kl_beta, kl, config.kl_target)
+        kl_beta = jnp.where(diverged, kl_beta, kl_penalty_update(kl_beta, kl, config.kl_target))
     episode_return, episode_length = mean_completed(
         completed, state.last_return, state.last_length
     )
@@ -449,16 +453,16 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         **losses,
         "learning_rate": lr,
         "kl_beta": kl_beta,
-        "diverged": learner.diverged,
+        "diverged": diverged,
     }
     new_state = TrainState(
-        params=learner.params,
-        opt_state=learner.opt_state,
+        params=params,
+        opt_state=opt_state,
         runner=runner,
         rng=rng,
         iteration=iteration,
         kl_beta=kl_beta,
-        diverged=learner.diverged,
+        diverged=diverged,
         last_return=episode_return,
         last_length=episode_length,
     )
