@@ -19,7 +19,7 @@ sys.path.insert(0, ROOT)
 
 import jax  # noqa: E402
 
-from rljax.cli import machine_info  # noqa: E402
+from rljax.machine import machine_info  # noqa: E402
 from tests.test_envs import POLICIES, compare_with_gymnasium  # noqa: E402
 
 

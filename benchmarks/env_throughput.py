@@ -19,12 +19,10 @@ Prints a table and writes results/env_throughput.json (machine, versions, every 
 from __future__ import annotations
 
 import argparse
-import datetime
 import importlib.metadata
 import json
 import os
 import pathlib
-import platform
 import sys
 import time
 from typing import Any, Callable
@@ -35,6 +33,8 @@ sys.path.insert(0, str(REPO_ROOT))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+
+from rljax.machine import machine_info as rljax_machine_info  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
@@ -183,35 +183,14 @@ def measure_gym(
 
 
 def machine_info() -> dict[str, Any]:
-    cpu_model = platform.processor() or "unknown"
-    try:
-        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu_model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-
-    def version(package: str) -> str | None:
+    """rljax's machine record plus the versions of the peers measured here."""
+    info = rljax_machine_info()
+    for package in ("gymnasium",):
         try:
-            return importlib.metadata.version(package)
+            info["versions"][package] = importlib.metadata.version(package)
         except importlib.metadata.PackageNotFoundError:
-            return None
-
-    try:
-        load = os.getloadavg()
-    except OSError:
-        load = None
-    return {
-        "cpu_model": cpu_model,
-        "cpu_count": os.cpu_count(),
-        "jax_devices": [str(d) for d in jax.devices()],
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "versions": {p: version(p) for p in ("jax", "jaxlib", "gymnax", "gymnasium", "numpy")},
-        "load_average_at_start": load,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
+            info["versions"][package] = None
+    return info
 
 
 def fmt_rate(rate: float | None) -> str:
@@ -279,8 +258,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     machine = machine_info()
     print(
-        f"{machine['cpu_model']}, {machine['cpu_count']} cores, jax {machine['versions']['jax']},"
-        f" load average {machine['load_average_at_start']}"
+        f"{machine['cpu']}, {machine['cores']} cores, jax {machine['versions']['jax']},"
+        f" load average {machine['load_average_1_5_15min']}"
     )
     results = []
     for env_id in args.envs:

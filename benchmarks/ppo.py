@@ -297,8 +297,8 @@ def main() -> None:
     steps_per_seed = config.num_iterations * config.steps_per_iteration
     machine = _common.machine_info()
     print(f"PPO {args.env}: {config.num_iterations} iterations x {config.steps_per_iteration} "
-          f"steps = {steps_per_seed} steps per seed; {machine['cpu_model']}, "
-          f"{machine['cpu_cores']} cores, load {machine['load_average_1_5_15min']}, jax {jax.__version__}")
+          f"steps = {steps_per_seed} steps per seed; {machine['cpu']}, "
+          f"{machine['cores']} cores, load {machine['load_average_1_5_15min']}, jax {jax.__version__}")
 
     if args.profile:
         print("profile (1 seed):")

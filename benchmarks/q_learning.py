@@ -14,10 +14,8 @@ documents it as 0.74 for 4x4 and 0.91 for 8x8).
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import sys
 import time
 
@@ -29,6 +27,7 @@ import numpy as np  # noqa: E402
 
 from rljax.algos import q_learning as ql  # noqa: E402
 from rljax.config import to_dict  # noqa: E402
+from rljax.machine import machine_info  # noqa: E402
 
 CONFIGS = {
     "4x4": ql.Config(map_name="4x4", total_timesteps=400_000),
@@ -36,27 +35,6 @@ CONFIGS = {
         map_name="8x8", total_timesteps=3_000_000, learning_rate=0.2, final_learning_rate=0.02
     ),
 }
-
-
-def machine_info() -> dict:
-    """Where the figures were measured (timings depend on it; success rates do not)."""
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        cpu = names[0] if names else cpu
-    except OSError:
-        pass
-    return {
-        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.devices()],
-        "cpu": cpu,
-        "cpu_count": os.cpu_count(),
-        "load_average_at_start": list(os.getloadavg()),
-    }
 
 
 def discounted_policy_value(params, policy: np.ndarray, gamma: float) -> np.ndarray:

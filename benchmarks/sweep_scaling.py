@@ -88,7 +88,7 @@ def main() -> None:
         return
 
     sys.path.insert(0, ROOT)
-    from rljax.cli import machine_info
+    from rljax.machine import machine_info
 
     rows = []
     for algo, steps in (("ppo", args.ppo_steps), ("dqn", args.dqn_steps)):

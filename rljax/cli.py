@@ -12,12 +12,13 @@ import dataclasses
 import datetime
 import json
 import os
-import platform
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Annotated, Any, Callable, Optional
+
+from rljax.machine import machine_info
 
 COMMANDS = {
     "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
@@ -173,38 +174,6 @@ def _check_flags(cls: type, args: list[str], prog: str) -> None:
 
 # --------------------------------------------------------------------------------------------
 # run folders
-
-
-def machine_info() -> dict[str, Any]:
-    """The machine and package versions, recorded with every run and benchmark."""
-    import importlib.metadata as metadata
-
-    import jax
-
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    versions = {}
-    for package in ("rljax", "jax", "jaxlib", "flax", "optax", "gymnax", "chex", "numpy"):
-        try:
-            versions[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            versions[package] = None
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "devices": [str(d) for d in jax.devices()],
-        "versions": versions,
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
 
 
 def prepare_run_folder(out: str | None, algo: str, env_id: str, overwrite: bool) -> Path:
