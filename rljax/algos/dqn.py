@@ -1,0 +1,410 @@
+"""DQN: a Q-network fitted to r + gamma * max_a' Q_target(s', a') from a replay buffer, acting
+epsilon-greedily, with a periodically copied (or Polyak-averaged) target network.
+
+A whole run is one `lax.scan` over iterations; the replay buffer lives in the carry.
+
+Counting follows CleanRL's `dqn_jax.py` and PureJaxRL's `dqn.py`: every count is in environment
+steps summed over all N environments (what `metrics["env_steps"]` reports).
+- One *iteration* is `train_frequency / num_envs` vectorised steps of the N environments (their
+  transitions go into the buffer) followed by at most one gradient step. So there is exactly one
+  gradient step per `train_frequency` env steps, as in CleanRL (one env, a step every 10) and
+  PureJaxRL (10 envs, `timesteps % 10 == 0` holds at every vectorised step).
+- The gradient step happens (`lax.cond`) when the env steps taken so far, this iteration's
+  included, exceed `learning_starts`: with the defaults, first at 10_010 steps, 49_000 in all.
+- The target network is updated right after the gradient step whenever the env steps so far are
+  a multiple of `target_update_interval` (and learning has started): every 500 env steps = every
+  50 gradient steps by default, 980 updates in all. `tau = 1` copies, `tau < 1` is Polyak averaging
+  target <- tau * online + (1 - tau) * target.
+- epsilon at env step t (steps taken before the vectorised step that acts) is
+  epsilon_start + (epsilon_end - epsilon_start) * min(t / epsilon_decay_steps, 1).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+import rljax
+from rljax import replay
+from rljax.config import (
+    check,
+    check_choice,
+    check_hidden_sizes,
+    check_positive_int,
+    config_dataclass,
+    leaf,
+    static,
+)
+from rljax.envs import is_known
+from rljax.evaluate import episode_returns
+from rljax.networks import QNetwork
+from rljax.rollout import EnvRunner, init_runner, mean_completed, step_envs
+from rljax.training import all_finite, guarded_update
+
+LOSSES = ("mse", "huber")
+
+
+@config_dataclass
+class Config:
+    """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting.
+
+    Counts (`total_timesteps`, `learning_starts`, `train_frequency`, `target_update_interval`,
+    `epsilon_decay_steps`) are environment steps summed over all `num_envs` environments.
+    """
+
+    env_id: str = static("CartPole-v1", "environment id for rljax.make")
+    total_timesteps: int = static(500_000, "env steps in the run, all envs (rounded down to iterations)")
+    num_envs: int = static(10, "environments stepped together")
+    buffer_size: int = static(10_000, "replay capacity in transitions")
+    batch_size: int = static(128, "transitions per gradient step, sampled uniformly with replacement")
+    learning_starts: int = static(10_000, "no gradient step until more env steps than this")
+    train_frequency: int = static(10, "env steps (all envs) per gradient step; a multiple of num_envs")
+    target_update_interval: int = static(
+        500, "env steps between target updates; a multiple of train_frequency"
+    )
+    hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)")
+    double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation")
+    loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
+    learning_rate: float = leaf(2.5e-4, "Adam step size")
+    gamma: float = leaf(0.99, "discount factor in [0, 1]")
+    tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging")
+    epsilon_start: float = leaf(1.0, "exploration epsilon at step 0, in [0, 1]")
+    epsilon_end: float = leaf(0.05, "exploration epsilon after the decay, in [0, 1]")
+    epsilon_decay_steps: int = leaf(250_000, "env steps over which epsilon goes linearly start -> end")
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env_id, str) or not is_known(self.env_id):
+            raise ValueError(f"Config.env_id = {self.env_id!r} is invalid: not a known environment")
+        check_positive_int(
+            self,
+            "total_timesteps",
+            "num_envs",
+            "buffer_size",
+            "batch_size",
+            "train_frequency",
+            "target_update_interval",
+        )
+        if (
+            isinstance(self.learning_starts, bool)
+            or not isinstance(self.learning_starts, int)
+            or not 0 <= self.learning_starts <= self.total_timesteps
+        ):
+            raise ValueError(
+                f"Config.learning_starts = {self.learning_starts!r} is invalid: "
+                f"must be an integer in [0, total_timesteps = {self.total_timesteps}]"
+            )
+        if self.buffer_size < self.batch_size:
+            raise ValueError(
+                f"Config.buffer_size = {self.buffer_size} is invalid: "
+                f"must be >= batch_size = {self.batch_size}"
+            )
+        if self.buffer_size < self.num_envs:
+            raise ValueError(
+                f"Config.buffer_size = {self.buffer_size} is invalid: "
+                f"must be >= num_envs = {self.num_envs} (one vectorised step must fit)"
+            )
+        if self.train_frequency % self.num_envs:
+            raise ValueError(
+                f"Config.train_frequency = {self.train_frequency} is invalid: must be a multiple "
+                f"of num_envs = {self.num_envs} (a whole number of vectorised steps per gradient step)"
+            )
+        if self.target_update_interval % self.train_frequency:
+            raise ValueError(
+                f"Config.target_update_interval = {self.target_update_interval} is invalid: must "
+                f"be a multiple of train_frequency = {self.train_frequency}"
+            )
+        if self.total_timesteps < self.train_frequency:
+            raise ValueError(
+                f"Config.total_timesteps = {self.total_timesteps} is invalid: must be >= "
+                f"train_frequency = {self.train_frequency} (at least one iteration)"
+            )
+        check_hidden_sizes(self, "hidden_sizes")
+        if not isinstance(self.double_dqn, bool):
+            raise ValueError(f"Config.double_dqn = {self.double_dqn!r} is invalid: must be a bool")
+        check_choice(self, "loss", LOSSES)
+        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
+        check(self, "gamma", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
+        check(self, "tau", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
+        check(self, "epsilon_start", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
+        check(self, "epsilon_end", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
+        check(self, "epsilon_decay_steps", lambda v: v > 0, "must be > 0")
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Env steps per iteration, all envs: `train_frequency`."""
+        return self.train_frequency
+
+    @property
+    def vector_steps_per_iteration(self) -> int:
+        """Vectorised steps of the N envs per iteration."""
+        return self.train_frequency // self.num_envs
+
+    @property
+    def num_iterations(self) -> int:
+        """Iterations in a full run: total_timesteps // train_frequency."""
+        return self.total_timesteps // self.train_frequency
+
+
+@flax.struct.dataclass
+class TrainState:
+    """Everything a run needs to continue bit-identically."""
+
+    params: Any  # online Q-network parameters
+    target_params: Any  # target Q-network parameters
+    opt_state: Any  # Adam state
+    runner: EnvRunner  # env states, current observations [N, ...], episode trackers
+    buffer: replay.ReplayBuffer  # replay storage of `replay.Experience`, leaves [buffer_size, ...]
+    rng: jax.Array  # key for the iterations still to come
+    iteration: jax.Array  # int32[]: iterations done so far
+    gradient_steps: jax.Array  # int32[]: gradient steps done so far (including discarded ones)
+    diverged: jax.Array  # bool[]: a non-finite loss/grad/param was seen; updates stopped
+    episode_return: jax.Array  # float[]: mean return of the last iteration in which episodes ended
+    episode_length: jax.Array  # float[]: likewise, length
+
+
+def make_network(config: Config, num_actions: int) -> QNetwork:
+    """The Q-network: obs [..., d] -> Q [..., num_actions]."""
+    return QNetwork(num_actions=num_actions, hidden_sizes=tuple(config.hidden_sizes))
+
+
+def make_optimizer(config: Config) -> optax.GradientTransformation:
+    """Adam with the (possibly traced) learning rate."""
+    return optax.adam(config.learning_rate)
+
+
+def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
+    """epsilon float[] after `env_steps` steps: linear from start to end over the decay, then flat."""
+    fraction = jnp.minimum(env_steps / config.epsilon_decay_steps, 1.0)
+    return config.epsilon_start + (config.epsilon_end - config.epsilon_start) * fraction
+
+
+def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon: jax.Array) -> jax.Array:
+    """Actions int32[N] from Q [N, A]: uniformly random with probability epsilon, else argmax."""
+    explore_key, action_key = jax.random.split(key)
+    greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+    random = jax.random.randint(action_key, greedy.shape, 0, q_values.shape[-1], jnp.int32)
+    explore = jax.random.uniform(explore_key, greedy.shape) < epsilon
+    return jnp.where(explore, random, greedy)
+
+
+def td_target(
+    reward: jax.Array,
+    terminated: jax.Array,
+    next_q_target: jax.Array,
+    gamma: jax.Array,
+    next_q_online: jax.Array | None = None,
+) -> jax.Array:
+    """y = r + gamma * (1 - terminated) * Q_target(s', a*), float[B].
+
+    a* = argmax_a Q_target(s', a), or with `next_q_online` (Double DQN) argmax_a Q_online(s', a).
+    `next_q_*` are [B, A] at the real next observation s' (the final observation at a truncation,
+    which therefore bootstraps; a termination does not).
+    """
+    if next_q_online is None:
+        next_value = jnp.max(next_q_target, axis=-1)
+    else:
+        best = jnp.argmax(next_q_online, axis=-1)
+        next_value = jnp.take_along_axis(next_q_target, best[:, None], axis=-1)[:, 0]
+    not_done = 1.0 - terminated.astype(next_value.dtype)
+    return reward + gamma * not_done * next_value
+
+
+def td_loss(
+    params: Any,
+    target_params: Any,
+    batch: replay.Experience,
+    network: QNetwork,
+    config: Config,
+) -> tuple[jax.Array, jax.Array]:
+    """(loss float[], mean Q(s, a) float[]) on a batch [B]; targets carry no gradient.
+
+    mse: mean (Q(s, a) - y)^2 (CleanRL/PureJaxRL); huber: mean of optax.huber_loss, delta 1.
+    """
+    next_q_target = network.apply(target_params, batch.next_obs)
+    next_q_online = network.apply(params, batch.next_obs) if config.double_dqn else None
+    target = jax.lax.stop_gradient(
+        td_target(batch.reward, batch.terminated, next_q_target, config.gamma, next_q_online)
+    )
+    q_values = network.apply(params, batch.obs)
+    chosen = jnp.take_along_axis(q_values, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
+    if config.loss == "huber":
+        loss = jnp.mean(optax.huber_loss(chosen, target, delta=1.0))
+    else:
+        loss = jnp.mean(jnp.square(chosen - target))
+    return loss, jnp.mean(chosen)
+
+
+def init(rng: jax.Array, config: Config) -> TrainState:
+    """A fresh run: network and target (equal), Adam state, reset envs, an empty buffer."""
+    env, env_params = rljax.make(config.env_id)
+    network = make_network(config, env.num_actions)
+    param_key, env_key, rng = jax.random.split(rng, 3)
+    obs_shape = env.observation_space(env_params).shape
+    params = network.init(param_key, jnp.zeros(obs_shape, jnp.result_type(float)))
+    runner = init_runner(env_key, env, env_params, config.num_envs)
+    example = replay.Experience(
+        obs=runner.obs[0],
+        action=jnp.zeros((), jnp.int32),
+        reward=jnp.zeros((), jnp.result_type(float)),
+        terminated=jnp.zeros((), bool),
+        next_obs=runner.obs[0],
+    )
+    dtype = jnp.result_type(float)
+    return TrainState(
+        params=params,
+        target_params=params,
+        opt_state=make_optimizer(config).init(params),
+        runner=runner,
+        buffer=replay.init(example, config.buffer_size),
+        rng=rng,
+        iteration=jnp.zeros((), jnp.int32),
+        gradient_steps=jnp.zeros((), jnp.int32),
+        diverged=jnp.zeros((), bool),
+        episode_return=jnp.zeros((), dtype),
+        episode_length=jnp.zeros((), dtype),
+    )
+
+
+def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, network: QNetwork):
+    """One iteration: act and store `vector_steps_per_iteration` steps, then maybe learn."""
+    rng, collect_key, sample_key = jax.random.split(state.rng, 3)
+    steps_before = state.iteration * config.steps_per_iteration
+
+    def env_step(runner: EnvRunner, inputs):
+        key, index = inputs
+        act_key, env_key = jax.random.split(key)
+        epsilon = epsilon_at(config, steps_before + index * config.num_envs)
+        action = epsilon_greedy(act_key, network.apply(state.params, runner.obs), epsilon)
+        runner, transition, completed = step_envs(env_key, runner, action, env, env_params)
+        return runner, (replay.experience_from_transition(transition), completed)
+
+    num_vector_steps = config.vector_steps_per_iteration
+    runner, (experience, completed) = jax.lax.scan(
+        env_step,
+        state.runner,
+        (jax.random.split(collect_key, num_vector_steps), jnp.arange(num_vector_steps)),
+    )
+    # [K, N, ...] -> [K * N, ...], step-major: the order the steps happened in.
+    experience = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), experience)
+    buffer = replay.add(state.buffer, experience)
+    env_steps = (state.iteration + 1) * config.steps_per_iteration
+    learn = env_steps > config.learning_starts
+
+    optimizer = make_optimizer(config)
+    dtype = jnp.result_type(float)
+
+    def gradient_step(operand):
+        params, opt_state, diverged = operand
+        batch = replay.sample(buffer, sample_key, config.batch_size)
+        (loss, q_mean), grads = jax.value_and_grad(td_loss, has_aux=True)(
+            params, state.target_params, batch, network, config
+        )
+        updates, new_opt_state = optimizer.update(grads, opt_state, params)
+        new_params = optax.apply_updates(params, updates)
+        finite = all_finite(loss, grads, new_params, new_opt_state)
+        (params, opt_state), diverged = guarded_update(
+            diverged, finite, (new_params, new_opt_state), (params, opt_state)
+        )
+        return params, opt_state, diverged, loss.astype(dtype), q_mean.astype(dtype)
+
+    def no_step(operand):
+        params, opt_state, diverged = operand
+        return params, opt_state, diverged, jnp.zeros((), dtype), jnp.zeros((), dtype)
+
+    params, opt_state, diverged, loss, q_mean = jax.lax.cond(
+        learn, gradient_step, no_step, (state.params, state.opt_state, state.diverged)
+    )
+    update_target = jnp.logical_and(learn, env_steps % config.target_update_interval == 0)
+    target_params = jax.lax.cond(
+        update_target,
+        lambda p, t: optax.incremental_update(p, t, config.tau),
+        lambda p, t: t,
+        params,
+        state.target_params,
+    )
+    episode_return, episode_length = mean_completed(
+        completed, state.episode_return, state.episode_length
+    )
+    new_state = TrainState(
+        params=params,
+        target_params=target_params,
+        opt_state=opt_state,
+        runner=runner,
+        buffer=buffer,
+        rng=rng,
+        iteration=state.iteration + 1,
+        gradient_steps=state.gradient_steps + learn.astype(jnp.int32),
+        diverged=diverged,
+        episode_return=episode_return,
+        episode_length=episode_length,
+    )
+    metrics = {
+        "env_steps": env_steps,
+        "episode_return": episode_return,
+        "episode_length": episode_length,
+        "q_loss": loss,
+        "q_mean": q_mean,
+        "epsilon": jnp.asarray(epsilon_at(config, steps_before), dtype),
+        "diverged": diverged,
+    }
+    return new_state, metrics
+
+
+def run(
+    state: TrainState,
+    config: Config,
+    num_iterations: int,
+    progress: Callable[[dict[str, jax.Array]], Any] | None = None,
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations].
+
+    q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts).
+    """
+    env, env_params = rljax.make(config.env_id)
+    network = make_network(config, env.num_actions)
+
+    def body(state: TrainState, _):
+        state, metrics = _iteration(state, config, env, env_params, network)
+        if progress is not None:
+            jax.debug.callback(progress, metrics)
+        return state, metrics
+
+    return jax.lax.scan(body, state, None, length=num_iterations)
+
+
+def train(
+    rng: jax.Array,
+    config: Config,
+    progress: Callable[[dict[str, jax.Array]], Any] | None = None,
+) -> tuple[TrainState, dict[str, jax.Array]]:
+    """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
+    return run(init(rng, config), config, config.num_iterations, progress)
+
+
+def evaluate(
+    key: jax.Array,
+    config: Config,
+    state: TrainState,
+    num_episodes: int = 100,
+    greedy: bool = True,
+    epsilon: float | jax.Array | None = None,
+) -> jax.Array:
+    """Undiscounted returns float[num_episodes] of the online Q-network's policy.
+
+    greedy: argmax Q. Otherwise epsilon-greedy with `epsilon` (default `config.epsilon_end`).
+    """
+    env, env_params = rljax.make(config.env_id)
+    network = make_network(config, env.num_actions)
+    eval_epsilon = 0.0 if greedy else (config.epsilon_end if epsilon is None else epsilon)
+
+    def act(params, obs, key):
+        q_values = network.apply(params, obs)
+        if greedy:
+            return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+        return epsilon_greedy(key, q_values, eval_epsilon)
+
+    return episode_returns(key, act, state.params, env, env_params, num_episodes)
