@@ -31,13 +31,21 @@ from rljax.algos import dqn  # noqa: E402
 from rljax.evaluate import episode_returns  # noqa: E402
 
 
-def timed_compile_and_run(fn, *args):
-    """(outputs, compile seconds, run seconds, compiled) for jax.jit(fn)(*args)."""
+CPU_SECONDS: dict[str, float] = {}
+
+
+def timed_compile_and_run(fn, *args, label: str = ""):
+    """(outputs, compile seconds, run seconds, compiled) for jax.jit(fn)(*args).
+
+    Also records the process CPU seconds of the run in CPU_SECONDS[label]: on a shared, loaded
+    machine CPU time compares two programs more fairly than wall time does.
+    """
     start = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - start
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     out = jax.block_until_ready(compiled(*args))
+    CPU_SECONDS[label] = time.process_time() - cpu_start
     return out, compile_s, time.perf_counter() - start, compiled
 
 
@@ -74,7 +82,7 @@ def bootstrap_band(per_seed: np.ndarray, resamples: int = 2000, seed: int = 0):
 def run_rljax(config: dqn.Config, num_seeds: int, eval_episodes: int) -> dict:
     keys = jax.random.split(jax.random.key(0), num_seeds)
     (state, metrics), compile_s, run_s, compiled = timed_compile_and_run(
-        jax.vmap(dqn.train, in_axes=(0, None)), keys, config
+        jax.vmap(dqn.train, in_axes=(0, None)), keys, config, label="rljax_8"
     )
     rss_after_sweep = maxrss_mib()
     steps = config.num_iterations * config.steps_per_iteration
@@ -83,7 +91,7 @@ def run_rljax(config: dqn.Config, num_seeds: int, eval_episodes: int) -> dict:
         jax.vmap(lambda k, s: dqn.evaluate(k, config, s, eval_episodes), in_axes=(0, 0))
     )(eval_keys, state)
     (_, single_metrics), single_compile_s, single_run_s, _ = timed_compile_and_run(
-        dqn.train, jax.random.key(0), config
+        dqn.train, jax.random.key(0), config, label="rljax_1"
     )
     del single_metrics
     env_steps = np.asarray(metrics["env_steps"][0])
@@ -99,6 +107,8 @@ def run_rljax(config: dqn.Config, num_seeds: int, eval_episodes: int) -> dict:
         "compile_s_1_seed": single_compile_s,
         "run_s_1_seed": single_run_s,
         "env_steps_per_s_1_seed": steps / single_run_s,
+        "env_steps_per_cpu_s_8_seeds": num_seeds * steps / CPU_SECONDS["rljax_8"],
+        "env_steps_per_cpu_s_1_seed": steps / CPU_SECONDS["rljax_1"],
         "peak_rss_mib_after_8_seed_run": rss_after_sweep,
         "compiled_memory_8_seeds": memory_of(compiled),
         "curve": {"env_steps": x.tolist(), "episode_return": per_seed.tolist()},
@@ -111,7 +121,7 @@ def run_purejaxrl(path: str, config: dqn.Config, num_seeds: int, eval_episodes: 
     module = _purejaxrl_dqn.load(path)
     train = module.make_train(_purejaxrl_dqn.config_from(config))
     keys = jax.random.split(jax.random.PRNGKey(0), num_seeds)
-    out, compile_s, run_s, _ = timed_compile_and_run(jax.vmap(train), keys)
+    out, compile_s, run_s, _ = timed_compile_and_run(jax.vmap(train), keys, label="purejaxrl_8")
     steps = int(config.total_timesteps // config.num_envs) * config.num_envs
     env, env_params = rljax.make(config.env_id)
     network = module.QNetwork(action_dim=env.num_actions)
@@ -124,7 +134,9 @@ def run_purejaxrl(path: str, config: dqn.Config, num_seeds: int, eval_episodes: 
     returns = jax.jit(
         jax.vmap(lambda k, p: episode_returns(k, act, p, env, env_params, eval_episodes))
     )(eval_keys, params)
-    single, single_compile_s, single_run_s, _ = timed_compile_and_run(train, jax.random.PRNGKey(0))
+    single, single_compile_s, single_run_s, _ = timed_compile_and_run(
+        train, jax.random.PRNGKey(0), label="purejaxrl_1"
+    )
     del single
     timesteps = np.asarray(out["metrics"]["timesteps"][0])
     x, per_seed = curve(timesteps, np.asarray(out["metrics"]["returns"]))
@@ -138,6 +150,8 @@ def run_purejaxrl(path: str, config: dqn.Config, num_seeds: int, eval_episodes: 
         "compile_s_1_seed": single_compile_s,
         "run_s_1_seed": single_run_s,
         "env_steps_per_s_1_seed": steps / single_run_s,
+        "env_steps_per_cpu_s_8_seeds": num_seeds * steps / CPU_SECONDS["purejaxrl_8"],
+        "env_steps_per_cpu_s_1_seed": steps / CPU_SECONDS["purejaxrl_1"],
         "note": "PureJaxRL's seeding bug (purejaxrl#35) makes its vmapped seeds share network "
         "init and exploration keys; its curve is the mean over envs of the last finished "
         "episode's return, a different statistic from rljax's.",
@@ -196,9 +210,11 @@ def main() -> None:
     if args.purejaxrl:
         result["purejaxrl"] = run_purejaxrl(args.purejaxrl, config, args.seeds, args.eval_episodes)
         for n in ("1_seed", "8_seeds"):
-            result[f"speedup_vs_purejaxrl_{n}"] = (
-                result["rljax"][f"env_steps_per_s_{n}"] / result["purejaxrl"][f"env_steps_per_s_{n}"]
-            )
+            for unit in ("s", "cpu_s"):
+                key = f"env_steps_per_{unit}_{n}"
+                result[f"speedup_vs_purejaxrl_per_{unit}_{n}"] = (
+                    result["rljax"][key] / result["purejaxrl"][key]
+                )
     result["machine"]["load_average_end"] = machine()["load_average"]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -211,7 +227,9 @@ def main() -> None:
             print(f"{name}: eval return per seed mean {s['mean']:.1f} (min {s['min']:.1f}, "
                   f"max {s['max']:.1f}, IQM {s['iqm']:.1f}, 95% CI {s['mean_ci95'][0]:.1f}.."
                   f"{s['mean_ci95'][1]:.1f}); {r['env_steps_per_s_1_seed']:.0f} env steps/s 1 seed, "
-                  f"{r['env_steps_per_s_8_seeds']:.0f} aggregate {result['num_seeds']} seeds; compile "
+                  f"{r['env_steps_per_s_8_seeds']:.0f} aggregate {result['num_seeds']} seeds "
+                  f"(per CPU second: {r['env_steps_per_cpu_s_1_seed']:.0f} / "
+                  f"{r['env_steps_per_cpu_s_8_seeds']:.0f}); compile "
                   f"{r['compile_s_8_seeds']:.1f}s (all seeds) {r['compile_s_1_seed']:.1f}s (1)")
     print(json.dumps({k: v for k, v in printable.items() if k != "command"}, indent=1))
     print(f"wrote {out} and {out.with_suffix('.png')}")

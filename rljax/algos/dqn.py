@@ -178,7 +178,12 @@ def make_optimizer(config: Config) -> optax.GradientTransformation:
 
 def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
     """epsilon float[] after `env_steps` steps: linear from start to end over the decay, then flat."""
-    fraction = jnp.minimum(env_steps / config.epsilon_decay_steps, 1.0)
+    # Multiplying by the reciprocal, not dividing: XLA turns a division by a constant into
+    # exactly this, so a config closed over as constants and one passed as traced leaves give
+    # bitwise the same epsilon (and so the same actions).
+    dtype = jnp.result_type(float)
+    rate = 1.0 / jnp.asarray(config.epsilon_decay_steps, dtype)
+    fraction = jnp.minimum(jnp.asarray(env_steps, dtype) * rate, 1.0)
     return config.epsilon_start + (config.epsilon_end - config.epsilon_start) * fraction
 
 
@@ -308,7 +313,7 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
         # Finite loss and gradient norm with finite params give finite Adam updates, so this
         # check stands for "loss, grads and new params all finite" at less cost than a check of
         # every leaf (about 55 vs 90 us per gradient step on our CPU).
-        finite = jnp.logical_and(jnp.isfinite(loss), jnp.isfinite(optax.global_norm(grads)))
+        finite = jnp.logical_and(jnp.isfinite(loss), jnp.isfinite(optax.tree.norm(grads)))
         (params, opt_state), diverged = guarded_update(
             diverged, finite, (new_params, new_opt_state), (params, opt_state)
         )

@@ -1,0 +1,320 @@
+"""DQN: TD targets, schedules and update timing, probe environments, seeding, sweeps, contract."""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dqn_probe_envs  # noqa: F401  (registers the probe environments)
+import rljax
+from rljax import replay
+from rljax.algos import dqn
+from rljax.config import stack
+from rljax.rollout import init_runner, step_envs
+
+# 100 iterations of 2 vectorised steps of 2 envs; learning from 40 env steps, target every 16.
+TINY = dqn.Config(
+    env_id="CartPole-v1",
+    total_timesteps=400,
+    num_envs=2,
+    train_frequency=4,
+    buffer_size=64,
+    batch_size=8,
+    learning_starts=40,
+    target_update_interval=16,
+    hidden_sizes=(8,),
+    epsilon_decay_steps=200,
+)
+
+# Traced at most once for every call in this file: new keys and new leaf values reuse it.
+TRAIN = jax.jit(chex.assert_max_traces(dqn.train, n=1))
+
+
+def _bitwise_equal(a, b) -> bool:
+    leaves_a, leaves_b = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(leaves_a) == len(leaves_b) and all(
+        np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(leaves_a, leaves_b)
+    )
+
+
+def _data(state: dqn.TrainState):
+    """The state without its typed key (compared through its key data)."""
+    return state.replace(rng=jax.random.key_data(state.rng))
+
+
+# --- TD targets ---------------------------------------------------------------------------
+
+
+def test_td_target_does_not_bootstrap_at_termination():
+    target = dqn.td_target(
+        reward=jnp.array([1.0, 1.0]),
+        terminated=jnp.array([True, False]),
+        next_q_target=jnp.array([[3.0, 5.0], [2.0, 4.0]]),
+        gamma=0.9,
+    )
+    np.testing.assert_allclose(np.asarray(target), [1.0, 1.0 + 0.9 * 4.0], rtol=1e-6)
+
+
+def test_double_dqn_target_evaluates_the_online_argmax_with_the_target_network():
+    target = dqn.td_target(
+        reward=jnp.array([0.5, 0.5]),
+        terminated=jnp.array([False, False]),
+        next_q_target=jnp.array([[3.0, 5.0], [2.0, 4.0]]),
+        gamma=0.5,
+        next_q_online=jnp.array([[9.0, 0.0], [0.0, 1.0]]),
+    )
+    np.testing.assert_allclose(np.asarray(target), [0.5 + 0.5 * 3.0, 0.5 + 0.5 * 4.0], rtol=1e-6)
+
+
+def test_truncation_bootstraps_from_final_observation():
+    env, env_params = rljax.make("CartPole-v1")
+    runner = init_runner(jax.random.key(0), env, env_params, 1)
+    runner = runner._replace(env_state=runner.env_state.replace(time=jnp.array([499], jnp.int32)))
+    new_runner, transition, _ = step_envs(
+        jax.random.key(1), runner, jnp.array([0], jnp.int32), env, env_params
+    )
+    assert bool(transition.truncated[0]) and not bool(transition.terminated[0])
+    experience = replay.experience_from_transition(transition)
+    # The stored next observation is the one the step reached, not the auto-reset's.
+    assert not np.allclose(np.asarray(experience.next_obs), np.asarray(new_runner.obs))
+    obs = np.asarray(runner.obs[0])  # Euler: x' = x + tau * x_dot, theta' = theta + tau * theta_dot
+    np.testing.assert_allclose(
+        np.asarray(experience.next_obs[0, [0, 2]]),
+        obs[[0, 2]] + env_params.tau * obs[[1, 3]],
+        rtol=1e-5,
+    )
+    network = dqn.make_network(TINY, env.num_actions)
+    params = network.init(jax.random.key(2), jnp.zeros((4,)))
+    next_q = network.apply(params, experience.next_obs)
+    target = dqn.td_target(experience.reward, experience.terminated, next_q, 0.99)
+    expected = 1.0 + 0.99 * np.max(np.asarray(next_q[0]))
+    np.testing.assert_allclose(np.asarray(target), [expected], rtol=1e-6)
+
+
+def test_td_loss_is_the_mean_squared_error_against_the_target_network():
+    network = dqn.make_network(TINY, 2)
+    params = network.init(jax.random.key(0), jnp.zeros((4,)))
+    target_params = network.init(jax.random.key(1), jnp.zeros((4,)))
+    batch = replay.Experience(
+        obs=jax.random.normal(jax.random.key(2), (5, 4)),
+        action=jnp.array([0, 1, 1, 0, 1], jnp.int32),
+        reward=jnp.arange(5.0),
+        terminated=jnp.array([True, False, False, True, False]),
+        next_obs=jax.random.normal(jax.random.key(3), (5, 4)),
+    )
+    loss, q_mean = dqn.td_loss(params, target_params, batch, network, TINY)
+    q = np.asarray(network.apply(params, batch.obs))[np.arange(5), np.asarray(batch.action)]
+    next_q = np.asarray(network.apply(target_params, batch.next_obs)).max(axis=-1)
+    y = np.asarray(batch.reward) + 0.99 * (1 - np.asarray(batch.terminated)) * next_q
+    np.testing.assert_allclose(float(loss), np.mean((q - y) ** 2), rtol=1e-5)
+    np.testing.assert_allclose(float(q_mean), q.mean(), rtol=1e-5)
+    huber = dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "loss": "huber"})
+    huber_loss, _ = dqn.td_loss(params, target_params, batch, network, huber)
+    error = np.abs(q - y)
+    expected = np.where(error <= 1, 0.5 * error**2, error - 0.5).mean()
+    np.testing.assert_allclose(float(huber_loss), expected, rtol=1e-5)
+
+
+# --- schedules and timing -----------------------------------------------------------------
+
+
+def test_epsilon_decays_linearly_over_the_first_250k_steps_then_stays():
+    config = dqn.Config()
+    values = [float(dqn.epsilon_at(config, t)) for t in (0, 125_000, 250_000, 400_000)]
+    np.testing.assert_allclose(values, [1.0, 0.525, 0.05, 0.05], rtol=1e-6)
+
+
+def test_default_config_counts_match_cleanrl_and_purejaxrl():
+    config = dqn.Config()
+    assert config.num_iterations == 50_000
+    assert config.steps_per_iteration == 10 and config.vector_steps_per_iteration == 1
+    # gradient steps at env steps 10_010, 10_020, ..., 500_000; target updates at 10_500, ...
+    assert (config.total_timesteps - config.learning_starts) // config.train_frequency == 49_000
+    assert (
+        config.total_timesteps // config.target_update_interval
+        - config.learning_starts // config.target_update_interval
+    ) == 980
+
+
+@pytest.mark.timeout(240)
+def test_gradient_steps_and_target_updates_happen_exactly_on_schedule():
+    one_iteration = jax.jit(dqn.run, static_argnums=(1, 2))
+    state = dqn.init(jax.random.key(0), TINY)
+    chunks = []
+    for _ in range(TINY.num_iterations):
+        before = state
+        state, metrics = one_iteration(state, TINY, 1)
+        chunks.append(metrics)
+        env_steps = int(metrics["env_steps"][0])
+        learned = env_steps > TINY.learning_starts
+        assert int(state.gradient_steps - before.gradient_steps) == int(learned)
+        assert _bitwise_equal(state.params, before.params) != learned
+        if learned and env_steps % TINY.target_update_interval == 0:
+            assert _bitwise_equal(state.target_params, state.params)  # tau = 1 copies
+        else:
+            assert _bitwise_equal(state.target_params, before.target_params)
+        np.testing.assert_allclose(
+            float(metrics["epsilon"][0]),
+            float(dqn.epsilon_at(TINY, env_steps - TINY.steps_per_iteration)),
+            rtol=1e-6,
+        )
+    assert int(state.gradient_steps) == (TINY.total_timesteps - TINY.learning_starts) // 4
+    # ... and running in 100 chunks gives bitwise what one call gives.
+    whole_state, whole_metrics = TRAIN(jax.random.key(0), TINY)
+    chunked = jax.tree.map(lambda *xs: jnp.concatenate(xs), *chunks)
+    assert _bitwise_equal(_data(state), _data(whole_state))
+    assert _bitwise_equal(chunked, whole_metrics)
+
+
+def test_metrics_have_one_entry_per_iteration_and_count_env_steps():
+    _, metrics = TRAIN(jax.random.key(0), TINY)
+    for name in ("env_steps", "episode_return", "episode_length", "q_loss", "q_mean", "epsilon",
+                 "diverged"):
+        chex.assert_shape(metrics[name], (TINY.num_iterations,))
+    np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 101))
+    assert float(metrics["episode_return"][-1]) > 0
+    assert np.all(np.asarray(metrics["q_loss"][:9]) == 0)  # no learning through 36 env steps
+    assert np.all(np.asarray(metrics["q_loss"][10:]) > 0)
+
+
+# --- probe environments -------------------------------------------------------------------
+
+
+def _probe_q(kind: str) -> np.ndarray:
+    config = dqn.Config(
+        env_id=f"dqn-probe-{kind}", total_timesteps=4000, num_envs=4, train_frequency=4,
+        buffer_size=512, batch_size=32, learning_starts=200, target_update_interval=40,
+        hidden_sizes=(16,), learning_rate=3e-3, gamma=0.5, epsilon_decay_steps=1000,
+    )
+    state, metrics = jax.jit(dqn.train)(jax.random.key(0), config)
+    assert not bool(metrics["diverged"][-1])
+    network = dqn.make_network(config, 2)
+    return np.asarray(network.apply(state.params, jnp.array([[0.0], [1.0]])))
+
+
+@pytest.mark.timeout(120)
+def test_one_step_probe_q_converges_to_the_reward():
+    np.testing.assert_allclose(_probe_q("one-step")[1], [1.0, 1.0], atol=0.02)
+
+
+@pytest.mark.timeout(120)
+def test_two_step_probe_q_converges_to_discounted_reward():
+    q = _probe_q("two-step")
+    np.testing.assert_allclose(q[0], [0.5, 0.5], atol=0.02)  # gamma * 1
+    np.testing.assert_allclose(q[1], [1.0, 1.0], atol=0.02)
+
+
+@pytest.mark.timeout(120)
+def test_truncated_probe_bootstraps_through_every_time_limit():
+    np.testing.assert_allclose(_probe_q("truncated")[1], [2.0, 2.0], atol=0.05)  # 1 / (1 - gamma)
+
+
+# --- determinism, seeding, sweeps ---------------------------------------------------------
+
+
+def test_same_key_same_config_is_bitwise_the_same_run():
+    a = TRAIN(jax.random.key(3), TINY)
+    b = TRAIN(jax.random.key(3), TINY)
+    assert _bitwise_equal((_data(a[0]), a[1]), (_data(b[0]), b[1]))
+
+
+def test_new_leaf_values_reuse_the_compiled_program():
+    faster = dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "learning_rate": 1e-3,
+                           "gamma": 0.9, "epsilon_end": 0.1})
+    TRAIN(jax.random.key(4), faster)  # assert_max_traces raises on a second trace
+
+
+@pytest.mark.timeout(180)
+def test_vmapped_seeds_differ_and_a_member_ignores_its_neighbours():
+    # purejaxrl#35: a PRNGKey(0) inside train made every vmapped seed the same run.
+    sweep = jax.jit(jax.vmap(dqn.train, in_axes=(0, None)))
+    k0, k1, k2 = jax.random.split(jax.random.key(7), 3)
+    state_a, metrics_a = sweep(jnp.stack([k0, k1]), TINY)
+    state_b, metrics_b = sweep(jnp.stack([k0, k2]), TINY)
+    first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
+    second = lambda tree: jax.tree.map(lambda x: x[1], tree)  # noqa: E731
+    assert _bitwise_equal(first((_data(state_a), metrics_a)), first((_data(state_b), metrics_b)))
+    assert not _bitwise_equal(first(state_a.params), second(state_a.params))
+    assert not np.array_equal(
+        np.asarray(metrics_a["episode_return"][0]), np.asarray(metrics_a["episode_return"][1])
+    )
+    # evaluate is vmappable over the stacked states.
+    returns = jax.jit(jax.vmap(lambda k, s: dqn.evaluate(k, TINY, s, 3)))(
+        jax.random.split(jax.random.key(8), 2), state_a
+    )
+    chex.assert_shape(returns, (2, 3))
+    assert np.all(np.asarray(returns) >= 1)
+
+
+@pytest.mark.timeout(180)
+def test_divergence_in_a_learning_rate_sweep_leaves_the_other_member_untouched():
+    sweep = jax.jit(jax.vmap(dqn.train, in_axes=(None, 0)))
+
+    def with_lr(lr):
+        return dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "learning_rate": lr})
+
+    key = jax.random.key(11)
+    state_bad, metrics_bad = sweep(key, stack([with_lr(2.5e-4), with_lr(1e30)]))
+    state_ok, metrics_ok = sweep(key, stack([with_lr(2.5e-4), with_lr(1e-3)]))
+    assert bool(metrics_bad["diverged"][1, -1]) and not bool(metrics_bad["diverged"][0, -1])
+    assert not bool(metrics_ok["diverged"][1, -1])
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(state_bad.params))
+    first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
+    assert _bitwise_equal(
+        first((_data(state_bad), metrics_bad)), first((_data(state_ok), metrics_ok))
+    )
+
+
+def test_progress_callback_sees_every_iteration_without_changing_results():
+    seen = []
+    run = jax.jit(lambda key: dqn.train(key, TINY, progress=lambda m: seen.append(m)))
+    state, metrics = run(jax.random.key(0))
+    jax.effects_barrier()
+    assert len(seen) == TINY.num_iterations
+    assert sorted(int(m["env_steps"]) for m in seen) == list(range(4, 401, 4))
+    reference = TRAIN(jax.random.key(0), TINY)
+    assert _bitwise_equal((_data(state), metrics), (_data(reference[0]), reference[1]))
+
+
+def test_greedy_evaluation_returns_complete_episode_returns():
+    state, _ = TRAIN(jax.random.key(0), TINY)
+    returns = jax.jit(lambda k: dqn.evaluate(k, TINY, state, num_episodes=4))(jax.random.key(1))
+    chex.assert_shape(returns, (4,))
+    assert np.all((np.asarray(returns) >= 1) & (np.asarray(returns) <= 500))
+
+
+# --- validation ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("env_id", "NoSuchEnv-v0"),
+        ("num_envs", 0),
+        ("batch_size", 20_000),  # > buffer_size
+        ("learning_starts", 600_000),  # > total_timesteps
+        ("learning_starts", -1),
+        ("train_frequency", 15),  # not a multiple of num_envs
+        ("target_update_interval", 505),  # not a multiple of train_frequency
+        ("hidden_sizes", ()),
+        ("loss", "l1"),
+        ("double_dqn", 1),
+        ("learning_rate", 0.0),
+        ("gamma", 1.5),
+        ("tau", 0.0),
+        ("epsilon_start", 1.2),
+        ("epsilon_end", -0.1),
+        ("epsilon_decay_steps", 0),
+    ],
+)
+def test_invalid_config_raises_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        dqn.Config(**{field: value})
+
+
+def test_config_round_trips_through_a_dict():
+    config = dqn.Config(double_dqn=True, loss="huber", learning_rate=1e-3)
+    assert rljax.config.from_dict(dqn.Config, rljax.config.to_dict(config)) == config

@@ -1,0 +1,104 @@
+"""The replay buffer: circular writes, uniform sampling of filled slots, pytree behaviour."""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rljax import replay
+
+
+def _items(start: int, count: int) -> replay.Experience:
+    """`count` items whose obs/next_obs/reward encode their global index start + i."""
+    index = jnp.arange(start, start + count, dtype=jnp.float32)
+    return replay.Experience(
+        obs=jnp.stack([index, -index], axis=-1),
+        action=jnp.arange(start, start + count, dtype=jnp.int32) % 2,
+        reward=index,
+        terminated=(jnp.arange(start, start + count) % 3 == 0),
+        next_obs=jnp.stack([index + 0.5, -index], axis=-1),
+    )
+
+
+def _example() -> replay.Experience:
+    return jax.tree.map(lambda x: x[0], _items(0, 1))
+
+
+def test_init_is_empty_with_storage_shaped_like_the_example():
+    buffer = replay.init(_example(), capacity=6)
+    chex.assert_shape(buffer.storage.obs, (6, 2))
+    chex.assert_shape(buffer.storage.action, (6,))
+    assert buffer.storage.terminated.dtype == jnp.bool_
+    assert buffer.capacity == 6
+    assert int(buffer.size) == 0 and int(buffer.position) == 0
+
+
+@pytest.mark.parametrize("capacity", [6, 7])  # 6: contiguous writes of 2/3; 7: wrapped scatter
+def test_add_wraps_around_and_overwrites_the_oldest(capacity):
+    buffer = replay.init(_example(), capacity)
+    add = jax.jit(replay.add)
+    written = 0
+    for count in (3, 3, 3, 3) if capacity == 6 else (2, 2, 2, 2, 2):
+        buffer = add(buffer, _items(written, count))
+        written += count
+        assert int(buffer.size) == min(written, capacity)
+        assert int(buffer.position) == written % capacity
+    # Slot s holds the newest item whose index is s modulo the capacity.
+    expected = [max(i for i in range(written) if i % capacity == slot) for slot in range(capacity)]
+    np.testing.assert_array_equal(np.asarray(buffer.storage.reward), np.array(expected, np.float32))
+    np.testing.assert_array_equal(
+        np.asarray(buffer.storage.next_obs[:, 0]), np.array(expected, np.float32) + 0.5
+    )
+
+
+def test_add_rejects_more_items_than_capacity():
+    buffer = replay.init(_example(), capacity=2)
+    with pytest.raises(ValueError, match="capacity"):
+        replay.add(buffer, _items(0, 3))
+
+
+def test_init_rejects_a_non_positive_capacity():
+    with pytest.raises(ValueError, match="capacity"):
+        replay.init(_example(), capacity=0)
+
+
+def test_sample_draws_only_filled_slots_and_covers_them_uniformly():
+    buffer = replay.add(replay.init(_example(), capacity=100), _items(10, 4))
+    batch = jax.jit(replay.sample, static_argnums=2)(buffer, jax.random.key(0), 4000)
+    chex.assert_shape(batch.obs, (4000, 2))
+    values, counts = np.unique(np.asarray(batch.reward), return_counts=True)
+    np.testing.assert_array_equal(values, [10.0, 11.0, 12.0, 13.0])
+    assert counts.min() > 850  # 1000 expected per slot
+    # Fields of a sampled item stay together.
+    np.testing.assert_array_equal(np.asarray(batch.next_obs[:, 0]), np.asarray(batch.reward) + 0.5)
+
+
+def test_buffer_is_vmappable_over_seeds_with_independent_samples():
+    def one(key):
+        buffer = replay.init(_example(), capacity=8)
+        buffer = replay.add(buffer, _items(0, 5))
+        return buffer, replay.sample(buffer, key, 16)
+
+    buffers, batches = jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(0), 3))
+    chex.assert_shape(buffers.storage.obs, (3, 8, 2))
+    chex.assert_shape(buffers.size, (3,))
+    chex.assert_shape(batches.obs, (3, 16, 2))
+    chex.assert_shape(batches.action, (3, 16))
+    assert not np.array_equal(np.asarray(batches.reward[0]), np.asarray(batches.reward[1]))
+    assert np.all(np.asarray(batches.reward) < 5)
+
+
+def test_experience_from_transition_keeps_the_real_next_observation():
+    from rljax.rollout import Transition
+
+    transition = Transition(
+        obs=jnp.zeros((2, 1)), action=jnp.zeros((2,), jnp.int32), reward=jnp.ones((2,)),
+        terminated=jnp.array([False, True]), truncated=jnp.array([True, False]),
+        next_obs=jnp.array([[7.0], [8.0]]), extras=None,
+    )
+    experience = replay.experience_from_transition(transition)
+    np.testing.assert_array_equal(np.asarray(experience.next_obs), [[7.0], [8.0]])
+    np.testing.assert_array_equal(np.asarray(experience.terminated), [False, True])
