@@ -141,7 +141,7 @@ def test_default_config_counts_match_cleanrl_and_purejaxrl():
 
 @pytest.mark.timeout(240)
 def test_gradient_steps_and_target_updates_happen_exactly_on_schedule():
-    one_iteration = jax.jit(dqn.run, static_argnums=(1, 2))
+    one_iteration = jax.jit(dqn.run, static_argnums=2)
     state = dqn.init(jax.random.key(0), TINY)
     chunks = []
     for _ in range(TINY.num_iterations):
