@@ -318,3 +318,16 @@ def test_invalid_config_raises_naming_the_field(field, value):
 def test_config_round_trips_through_a_dict():
     config = dqn.Config(double_dqn=True, loss="huber", learning_rate=1e-3)
     assert rljax.config.from_dict(dqn.Config, rljax.config.to_dict(config)) == config
+
+
+@pytest.mark.timeout(120)
+def test_train_runs_without_jit():
+    state, metrics = dqn.train(jax.random.key(0), TINY)
+    chex.assert_shape(metrics["q_loss"], (TINY.num_iterations,))
+    jitted_state, jitted_metrics = TRAIN(jax.random.key(0), TINY)
+    np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), np.asarray(jitted_metrics["env_steps"]))
+    # Eager init and the compiled one may round differently; the runs must still agree closely
+    # at the start (later they may drift apart, as chaotic training amplifies last-bit changes).
+    np.testing.assert_allclose(
+        np.asarray(metrics["episode_return"][:5]), np.asarray(jitted_metrics["episode_return"][:5])
+    )
