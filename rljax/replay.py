@@ -1,12 +1,13 @@
 """A fixed-capacity circular replay buffer as a pytree: jittable, vmappable, lives in a scan carry.
 
 Our own short module rather than flashbax (0.1.3 on PyPI). What DQN needs is about sixty lines
-(write N rows at a wrapping position, draw uniform indices below the fill level), and flashbax
-would add a dependency whose wheel pulls in tensorstore, whose last release predates the jax we
-pin, and whose flat buffer pairs each step with the *following* stored step as "next
-observation": after an auto-reset that is the new episode's first observation, not the
-`final_observation` a truncated step must bootstrap from. Storing `next_obs` in the slot itself
-keeps truncation and termination apart without any pairing logic.
+(write N rows at a wrapping position, draw uniform indices below the fill level). flashbax 0.1.3
+does install beside jax 0.9.2 (checked in a separate venv), but it adds tensorstore and its
+own dependency pins to ours, and its flat buffer pairs each stored step with the *following*
+one as "next observation": after an auto-reset that is the new episode's first observation, not
+the `final_observation` a truncated step must bootstrap from (PureJaxRL's DQN, built on it,
+therefore treats every truncation as a termination). Storing `next_obs` in the slot itself keeps
+truncation and termination apart without any pairing logic.
 
 Shapes: C = capacity, N = transitions added per call, B = sample batch size.
 """
@@ -72,6 +73,8 @@ def add(buffer: ReplayBuffer, items: Any) -> ReplayBuffer:
 
     N must not exceed the capacity. When N divides C the write is one contiguous slice
     (`dynamic_update_slice`, in place inside a scan); otherwise a scatter at wrapped indices.
+    The slice path assumes every `add` to this buffer uses the same N (as a training loop does),
+    so the position stays a multiple of N.
     """
     capacity = buffer.capacity
     num_items = jax.tree.leaves(items)[0].shape[0]
