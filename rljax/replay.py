@@ -6,8 +6,8 @@ does install beside jax 0.9.2 (checked in a separate venv), but it adds tensorst
 own dependency pins to ours, and its flat buffer pairs each stored step with the *following*
 one as "next observation": after an auto-reset that is the new episode's first observation, not
 the `final_observation` a truncated step must bootstrap from (PureJaxRL's DQN, built on it,
-therefore treats every truncation as a termination). Storing `next_obs` in the slot itself keeps
-truncation and termination apart without any pairing logic.
+stores only `done` and so treats every truncation as a termination). Storing `next_obs` in the
+slot itself keeps truncation and termination apart without any pairing logic.
 
 Shapes: C = capacity, N = transitions added per call, B = sample batch size.
 """
