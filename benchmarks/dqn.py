@@ -173,7 +173,8 @@ def plot(result: dict, path: Path) -> None:
         x = np.asarray(data["env_steps"])
         per_seed = np.asarray(data["episode_return"])
         low, high = bootstrap_band(per_seed)
-        ax.plot(x, per_seed.mean(axis=0), color=color, label=f"{name} (mean of {len(per_seed)} seeds)")
+        label = f"{name} (mean of {len(per_seed)} seeds)"
+        ax.plot(x, per_seed.mean(axis=0), color=color, label=label)
         ax.fill_between(x, low, high, color=color, alpha=0.25)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("training episode return")
@@ -226,7 +227,8 @@ def main() -> None:
             s = r["eval_returns_per_seed_mean"]
             print(f"{name}: eval return per seed mean {s['mean']:.1f} (min {s['min']:.1f}, "
                   f"max {s['max']:.1f}, IQM {s['iqm']:.1f}, 95% CI {s['mean_ci95'][0]:.1f}.."
-                  f"{s['mean_ci95'][1]:.1f}); {r['env_steps_per_s_1_seed']:.0f} env steps/s 1 seed, "
+                  f"{s['mean_ci95'][1]:.1f}); "
+                  f"{r['env_steps_per_s_1_seed']:.0f} env steps/s 1 seed, "
                   f"{r['env_steps_per_s_8_seeds']:.0f} aggregate {result['num_seeds']} seeds "
                   f"(per CPU second: {r['env_steps_per_cpu_s_1_seed']:.0f} / "
                   f"{r['env_steps_per_cpu_s_8_seeds']:.0f}); compile "

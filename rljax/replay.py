@@ -28,7 +28,7 @@ class Experience(NamedTuple):
     action: jax.Array  # [...] int32
     reward: jax.Array  # [...] float
     terminated: jax.Array  # [...] bool: a true end, no bootstrap (a truncation is not one)
-    next_obs: jax.Array  # [..., *obs_shape] the real next observation (final_observation at a reset)
+    next_obs: jax.Array  # [..., *obs_shape] the real next obs (final_observation at a reset)
 
 
 def experience_from_transition(transition: Any) -> Experience:
@@ -84,7 +84,8 @@ def add(buffer: ReplayBuffer, items: Any) -> ReplayBuffer:
         # position is always a multiple of N here, so the slice never crosses the end.
         def write(slot_array, item_array):
             start = (buffer.position,) + (0,) * (slot_array.ndim - 1)
-            return jax.lax.dynamic_update_slice(slot_array, item_array.astype(slot_array.dtype), start)
+            update = item_array.astype(slot_array.dtype)
+            return jax.lax.dynamic_update_slice(slot_array, update, start)
 
     else:
         indices = (buffer.position + jnp.arange(num_items, dtype=jnp.int32)) % capacity

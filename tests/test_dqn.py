@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -111,7 +113,7 @@ def test_td_loss_is_the_mean_squared_error_against_the_target_network():
     y = np.asarray(batch.reward) + 0.99 * (1 - np.asarray(batch.terminated)) * next_q
     np.testing.assert_allclose(float(loss), np.mean((q - y) ** 2), rtol=1e-5)
     np.testing.assert_allclose(float(q_mean), q.mean(), rtol=1e-5)
-    huber = dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "loss": "huber"})
+    huber = dataclasses.replace(TINY, loss="huber")
     huber_loss, _ = dqn.td_loss(params, target_params, batch, network, huber)
     error = np.abs(q - y)
     expected = np.where(error <= 1, 0.5 * error**2, error - 0.5).mean()
@@ -222,8 +224,7 @@ def test_same_key_same_config_is_bitwise_the_same_run():
 
 
 def test_new_leaf_values_reuse_the_compiled_program():
-    faster = dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "learning_rate": 1e-3,
-                           "gamma": 0.9, "epsilon_end": 0.1})
+    faster = dataclasses.replace(TINY, learning_rate=1e-3, gamma=0.9, epsilon_end=0.1)
     TRAIN(jax.random.key(4), faster)  # assert_max_traces raises on a second trace
 
 
@@ -254,7 +255,7 @@ def test_divergence_in_a_learning_rate_sweep_leaves_the_other_member_untouched()
     sweep = jax.jit(jax.vmap(dqn.train, in_axes=(None, 0)))
 
     def with_lr(lr):
-        return dqn.Config(**{**rljax.config.to_dict(TINY), "hidden_sizes": (8,), "learning_rate": lr})
+        return dataclasses.replace(TINY, learning_rate=lr)
 
     key = jax.random.key(11)
     state_bad, metrics_bad = sweep(key, stack([with_lr(2.5e-4), with_lr(1e30)]))
@@ -325,7 +326,9 @@ def test_train_runs_without_jit():
     state, metrics = dqn.train(jax.random.key(0), TINY)
     chex.assert_shape(metrics["q_loss"], (TINY.num_iterations,))
     jitted_state, jitted_metrics = TRAIN(jax.random.key(0), TINY)
-    np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), np.asarray(jitted_metrics["env_steps"]))
+    np.testing.assert_array_equal(
+        np.asarray(metrics["env_steps"]), np.asarray(jitted_metrics["env_steps"])
+    )
     # Eager init and the compiled one may round differently; the runs must still agree closely
     # at the start (later they may drift apart, as chaotic training amplifies last-bit changes).
     np.testing.assert_allclose(

@@ -57,12 +57,18 @@ class Config:
     """
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
-    total_timesteps: int = static(500_000, "env steps in the run, all envs (rounded down to iterations)")
+    total_timesteps: int = static(
+        500_000, "env steps in the run, all envs (rounded down to whole iterations)"
+    )
     num_envs: int = static(10, "environments stepped together")
     buffer_size: int = static(10_000, "replay capacity in transitions")
-    batch_size: int = static(128, "transitions per gradient step, sampled uniformly with replacement")
+    batch_size: int = static(
+        128, "transitions per gradient step, sampled uniformly with replacement"
+    )
     learning_starts: int = static(10_000, "no gradient step until more env steps than this")
-    train_frequency: int = static(10, "env steps (all envs) per gradient step; a multiple of num_envs")
+    train_frequency: int = static(
+        10, "env steps (all envs) per gradient step; a multiple of num_envs"
+    )
     target_update_interval: int = static(
         500, "env steps between target updates; a multiple of train_frequency"
     )
@@ -74,7 +80,9 @@ class Config:
     tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging")
     epsilon_start: float = leaf(1.0, "exploration epsilon at step 0, in [0, 1]")
     epsilon_end: float = leaf(0.05, "exploration epsilon after the decay, in [0, 1]")
-    epsilon_decay_steps: int = leaf(250_000, "env steps over which epsilon goes linearly start -> end")
+    epsilon_decay_steps: int = leaf(
+        250_000, "env steps over which epsilon goes linearly from start to end"
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not is_known(self.env_id):
@@ -110,7 +118,7 @@ class Config:
         if self.train_frequency % self.num_envs:
             raise ValueError(
                 f"Config.train_frequency = {self.train_frequency} is invalid: must be a multiple "
-                f"of num_envs = {self.num_envs} (a whole number of vectorised steps per gradient step)"
+                f"of num_envs = {self.num_envs} (whole vectorised steps per gradient step)"
             )
         if self.target_update_interval % self.train_frequency:
             raise ValueError(
@@ -177,7 +185,7 @@ def make_optimizer(config: Config) -> optax.GradientTransformation:
 
 
 def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
-    """epsilon float[] after `env_steps` steps: linear from start to end over the decay, then flat."""
+    """epsilon float[] after `env_steps` steps: linear from start to end, then flat."""
     # Multiplying by the reciprocal, not dividing: XLA turns a division by a constant into
     # exactly this, so a config closed over as constants and one passed as traced leaves give
     # bitwise the same epsilon (and so the same actions).
