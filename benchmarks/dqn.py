@@ -26,7 +26,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rljax  # noqa: E402
-from _stats import machine, summary  # noqa: E402
+from _common import machine_info as machine  # noqa: E402
+from _common import summarize as summary  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
 from rljax.evaluate import episode_returns  # noqa: E402
 
@@ -216,7 +217,7 @@ def main() -> None:
                 result[f"speedup_vs_purejaxrl_per_{unit}_{n}"] = (
                     result["rljax"][key] / result["purejaxrl"][key]
                 )
-    result["machine"]["load_average_end"] = machine()["load_average"]
+    result["machine"]["load_average_end"] = machine()["load_average_1_5_15min"]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     plot(result, out.with_suffix(".png"))

@@ -14,10 +14,11 @@ from tests.tiny import tiny_config, tiny_flags
 pytestmark = pytest.mark.timeout(300)
 
 
-def train(tmp_path, *extra, name="run"):
+def train(tmp_path, *extra, name="run", algo="ppo"):
     out = tmp_path / name
-    argv = ["train", "ppo", "--env", "CartPole-v1", "--seeds", "2", "--no-progress",
-            "--eval-episodes", "3", "--out", str(out), *tiny_flags("ppo"), *extra]
+    env = ["--env", "CartPole-v1"] if algo == "ppo" else []
+    argv = ["train", algo, *env, "--seeds", "2", "--no-progress",
+            "--eval-episodes", "3", "--out", str(out), *tiny_flags(algo), *extra]
     return cli.main(argv), out
 
 
@@ -51,9 +52,11 @@ def test_train_refuses_to_overwrite_a_run(run_folder, capsys):
 
 
 def test_train_overwrites_only_with_the_flag(tmp_path):
-    status, out = train(tmp_path)
+    # the run-folder logic is the same for every algorithm: Q-learning compiles fastest
+    status, out = train(tmp_path, algo="q_learning")
     assert status == 0
-    status, out = train(tmp_path, "--overwrite")
+    assert train(tmp_path, algo="q_learning")[0] == 2
+    status, out = train(tmp_path, "--overwrite", algo="q_learning")
     assert status == 0 and (out / "summary.json").is_file()
 
 
@@ -103,20 +106,24 @@ def test_bad_input_prints_one_line_and_exits_2(argv, message, capsys):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_progress_callback_leaves_results_unchanged():
+def test_progress_bar_leaves_results_unchanged():
     config = tiny_config("ppo")
     keys = jax.random.split(jax.random.key(0), 2)
+    bar = cli.ProgressBar(config.num_iterations * config.steps_per_iteration, 2, refresh_s=0.0)
     seen = []
-    _, with_bar, _ = cli.train_seeds(ppo, config, keys, progress=seen.append)
+    record = lambda metrics: (seen.append(metrics), bar(metrics))  # noqa: E731
+    _, with_bar, _ = cli.train_seeds(ppo, config, keys, progress=record)
+    bar.close()
     _, without, _ = cli.train_seeds(ppo, config, keys)
+    assert bar.max_steps == config.num_iterations * config.steps_per_iteration
     assert len(seen) == 2 * config.num_iterations
     for name in without:
         np.testing.assert_array_equal(np.asarray(with_bar[name]), np.asarray(without[name]), err_msg=name)
 
 
 def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatch):
-    config_flags = ["--total-timesteps", str(2 * 16 * 4)]
-    status, whole = train(tmp_path, "--chunks", "2", *config_flags, name="whole")
+    config_flags = ["--total-timesteps", str(2 * 10 * 4)]
+    status, whole = train(tmp_path, "--chunks", "2", *config_flags, name="whole", algo="q_learning")
     assert status == 0
 
     real_save = checkpoint.save
@@ -126,7 +133,7 @@ def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatc
         raise KeyboardInterrupt
 
     monkeypatch.setattr(checkpoint, "save", save_then_stop)
-    status, cut = train(tmp_path, "--chunks", "2", *config_flags, name="cut")
+    status, cut = train(tmp_path, "--chunks", "2", *config_flags, name="cut", algo="q_learning")
     assert status == 130 and (cut / "checkpoint.msgpack").is_file()
     assert not (cut / "metrics.csv").exists()
     monkeypatch.setattr(checkpoint, "save", real_save)
@@ -134,7 +141,7 @@ def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatc
     assert (cut / "metrics.csv").read_text() == (whole / "metrics.csv").read_text()
 
 
-@pytest.mark.parametrize("algo_name", ["reinforce", "q_learning"])
+@pytest.mark.parametrize("algo_name", ["reinforce", "dqn", "q_learning"])
 def test_every_algorithm_trains_and_evaluates_from_the_command_line(algo_name, tmp_path, capsys):
     out = tmp_path / algo_name
     argv = ["train", algo_name, "--seeds", "2", "--no-progress", "--eval-episodes", "2",

@@ -7,6 +7,8 @@ from rljax import algos
 TINY = {
     "ppo": dict(num_envs=2, num_steps=16, total_timesteps=2 * 16 * 3, num_minibatches=2, update_epochs=1),
     "reinforce": dict(num_envs=2, total_timesteps=2 * 500 * 2, policy_hidden=(8,), value_hidden=(8,)),
+    "dqn": dict(num_envs=2, buffer_size=64, batch_size=8, total_timesteps=48, learning_starts=8,
+                train_frequency=2, target_update_interval=8, epsilon_decay_steps=20, hidden_sizes=(8,)),
     "q_learning": dict(num_envs=2, num_steps=10, total_timesteps=2 * 10 * 3),
 }
 

@@ -401,6 +401,25 @@ def train(
     return run(init(rng, config), config, config.num_iterations, progress)
 
 
+def act(
+    config: Config,
+    state: TrainState,
+    obs: jax.Array,
+    key: jax.Array,
+    greedy: bool = True,
+    epsilon: float | jax.Array | None = None,
+) -> jax.Array:
+    """Actions int32[N] for observations [N, ...]: argmax Q, or epsilon-greedy.
+
+    Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`).
+    """
+    env, _ = rljax.make(config.env_id)
+    q_values = make_network(config, env.num_actions).apply(state.params, obs)
+    if greedy:
+        return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+    return epsilon_greedy(key, q_values, config.epsilon_end if epsilon is None else epsilon)
+
+
 def evaluate(
     key: jax.Array,
     config: Config,
@@ -414,13 +433,5 @@ def evaluate(
     greedy: argmax Q. Otherwise epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
     env, env_params = rljax.make(config.env_id)
-    network = make_network(config, env.num_actions)
-    eval_epsilon = 0.0 if greedy else (config.epsilon_end if epsilon is None else epsilon)
-
-    def act(params, obs, key):
-        q_values = network.apply(params, obs)
-        if greedy:
-            return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-        return epsilon_greedy(key, q_values, eval_epsilon)
-
-    return episode_returns(key, act, state.params, env, env_params, num_episodes)
+    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy, epsilon)  # noqa: E731
+    return episode_returns(key, policy, state, env, env_params, num_episodes)
