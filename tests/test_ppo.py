@@ -211,7 +211,7 @@ def test_metrics_have_one_entry_per_iteration(small_run):
     _, metrics = small_run
     expected = {
         "env_steps", "episode_return", "episode_length", "policy_loss", "value_loss", "entropy",
-        "approx_kl", "clip_fraction", "learning_rate", "kl_beta", "diverged",
+        "approx_kl", "clip_fraction", "learning_rate", "kl_beta", "diverged", "episodes_completed",
     }
     assert expected <= set(metrics)
     for name in expected:

@@ -450,6 +450,7 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         "env_steps": iteration * config.steps_per_iteration,
         "episode_return": episode_return,
         "episode_length": episode_length,
+        "episodes_completed": jnp.sum(completed.done).astype(jnp.int32),
         **losses,
         "learning_rate": lr,
         "kl_beta": kl_beta,
