@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -34,3 +34,26 @@ def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -
     """
     diverged = jnp.logical_or(diverged, jnp.logical_not(finite))
     return select_tree(diverged, old, new), diverged
+
+
+def scan_iterations(
+    iteration: Callable[[Any], tuple[Any, dict]],
+    state: Any,
+    num_iterations: int,
+    progress: Callable[[dict], Any] | None = None,
+) -> tuple[Any, dict]:
+    """Run `iteration(state) -> (state, metrics)` `num_iterations` times as one `lax.scan`.
+
+    Returns the final state and the metrics stacked to leading axis [num_iterations]. If
+    `progress` is given, it receives each iteration's scalar (0-d) metrics on the host through
+    `jax.debug.callback`; that changes no result.
+    """
+
+    def body(state: Any, _: Any):
+        state, metrics = iteration(state)
+        if progress is not None:
+            scalars = {k: v for k, v in metrics.items() if jnp.ndim(v) == 0}
+            jax.debug.callback(progress, scalars)
+        return state, metrics
+
+    return jax.lax.scan(body, state, None, length=num_iterations)

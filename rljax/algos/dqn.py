@@ -43,7 +43,7 @@ from rljax.envs import is_known
 from rljax.evaluate import episode_returns
 from rljax.networks import QNetwork
 from rljax.rollout import EnvRunner, init_runner, mean_completed, step_envs
-from rljax.training import guarded_update
+from rljax.training import guarded_update, scan_iterations
 
 LOSSES = ("mse", "huber")
 
@@ -383,13 +383,9 @@ def run(
     env, env_params = rljax.make(config.env_id)
     network = make_network(config, env.num_actions)
 
-    def body(state: TrainState, _):
-        state, metrics = _iteration(state, config, env, env_params, network)
-        if progress is not None:
-            jax.debug.callback(progress, metrics)
-        return state, metrics
-
-    return jax.lax.scan(body, state, None, length=num_iterations)
+    return scan_iterations(
+        lambda s: _iteration(s, config, env, env_params, network), state, num_iterations, progress
+    )
 
 
 def train(

@@ -35,7 +35,7 @@ from rljax.networks import (
 )
 from rljax.returns import gae
 from rljax.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
-from rljax.training import all_finite, guarded_update
+from rljax.training import all_finite, guarded_update, scan_iterations
 
 OBJECTIVES = ("clip", "kl_penalty", "none")
 
@@ -488,13 +488,7 @@ def run(
     """
     parts = make_parts(config)
 
-    def body(state: TrainState, _):
-        state, metrics = iterate(state, config, parts)
-        if progress is not None:
-            jax.debug.callback(progress, metrics)
-        return state, metrics
-
-    return jax.lax.scan(body, state, None, length=num_iterations)
+    return scan_iterations(lambda s: iterate(s, config, parts), state, num_iterations, progress)
 
 
 def train(

@@ -20,7 +20,7 @@ from rljax.config import check, check_choice, check_positive_int, config_datacla
 from rljax.envs.frozen_lake import MAPS
 from rljax.evaluate import episode_returns
 from rljax.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
-from rljax.training import all_finite, guarded_update
+from rljax.training import all_finite, guarded_update, scan_iterations
 
 
 @config_dataclass
@@ -284,13 +284,7 @@ def run(
     iteration's scalar metrics (through `jax.debug.callback`; it does not change results).
     """
 
-    def body(state: TrainState, _):
-        state, metrics = _iteration(state, config)
-        if progress is not None:
-            jax.debug.callback(progress, metrics)
-        return state, metrics
-
-    return jax.lax.scan(body, state, None, length=num_iterations)
+    return scan_iterations(lambda s: _iteration(s, config), state, num_iterations, progress)
 
 
 def train(

@@ -57,7 +57,7 @@ from rljax.networks import (
 )
 from rljax.returns import discounted_returns
 from rljax.rollout import init_runner, rollout
-from rljax.training import all_finite, guarded_update
+from rljax.training import all_finite, guarded_update, scan_iterations
 
 
 @config_dataclass
@@ -369,14 +369,9 @@ def run(
     """
     env, env_params = rljax.make(config.env_id)
 
-    def body(state, _):
-        state, metrics = _iteration(config, env, env_params, state)
-        if progress is not None:
-            scalars = {k: v for k, v in metrics.items() if k != "episode_returns"}
-            jax.debug.callback(progress, scalars)
-        return state, metrics
-
-    return jax.lax.scan(body, state, None, length=num_iterations)
+    return scan_iterations(
+        lambda s: _iteration(config, env, env_params, s), state, num_iterations, progress
+    )
 
 
 def train(
