@@ -36,6 +36,11 @@ def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -
     return select_tree(diverged, old, new), diverged
 
 
+# At most this many progress callbacks per `run` call: each is a host round trip, and one per
+# iteration made a short PPO run three times slower.
+PROGRESS_UPDATES = 100
+
+
 def scan_iterations(
     iteration: Callable[[Any], tuple[Any, dict]],
     state: Any,
@@ -45,15 +50,20 @@ def scan_iterations(
     """Run `iteration(state) -> (state, metrics)` `num_iterations` times as one `lax.scan`.
 
     Returns the final state and the metrics stacked to leading axis [num_iterations]. If
-    `progress` is given, it receives each iteration's scalar (0-d) metrics on the host through
+    `progress` is given, it receives the scalar (0-d) metrics of every k-th iteration and of the
+    last one (k = ceil(num_iterations / PROGRESS_UPDATES)) on the host through
     `jax.debug.callback`; that changes no result.
     """
+    every = max(1, -(-num_iterations // PROGRESS_UPDATES))
 
-    def body(state: Any, _: Any):
+    def body(state: Any, index: jax.Array):
         state, metrics = iteration(state)
         if progress is not None:
             scalars = {k: v for k, v in metrics.items() if jnp.ndim(v) == 0}
-            jax.debug.callback(progress, scalars)
+            report = jnp.logical_or(index % every == every - 1, index == num_iterations - 1)
+            jax.lax.cond(
+                report, lambda m: jax.debug.callback(progress, m), lambda m: None, scalars
+            )
         return state, metrics
 
-    return jax.lax.scan(body, state, None, length=num_iterations)
+    return jax.lax.scan(body, state, jnp.arange(num_iterations))
