@@ -303,7 +303,7 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
                 progress: Callable | None = None) -> tuple[Any, dict, float]:
     """vmapped `init` (unless `state` is given) and `run` over seed keys [S].
 
-    Returns (state [S, ...], metrics [S, iterations], compile seconds).
+    Returns (state [S, ...], metrics [S, iterations], compile seconds, run seconds).
     """
     import jax
 
@@ -314,9 +314,10 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
     start = time.perf_counter()
     compiled = run.lower(state, config).compile()
     compile_s = time.perf_counter() - start
+    start = time.perf_counter()
     state, metrics = compiled(state, config)
     jax.block_until_ready(metrics)
-    return state, metrics, compile_s
+    return state, metrics, compile_s, time.perf_counter() - start
 
 
 def command_train(args: list[str]) -> int:
@@ -364,7 +365,8 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     done_iterations = 0 if resume is None else int(resume["iterations"])
     state = None if resume is None else resume["state"]
     all_metrics = [] if resume is None else [resume["metrics"]]
-    compile_total, start = 0.0, time.perf_counter()
+    compile_total, run_total, start = 0.0, 0.0, time.perf_counter()
+    steps_before = 0 if resume is None else int(np.asarray(resume["metrics"]["env_steps"])[:, -1].sum())
     steps_per_iteration = config.steps_per_iteration
     bar = None
     if options.progress:
@@ -379,8 +381,9 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
             consumed += size
             remaining = remaining[1:]
         for size in remaining:
-            state, metrics, compile_s = train_seeds(algo, config, keys, state, size, bar)
+            state, metrics, compile_s, run_s = train_seeds(algo, config, keys, state, size, bar)
             compile_total += compile_s
+            run_total += run_s
             all_metrics.append(jax.device_get(metrics))
             done_iterations += size
             merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
@@ -412,7 +415,8 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "wall_s": wall_s,
         "compile_s": compile_total,
         "env_steps_total": env_steps,
-        "env_steps_per_s": env_steps / max(wall_s - compile_total, 1e-9),
+        "run_s": run_total,
+        "env_steps_per_s": (env_steps - steps_before) / max(run_total, 1e-9),
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)

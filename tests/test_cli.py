@@ -112,9 +112,9 @@ def test_progress_bar_leaves_results_unchanged():
     bar = cli.ProgressBar(config.num_iterations * config.steps_per_iteration, 2, refresh_s=0.0)
     seen = []
     record = lambda metrics: (seen.append(metrics), bar(metrics))  # noqa: E731
-    _, with_bar, _ = cli.train_seeds(ppo, config, keys, progress=record)
+    _, with_bar, _, _ = cli.train_seeds(ppo, config, keys, progress=record)
     bar.close()
-    _, without, _ = cli.train_seeds(ppo, config, keys)
+    _, without, _, _ = cli.train_seeds(ppo, config, keys)
     assert bar.max_steps == config.num_iterations * config.steps_per_iteration
     assert len(seen) == 2 * config.num_iterations
     for name in without:
