@@ -83,6 +83,18 @@ def check_choice(config: Any, name: str, choices: Iterable[Any]) -> None:
         )
 
 
+def check_env_id(config: Any) -> None:
+    """Raise ValueError unless `config.env_id` names an environment `rljax.make` knows."""
+    from rljax import envs
+
+    if not isinstance(config.env_id, str) or not envs.is_known(config.env_id):
+        raise ValueError(
+            f"{type(config).__name__}.env_id = {config.env_id!r} is invalid: not a known "
+            "environment id; rljax provides " + ", ".join(repr(i) for i in envs.known_ids())
+            + " and gymnax's registry the rest"
+        )
+
+
 def check_positive_int(config: Any, *names: str) -> None:
     """Raise ValueError unless each named field is a positive Python int."""
     for name in names:

@@ -31,6 +31,7 @@ import optax
 import rljax
 from rljax import replay
 from rljax.config import (
+    check_env_id,
     check,
     check_choice,
     check_hidden_sizes,
@@ -39,7 +40,6 @@ from rljax.config import (
     leaf,
     static,
 )
-from rljax.envs import is_known
 from rljax.evaluate import episode_returns
 from rljax.networks import QNetwork
 from rljax.rollout import EnvRunner, init_runner, mean_completed, step_envs
@@ -85,8 +85,7 @@ class Config:
     )
 
     def __post_init__(self) -> None:
-        if not isinstance(self.env_id, str) or not is_known(self.env_id):
-            raise ValueError(f"Config.env_id = {self.env_id!r} is invalid: not a known environment")
+        check_env_id(self)
         check_positive_int(
             self,
             "total_timesteps",

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import optax
 
 from rljax.config import (
+    check_env_id,
     check,
     check_choice,
     check_hidden_sizes,
@@ -24,7 +25,7 @@ from rljax.config import (
     leaf,
     static,
 )
-from rljax.envs import is_known, make
+from rljax.envs import make
 from rljax.evaluate import episode_returns
 from rljax.networks import (
     ActorCritic,
@@ -74,10 +75,7 @@ class Config:
     kl_beta_init: float = leaf(1.0, "'kl_penalty': initial penalty coefficient beta")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.env_id, str) or not is_known(self.env_id):
-            raise ValueError(
-                f"Config.env_id = {self.env_id!r} is invalid: not a known environment id"
-            )
+        check_env_id(self)
         check_positive_int(
             self, "total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches"
         )

@@ -39,6 +39,7 @@ import optax
 
 import rljax.envs
 from rljax.config import (
+    check_env_id,
     check,
     check_choice,
     check_hidden_sizes,
@@ -93,11 +94,7 @@ class Config:
     gamma: float = leaf(0.99, "discount factor in (0, 1]")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.env_id, str) or not rljax.envs.is_known(self.env_id):
-            raise ValueError(
-                f"Config.env_id = {self.env_id!r} is invalid: known ids are "
-                + ", ".join(repr(i) for i in rljax.envs.known_ids())
-            )
+        check_env_id(self)
         check_positive_int(self, "num_envs", "total_timesteps")
         check_choice(self, "optimizer", ("adam", "sgd"))
         check_choice(self, "baseline", ("none", "value"))
