@@ -28,6 +28,7 @@ _SUBMODULES = {
     "plotting": "rljax.plotting",
     "render": "rljax.render",
     "devices": "rljax.devices",
+    "cache": "rljax.cache",
 }
 
 
@@ -36,6 +37,16 @@ def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
     from rljax.envs import make as make_env
 
     return make_env(env_id, **env_kwargs)
+
+
+def enable_compilation_cache(path: Any = None) -> str | None:
+    """Turn on JAX's persistent compilation cache (see `rljax.cache.enable_compilation_cache`).
+
+    Off unless called; the `rljax` command line turns it on by default. Returns the folder.
+    """
+    from rljax.cache import enable_compilation_cache as enable
+
+    return enable(path)
 
 
 def __getattr__(name: str) -> Any:
@@ -50,4 +61,4 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_SUBMODULES])
 
 
-__all__ = ["make", "__version__", *_SUBMODULES]
+__all__ = ["make", "enable_compilation_cache", "__version__", *_SUBMODULES]
