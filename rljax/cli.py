@@ -54,8 +54,9 @@ class RunOptions:
     """replace an existing run folder"""
     eval_episodes: int = 100
     """greedy evaluation episodes per seed after training"""
-    chunks: int = 1
-    """train in this many chunks with a checkpoint after each (resume with `rljax resume`)"""
+    chunks: int = 10
+    """checkpoints per run: one about every 1/chunks of the iterations and one at the end, so an
+    interrupted run (Ctrl-C, SIGTERM) continues with `rljax resume`"""
     progress: bool = True
     """show a live progress bar (updated from inside the compiled program)"""
 
@@ -255,69 +256,195 @@ def read_metrics_csv(path: Path) -> dict[str, Any]:
 # progress
 
 
-class ProgressBar:
-    """A tqdm bar fed by `jax.debug.callback` from inside the compiled scan.
+class Progress:
+    """What `rljax train` shows while it works: a compiling phase, then the run.
 
-    Under vmap the callback runs once per member and iteration; the bar advances by whole
-    iterations of all members and refreshes at most `refresh_s` apart.
+    Steps are counted over all seeds together (aggregate), as in the summary line, and the rate
+    clock starts when the program starts running, so the last rate shown is the summary's. On a
+    terminal: a tqdm bar; otherwise (CI logs, pipes) a plain line about every 10%.
     """
 
-    def __init__(self, total_steps: int, num_members: int, start_steps: int = 0, refresh_s: float = 0.25):
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=total_steps, initial=start_steps, unit="step", unit_scale=True,
-                        dynamic_ncols=True, file=sys.stderr)
-        self.num_members = num_members
+    def __init__(self, total_steps: int, num_seeds: int, start_steps: int = 0,
+                 stream: Any = None, tty: bool | None = None, refresh_s: float = 0.25):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.total = total_steps
+        self.num_seeds = num_seeds
+        self.steps = start_steps
+        self.start_steps = start_steps
         self.refresh_s = refresh_s
-        self.last = 0.0
-        self.max_steps = start_steps
-        self.returns: list[float] = []
+        self.bar = None
+        self.rate = 0.0
+        self.next_line = 0.1 * (1 + int(10 * start_steps / max(total_steps, 1)))
+        self.episode_return = float("nan")
 
-    def __call__(self, metrics: dict[str, Any]) -> None:
-        steps = int(metrics["env_steps"])
-        self.max_steps = max(self.max_steps, steps)
-        self.returns = (self.returns + [float(metrics["episode_return"])])[-self.num_members:]
-        now = time.monotonic()
-        if now - self.last >= self.refresh_s:
-            self.last = now
-            self.bar.n = min(self.max_steps, self.bar.total)
-            self.bar.set_postfix(episode_return=f"{sum(self.returns) / len(self.returns):.1f}", refresh=False)
+    def _print(self, text: str, end: str = "\n") -> None:
+        self.stream.write(text + end)
+        self.stream.flush()
+
+    def compiling(self, compile_call: Callable[[], Any]) -> tuple[Any, float, bool]:
+        """Run `compile_call()` showing its elapsed time; returns (result, seconds, cached)."""
+        import threading
+
+        import jax
+
+        hits = []
+        listener = lambda name, **_: hits.append(name) if name.endswith("cache_hits") else None  # noqa: E731
+        jax.monitoring.register_event_listener(listener)
+        done = threading.Event()
+        start = time.perf_counter()
+        if self.tty:
+            def tick():
+                while not done.wait(self.refresh_s):
+                    self._print(f"\rcompiling... {time.perf_counter() - start:.1f} s", end="")
+            thread = threading.Thread(target=tick, daemon=True)
+            thread.start()
+        else:
+            self._print("compiling...")
+        try:
+            result = compile_call()
+        finally:
+            done.set()
+            _unregister_event_listener(listener)
+        seconds = time.perf_counter() - start
+        cached = bool(hits)
+        word = "loaded from the compilation cache" if cached else "compiled"
+        self._print(("\r" if self.tty else "") + f"{word} in {seconds:.1f} s" + " " * 10)
+        return result, seconds, cached
+
+    def start(self) -> None:
+        """The program is compiled and starts running."""
+        if self.tty and self.bar is None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, initial=self.steps, file=self.stream, dynamic_ncols=True,
+                            unit="step", unit_scale=True, mininterval=self.refresh_s,
+                            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} env steps "
+                                       "(all seeds) [{elapsed}<{remaining}{postfix}]")
+
+    def update(self, steps: int, episode_return: float, run_seconds: float) -> None:
+        """All seeds together have taken `steps` env steps in `run_seconds` of running
+        (compilation and checkpoints excluded: the summary line's clock); their mean return."""
+        self.steps = steps
+        self.episode_return = episode_return
+        self.rate = (steps - self.start_steps) / max(run_seconds, 1e-9)
+        postfix = f"{self.rate:,.0f} steps/s, return {episode_return:.1f}"
+        if self.bar is not None:
+            self.bar.n = min(steps, self.total)
+            self.bar.set_postfix_str(postfix, refresh=False)
             self.bar.refresh()
+        elif not self.tty:
+            while self.next_line <= 1.0 + 1e-9 and steps >= self.next_line * self.total - 1e-6:
+                self._print(f"{100 * self.next_line:3.0f}% {steps:,}/{self.total:,} env steps "
+                            f"(all {self.num_seeds} seeds), {postfix}")
+                self.next_line += 0.1
 
     def close(self) -> None:
-        self.bar.n = min(self.max_steps, self.bar.total)
-        self.bar.refresh()
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _unregister_event_listener(listener: Callable) -> None:
+    from jax._src import monitoring
+
+    try:
+        monitoring._unregister_event_listener_by_callback(listener)  # noqa: SLF001
+    except Exception:  # no public way to unregister in jax 0.9; a stale listener is harmless
+        pass
 
 
 # --------------------------------------------------------------------------------------------
 # commands
 
 
-def _chunk_sizes(total: int, chunks: int) -> list[int]:
-    base, extra = divmod(total, chunks)
-    return [base + (1 if i < extra else 0) for i in range(chunks) if base + (1 if i < extra else 0) > 0]
+# Host calls per run when a progress bar is shown, and checkpoints per run by default.
+PROGRESS_CHUNKS = 50
+DEFAULT_CHECKPOINTS = 10
+
+
+def _seed_program(algo: Any, num_iterations: int) -> Any:
+    """jit(vmap(run)) over seeds for chunks of `num_iterations`: one function per (algo, size),
+    so jax's caches serve every later chunk, and no host callback keeps it from the persistent
+    cache."""
+    import jax
+
+    key = (algo.__name__, num_iterations)
+    if key not in _SEED_PROGRAMS:
+        run = jax.vmap(lambda state, config: algo.run(state, config, num_iterations), in_axes=(0, None))
+        _SEED_PROGRAMS[key] = jax.jit(run, donate_argnums=0)
+    return _SEED_PROGRAMS[key]
+
+
+_SEED_PROGRAMS: dict[tuple, Any] = {}
+_COMPILED: dict[tuple, Any] = {}
+
+
+def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Progress | None) -> tuple[Any, float]:
+    """The compiled chunk program for these shapes (compiled once per process); compile seconds."""
+    import jax
+
+    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in jax.tree.leaves(state))
+    key = (algo.__name__, size, jax.tree.structure(config), shapes)
+    if key in _COMPILED:
+        return _COMPILED[key], 0.0
+    program = _seed_program(algo, size)
+    compile_call = lambda: program.lower(state, config).compile()  # noqa: E731
+    if progress is None:
+        start = time.perf_counter()
+        compiled = compile_call()
+        seconds = time.perf_counter() - start
+    else:
+        compiled, seconds, _ = progress.compiling(compile_call)
+    _COMPILED[key] = compiled
+    return compiled, seconds
 
 
 def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterations: int | None = None,
-                progress: Callable | None = None) -> tuple[Any, dict, float]:
-    """vmapped `init` (unless `state` is given) and `run` over seed keys [S].
+                progress: Progress | None = None, start_iteration: int = 0,
+                on_chunk: Callable[[Any, list, int], None] | None = None,
+                target_chunks: int = PROGRESS_CHUNKS) -> tuple[Any, dict, float, float]:
+    """vmapped `init` (unless `state` is given) and `run` over seed keys [S], driven from the host.
 
+    The iterations run in chunks (`rljax.training.chunk_sizes`): after each, `progress` is
+    updated and `on_chunk(state, metrics so far, iterations done)` may save a checkpoint.
+    Chunked runs are bitwise the same as one call of `run`.
     Returns (state [S, ...], metrics [S, iterations], compile seconds, run seconds).
     """
     import jax
+    import numpy as np
 
-    n = config.num_iterations if num_iterations is None else num_iterations
+    from rljax.training import chunk_sizes
+
+    n = config.num_iterations - start_iteration if num_iterations is None else num_iterations
     if state is None:
-        state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)), static_argnums=())(keys, config)
-    run = jax.jit(jax.vmap(lambda s, c: algo.run(s, c, n, progress), in_axes=(0, None)))
-    start = time.perf_counter()
-    compiled = run.lower(state, config).compile()
-    compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    state, metrics = compiled(state, config)
-    jax.block_until_ready(metrics)
-    return state, metrics, compile_s, time.perf_counter() - start
+        state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))(keys, config)
+    else:
+        state = jax.tree.map(jax.numpy.array, state)  # own buffers: chunks donate them
+    sizes = chunk_sizes(n, target_chunks)
+    compile_s = run_s = 0.0
+    metrics_parts: list[dict] = []
+    done = start_iteration
+    steps_per_iteration = config.steps_per_iteration
+    num_seeds = keys.shape[0]
+    for size in sizes:
+        compiled, seconds = _compiled_chunk(algo, config, state, size, progress)
+        compile_s += seconds
+        if progress is not None:
+            progress.start()
+        start = time.perf_counter()
+        state, metrics = compiled(state, config)
+        metrics = jax.device_get(metrics)
+        run_s += time.perf_counter() - start
+        metrics_parts.append(metrics)
+        done += size
+        if progress is not None:
+            progress.update(done * steps_per_iteration * num_seeds,
+                            float(np.nanmean(np.asarray(metrics["episode_return"])[:, -1])), run_s)
+        if on_chunk is not None:
+            on_chunk(state, metrics_parts, done)
+    merged = {k: np.concatenate([m[k] for m in metrics_parts], axis=1) for k in metrics_parts[0]}
+    return state, merged, compile_s, run_s
 
 
 def command_train(args: list[str]) -> int:
@@ -342,6 +469,12 @@ def command_train(args: list[str]) -> int:
     return _train_into(folder, algo_name, algo, config, options)
 
 
+def _write_status(folder: Path, done: int, total: int) -> None:
+    """status.json: whether the run is complete, and how far its checkpoint got."""
+    write_json(folder / "status.json", {"complete": done >= total, "iterations_done": done,
+                                        "iterations_total": total})
+
+
 def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: RunOptions,
                 resume: Any = None) -> int:
     import jax
@@ -358,50 +491,52 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "eval_episodes": options.eval_episodes,
         "chunks": options.chunks,
     }
+    total = config.num_iterations
     if resume is None:
         write_json(folder / "config.json", run_info)
+        _write_status(folder, 0, total)
     keys = jax.random.split(jax.random.key(options.seed), options.seeds)
-    sizes = _chunk_sizes(config.num_iterations, options.chunks)
-    done_iterations = 0 if resume is None else int(resume["iterations"])
-    state = None if resume is None else resume["state"]
-    all_metrics = [] if resume is None else [resume["metrics"]]
-    compile_total, run_total, start = 0.0, 0.0, time.perf_counter()
-    steps_before = 0 if resume is None else int(np.asarray(resume["metrics"]["env_steps"])[:, -1].sum())
+    done_before = 0 if resume is None else int(resume["iterations"])
+    earlier = [] if resume is None else [jax.device_get(resume["metrics"])]
     steps_per_iteration = config.steps_per_iteration
-    bar = None
+    progress = None
     if options.progress:
-        bar = ProgressBar(config.num_iterations * steps_per_iteration, options.seeds,
-                          start_steps=done_iterations * steps_per_iteration)
+        progress = Progress(total * steps_per_iteration * options.seeds, options.seeds,
+                            start_steps=done_before * steps_per_iteration * options.seeds)
+    # A checkpoint at the first chunk boundary past each 1/chunks of the run (the last: its end).
+    pending = [t for t in (-(-total * i // options.chunks) for i in range(1, options.chunks + 1))
+               if t > done_before]
+
+    def save(state, parts, done):
+        if not pending or done < pending[0]:
+            return
+        while pending and pending[0] <= done:
+            pending.pop(0)
+        merged = {k: np.concatenate([m[k] for m in earlier + parts], axis=1) for k in parts[0]}
+        checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
+                        num_seeds=options.seeds, extra={"iterations": done}, overwrite=True)
+        _write_status(folder, done, total)
+
+    target_chunks = PROGRESS_CHUNKS if options.progress else len(pending)
+    start = time.perf_counter()
     try:
-        remaining = sizes
-        consumed = 0
-        for size in sizes:  # skip chunks already done when resuming
-            if consumed >= done_iterations:
-                break
-            consumed += size
-            remaining = remaining[1:]
-        for size in remaining:
-            state, metrics, compile_s, run_s = train_seeds(algo, config, keys, state, size, bar)
-            compile_total += compile_s
-            run_total += run_s
-            all_metrics.append(jax.device_get(metrics))
-            done_iterations += size
-            merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
-            checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
-                            num_seeds=options.seeds, extra={"iterations": done_iterations},
-                            overwrite=True)
+        state, metrics, compile_s, run_s = train_seeds(
+            algo, config, keys, None if resume is None else resume["state"], progress=progress,
+            start_iteration=done_before, on_chunk=save, target_chunks=target_chunks)
     finally:
-        if bar is not None:
-            bar.close()
+        if progress is not None:
+            progress.close()
     wall_s = time.perf_counter() - start
-    metrics = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
+    metrics = {k: np.concatenate([m[k] for m in earlier] + [metrics[k]], axis=1) for k in metrics}
     write_metrics_csv(folder / "metrics.csv", metrics)
     returns = evaluate_seeds(algo, config, state, options.eval_episodes, options.seed)
     per_seed = returns.mean(axis=1)
     env_steps = int(np.asarray(metrics["env_steps"])[:, -1].sum())
+    steps_run = (total - done_before) * steps_per_iteration * options.seeds
     from rljax import stats
 
     score, low, high = stats.iqm_ci(per_seed)
+    rate = steps_run / max(run_s, 1e-9)
     summary = {
         "algo": algo_name,
         "env_id": config.env_id,
@@ -413,10 +548,11 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "eval_return_iqm_ci95": [low, high],
         "diverged_seeds": int(np.asarray(metrics["diverged"])[:, -1].sum()),
         "wall_s": wall_s,
-        "compile_s": compile_total,
+        "compile_s": compile_s,
         "env_steps_total": env_steps,
-        "run_s": run_total,
-        "env_steps_per_s": (env_steps - steps_before) / max(run_total, 1e-9),
+        "run_s": run_s,
+        "env_steps_per_s": rate,
+        "env_steps_per_s_counts": "all seeds together, running time only (compilation excluded)",
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)
@@ -424,7 +560,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
         f"{summary['eval_return_mean']:.1f} (IQM {summary['eval_return_iqm']:.1f}, 95% CI "
         f"[{low:.1f}, {high:.1f}]), {summary['diverged_seeds']} diverged, "
-        f"{summary['env_steps_per_s']:,.0f} env steps/s, compile {compile_total:.1f} s -> {folder}"
+        f"{rate:,.0f} env steps/s (all seeds), compile {compile_s:.1f} s -> {folder}"
     )
     return 0
 
@@ -749,11 +885,35 @@ def _apply_cpu_devices(argv: list[str]) -> list[str]:
     return argv[:index] + argv[index + 2:]
 
 
+def _apply_cache(argv: list[str]) -> list[str]:
+    """The persistent compilation cache, on unless `--no-cache` (any command) or `RLJAX_CACHE_DIR=`."""
+    from rljax import cache
+
+    if "--no-cache" in argv:
+        return [a for a in argv if a != "--no-cache"]
+    if cache.default_cache_dir() is not None:
+        cache.quiet_xla_cpu_cache_logs()
+        cache.enable_compilation_cache()
+    return argv
+
+
+def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rljax` console script; returns the exit status."""
+    import signal
+
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        previous_handler = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    except ValueError:  # not the main thread
+        previous_handler = None
+    try:
         argv = _apply_cpu_devices(argv)
+        if argv and argv[0] not in ("-h", "--help"):
+            argv = _apply_cache(argv)
         if not argv or argv[0] in ("-h", "--help"):
             _print_help()
             return 0 if argv else 2
@@ -765,8 +925,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rljax: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("rljax: interrupted", file=sys.stderr)
+        print("rljax: interrupted; a run folder keeps its last checkpoint (rljax resume FOLDER)",
+              file=sys.stderr)
         return 130
+    finally:
+        if previous_handler is not None:
+            signal.signal(signal.SIGTERM, previous_handler)
 
 
 if __name__ == "__main__":

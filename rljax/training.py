@@ -67,3 +67,23 @@ def scan_iterations(
         return state, metrics
 
     return jax.lax.scan(body, state, jnp.arange(num_iterations))
+
+
+def chunk_sizes(num_iterations: int, target_chunks: int) -> list[int]:
+    """Iterations per host call when a run is driven in about `target_chunks` calls.
+
+    Every chunk has the same size where a divisor of `num_iterations` lies within a factor of
+    two of `num_iterations / target_chunks`, so one compiled program serves the whole run;
+    otherwise equal chunks and one shorter last chunk (two programs). Sums to `num_iterations`.
+    """
+    if num_iterations < 1 or target_chunks < 1:
+        raise ValueError(f"num_iterations and target_chunks must be >= 1, got {num_iterations}, {target_chunks}")
+    ideal = max(1, num_iterations // target_chunks)
+    divisors = [d for d in range(max(1, ideal // 2), min(num_iterations, 2 * ideal) + 1)
+                if num_iterations % d == 0]
+    if divisors:
+        size = min(divisors, key=lambda d: (abs(d - ideal), d))
+        return [size] * (num_iterations // size)
+    size = -(-num_iterations // target_chunks)
+    full, rest = divmod(num_iterations, size)
+    return [size] * full + ([rest] if rest else [])

@@ -1,6 +1,7 @@
 """The `rljax` command line end to end with tiny configs in a temporary folder."""
 
 import json
+import time
 
 import jax
 import numpy as np
@@ -106,19 +107,37 @@ def test_bad_input_prints_one_line_and_exits_2(argv, message, capsys):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_progress_bar_leaves_results_unchanged():
-    config = tiny_config("ppo")
+def test_progress_reports_a_compiling_phase_then_plain_lines_and_leaves_results_unchanged():
+    import io
+
+    config = tiny_config("ppo", total_timesteps=2 * 16 * 10)
     keys = jax.random.split(jax.random.key(0), 2)
-    bar = cli.ProgressBar(config.num_iterations * config.steps_per_iteration, 2, refresh_s=0.0)
-    seen = []
-    record = lambda metrics: (seen.append(metrics), bar(metrics))  # noqa: E731
-    _, with_bar, _, _ = cli.train_seeds(ppo, config, keys, progress=record)
-    bar.close()
-    _, without, _, _ = cli.train_seeds(ppo, config, keys)
-    assert bar.max_steps == config.num_iterations * config.steps_per_iteration
-    assert len(seen) == 2 * config.num_iterations
+    stream = io.StringIO()  # not a terminal: plain lines, no carriage returns
+    total = config.num_iterations * config.steps_per_iteration * 2
+    progress = cli.Progress(total, 2, stream=stream)
+    _, with_bar, compile_s, run_s = cli.train_seeds(ppo, config, keys, progress=progress)
+    progress.close()
+    _, without, _, _ = cli.train_seeds(ppo, config, keys, target_chunks=1)
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == "compiling..." and lines[1].startswith("compiled in ")
+    assert "\r" not in stream.getvalue()
+    assert [line.split("%")[0].strip() for line in lines[2:]] == [str(p) for p in range(10, 101, 10)]
+    assert lines[-1].startswith(f"100% {total:,}/{total:,} env steps (all 2 seeds)")
+    # the rate shown last is the summary's: all seeds' steps over the running time
+    assert f"{total / run_s:,.0f} steps/s" in lines[-1]
     for name in without:
         np.testing.assert_array_equal(np.asarray(with_bar[name]), np.asarray(without[name]), err_msg=name)
+
+
+def test_progress_on_a_terminal_redraws_the_compiling_time(monkeypatch):
+    import io
+
+    stream = io.StringIO()
+    progress = cli.Progress(100, 1, stream=stream, tty=True, refresh_s=0.01)
+    result, seconds, cached = progress.compiling(lambda: time.sleep(0.1) or "done")
+    assert result == "done" and not cached and seconds >= 0.1
+    text = stream.getvalue()
+    assert text.count("\rcompiling... ") >= 2 and "compiled in 0." in text
 
 
 def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatch):
