@@ -66,7 +66,21 @@ def stack_single_program(config: Any, grid: dict[str, Sequence[Any]]) -> Any:
 
 
 def member_bytes(algo: ModuleType, config: Any, num_eval_episodes: int) -> int:
-    """Bytes one member's outputs (final state, metrics, eval returns) occupy."""
+    """Bytes one member's outputs (final state, metrics, eval returns) occupy.
+
+    Traced once per (algorithm, config structure, episode count) and process: the shapes do not
+    depend on the leaf values.
+    """
+    key = (algo.__name__, jax.tree.structure(config), num_eval_episodes)
+    if key not in _MEMBER_BYTES:
+        _MEMBER_BYTES[key] = _member_bytes(algo, config, num_eval_episodes)
+    return _MEMBER_BYTES[key]
+
+
+_MEMBER_BYTES: dict[tuple, int] = {}
+
+
+def _member_bytes(algo: ModuleType, config: Any, num_eval_episodes: int) -> int:
     shapes = jax.eval_shape(
         lambda key: _train_and_evaluate(algo, key, config, num_eval_episodes), jax.random.key(0)
     )
@@ -160,6 +174,33 @@ def _gather(tree: Any) -> Any:
     )
 
 
+# Compiled sweep programs of this process, keyed on everything that changes the program: the
+# algorithm, the episode count, the devices, the stacked config's structure (its static fields)
+# and the shapes and dtypes of the inputs (member count included). A second sweep of the same
+# kind runs without tracing or compiling again.
+_PROGRAMS: dict[tuple, Any] = {}
+
+
+def _compiled_program(algo: ModuleType, num_eval_episodes: int, sharding: NamedSharding,
+                      key_data: jax.Array, configs: Any) -> Any:
+    inputs = (key_data, configs)
+    key = (
+        algo.__name__,
+        num_eval_episodes,
+        tuple(sharding.mesh.devices.flat),
+        jax.tree.structure(inputs),
+        tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves(inputs)),
+    )
+    if key not in _PROGRAMS:
+        def member(key_data, config):
+            key = jax.random.wrap_key_data(key_data)
+            return _train_and_evaluate(algo, key, config, num_eval_episodes)
+
+        program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
+        _PROGRAMS[key] = program.lower(key_data, configs).compile()
+    return _PROGRAMS[key]
+
+
 def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episodes: int,
                 devices: Sequence[Any] | None = None) -> tuple[Any, dict, np.ndarray, dict]:
     """Train and evaluate M members (keys [M], stacked configs [M]) sharded over `devices`.
@@ -174,13 +215,8 @@ def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episod
     key_data = _pad(jnp.asarray(jax.random.key_data(keys)), padded)
     configs = _pad(jax.tree.map(jnp.asarray, configs), padded)
 
-    def member(key_data, config):
-        key = jax.random.wrap_key_data(key_data)
-        return _train_and_evaluate(algo, key, config, num_eval_episodes)
-
-    program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
     start = time.perf_counter()
-    compiled = program.lower(key_data, configs).compile()
+    compiled = _compiled_program(algo, num_eval_episodes, sharding, key_data, configs)
     compile_s = time.perf_counter() - start
     key_data, configs = _place((key_data, configs), sharding)
     start = time.perf_counter()

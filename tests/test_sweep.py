@@ -108,3 +108,29 @@ def test_two_process_distributed_sweep_on_localhost():
     assert outputs[0] == outputs[1]  # every process holds the gathered result
     assert outputs[0]["devices"] == [2] and outputs[0]["padded"] == [4]
     assert np.asarray(outputs[0]["diverged"])[:, 0, -1].tolist() == [0, 1, 0]
+
+
+def test_two_sweeps_of_the_same_kind_trace_and_compile_once():
+    import types
+
+    import chex
+
+    traced = {"train": 0}
+
+    def train(rng, config):
+        traced["train"] += 1
+        return ppo.train(rng, config)
+
+    # a stand-in algorithm module: ppo's functions, its train counted per trace
+    counted = types.SimpleNamespace(__name__="tests.counted_ppo", train=train, evaluate=ppo.evaluate)
+    config = tiny_config("ppo")
+    first = sweep.sweep(counted, jax.random.key(0), config, num_seeds=2, num_eval_episodes=2)
+    after_first = traced["train"]
+    second = sweep.sweep(counted, jax.random.key(0), config, num_seeds=2, num_eval_episodes=2,
+                         grid={"learning_rate": [config.learning_rate]})
+    # the first call traces train twice (memory estimate, program); the second not at all
+    assert after_first == 2 and traced["train"] == 2
+    chex.assert_trees_all_equal(first["metrics"], second["metrics"])
+    # another member count or episode count is another program
+    sweep.sweep(counted, jax.random.key(0), config, num_seeds=3, num_eval_episodes=2)
+    assert traced["train"] == 3
