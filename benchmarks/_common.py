@@ -1,4 +1,4 @@
-"""Small pieces every benchmark shares: robust statistics, machine facts, timing, JSON output."""
+"""Small pieces every benchmark shares: robust statistics, provenance, timing, JSON output."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rljax import stats
+from rljax import machine
 from rljax.machine import machine_info as rljax_machine_info
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
@@ -45,6 +46,22 @@ def summarize(values: np.ndarray) -> dict[str, Any]:
 
 
 machine_info = rljax_machine_info
+
+PUREJAXRL_REPOSITORY = "github.com/luchris429/purejaxrl"
+"""The peer the PPO and DQN benchmarks load from a local checkout (recorded by its commit)."""
+
+
+def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
+    """The results file's provenance block (rljax.machine.provenance), taken before the work.
+
+    `purejaxrl`: the checkout path given on the command line, if any; it is recorded as
+    PureJaxRL's repository and commit, never as the path. Call `finish(block)` after the work.
+    """
+    peers = {} if purejaxrl is None else {"purejaxrl": (purejaxrl, PUREJAXRL_REPOSITORY)}
+    return machine.provenance(peers=peers)
+
+
+finish = machine.finish
 
 
 def timed(fn: Callable[[], Any]) -> tuple[Any, float]:

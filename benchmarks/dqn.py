@@ -26,7 +26,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import rljax  # noqa: E402
-from _common import machine_info as machine  # noqa: E402
+from _common import finish, provenance  # noqa: E402
 from _common import summarize as summary  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
 from rljax.evaluate import episode_returns  # noqa: E402
@@ -142,7 +142,6 @@ def run_purejaxrl(path: str, config: dqn.Config, num_seeds: int, eval_episodes: 
     timesteps = np.asarray(out["metrics"]["timesteps"][0])
     x, per_seed = curve(timesteps, np.asarray(out["metrics"]["returns"]))
     return {
-        "source": str(path),
         "eval_returns_per_seed_mean": summary(np.asarray(returns).mean(axis=1)),
         "eval_returns_all_episodes": summary(np.asarray(returns)),
         "compile_s_8_seeds": compile_s,
@@ -205,8 +204,7 @@ def main() -> None:
         "config": rljax.config.to_dict(config),
         "num_seeds": args.seeds,
         "eval_episodes": args.eval_episodes,
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "machine": machine(),
+        "provenance": provenance(args.purejaxrl),
     }
     result["rljax"] = run_rljax(config, args.seeds, args.eval_episodes)
     if args.purejaxrl:
@@ -217,11 +215,12 @@ def main() -> None:
                 result[f"speedup_vs_purejaxrl_per_{unit}_{n}"] = (
                     result["rljax"][key] / result["purejaxrl"][key]
                 )
-    result["machine"]["load_average_end"] = machine()["load_average_1_5_15min"]
+    finish(result["provenance"])
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     plot(result, out.with_suffix(".png"))
-    printable = {k: v for k, v in result.items() if k not in ("rljax", "purejaxrl", "config")}
+    printable = {k: v for k, v in result.items()
+                 if k not in ("rljax", "purejaxrl", "config", "provenance")}
     for name in ("rljax", "purejaxrl"):
         if name in result:
             r = result[name]
@@ -234,7 +233,7 @@ def main() -> None:
                   f"(per CPU second: {r['env_steps_per_cpu_s_1_seed']:.0f} / "
                   f"{r['env_steps_per_cpu_s_8_seeds']:.0f}); compile "
                   f"{r['compile_s_8_seeds']:.1f}s (all seeds) {r['compile_s_1_seed']:.1f}s (1)")
-    print(json.dumps({k: v for k, v in printable.items() if k != "command"}, indent=1))
+    print(json.dumps(printable, indent=1))
     print(f"wrote {out} and {out.with_suffix('.png')}")
 
 

@@ -4,7 +4,7 @@ Sets Gymnasium's state to ours, steps both with the same action, and reports the
 observation and (relative) state deviation and the flag counts, in float32 and float64.
 Writes results/env_parity.json. Needs the test extra (gymnasium).
 
-    python benchmarks/env_parity.py [--steps 5000]
+    python benchmarks/env_parity.py [--steps 5000] [--out results/env_parity.json]
 """
 
 from __future__ import annotations
@@ -19,14 +19,16 @@ sys.path.insert(0, ROOT)
 
 import jax  # noqa: E402
 
-from rljax.machine import machine_info  # noqa: E402
+from rljax import machine  # noqa: E402
 from tests.test_envs import POLICIES, compare_with_gymnasium  # noqa: E402
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="transitions per policy")
+    parser.add_argument("--out", default=os.path.join(ROOT, "results", "env_parity.json"))
     args = parser.parse_args()
+    provenance = machine.provenance()
     rows = []
     for precision in ("float32", "float64"):
         with jax.enable_x64(precision == "float64"):
@@ -41,9 +43,11 @@ def main() -> None:
     for r in rows:
         print(f"| {r['precision']} | {r['env_id']} | {r['policy']} | {r['transitions']} | {r['max_obs_abs_error']:.3g} "
               f"| {r['max_state_rel_error']:.3g} | {r['terminated']} | {r['truncated']} |")
-    os.makedirs(os.path.join(ROOT, "results"), exist_ok=True)
-    with open(os.path.join(ROOT, "results", "env_parity.json"), "w") as handle:
-        json.dump({"rows": rows, "machine": machine_info(), "command": "python benchmarks/env_parity.py"}, handle, indent=2)
+    machine.finish(provenance)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as handle:
+        json.dump({"rows": rows, "provenance": provenance}, handle, indent=2)
+    print("wrote", args.out)
 
 
 if __name__ == "__main__":

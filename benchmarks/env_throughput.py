@@ -13,15 +13,14 @@ Each implementation steps N environments with uniformly random actions, auto-res
     python benchmarks/env_throughput.py --quick         # small N, short runs (~30 s)
     python benchmarks/env_throughput.py --envs CartPole-v1 --num-envs 1 1024
 
-Prints a table and writes results/env_throughput.json (machine, versions, every figure).
+Prints a table and writes results/env_throughput.json (provenance: command, commit, versions,
+machine, load before and after; every figure).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import json
-import os
 import pathlib
 import sys
 import time
@@ -34,7 +33,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rljax.machine import machine_info as rljax_machine_info  # noqa: E402
+from rljax import machine as provenance_lib  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
@@ -182,17 +181,6 @@ def measure_gym(
 # ----------------------------------------------------------------------------- report
 
 
-def machine_info() -> dict[str, Any]:
-    """rljax's machine record plus the versions of the peers measured here."""
-    info = rljax_machine_info()
-    for package in ("gymnasium",):
-        try:
-            info["versions"][package] = importlib.metadata.version(package)
-        except importlib.metadata.PackageNotFoundError:
-            info["versions"][package] = None
-    return info
-
-
 def fmt_rate(rate: float | None) -> str:
     if rate is None:
         return "-"
@@ -256,10 +244,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     gym_seconds = args.gym_seconds or (0.5 if args.quick else 2.0)
     min_steps, max_steps = (100, 20_000) if args.quick else (200, 200_000)
 
-    machine = machine_info()
+    machine = provenance_lib.provenance(argv=None if argv is None else [sys.argv[0], *argv])
     print(
         f"{machine['cpu']}, {machine['cores']} cores, jax {machine['versions']['jax']},"
-        f" load average {machine['load_average_1_5_15min']}"
+        f" load average {machine['load_average_before']}"
     )
     results = []
     for env_id in args.envs:
@@ -283,18 +271,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 )
     print()
     print_table(results)
-    try:
-        machine["load_average_at_end"] = os.getloadavg()
-    except OSError:
-        pass
+    provenance_lib.finish(machine)
     report = {
-        "machine": machine,
+        "provenance": machine,
         "settings": {
             "quick": args.quick,
             "steps_budget": budget,
             "repeats": repeats,
             "gym_seconds": gym_seconds,
-            "command": " ".join([pathlib.Path(sys.argv[0]).name] + (argv if argv is not None else sys.argv[1:])),
         },
         "results": results,
     }

@@ -5,7 +5,7 @@
     python benchmarks/ppo.py --env Acrobot-v1 --purejaxrl /work/peers/purejaxrl
     python benchmarks/ppo.py --env CartPole-v1 --profile      # where an iteration's time goes
 
-Writes results/ppo_<env>.json (figures + machine) and results/ppo_<env>.png (learning curve).
+Writes results/ppo_<env>.json (figures + provenance) and results/ppo_<env>.png (learning curve).
 PureJaxRL is loaded from PATH at run time (never copied here); it speaks the old 5-value gymnax
 step, so it is given rljax's environment through a small adapter injected as its `gymnax.make`.
 """
@@ -295,23 +295,23 @@ def main() -> None:
 
     config = ppo.Config(env_id=args.env, total_timesteps=args.total_timesteps)
     steps_per_seed = config.num_iterations * config.steps_per_iteration
-    machine = _common.machine_info()
+    machine = _common.provenance(args.purejaxrl)
     print(f"PPO {args.env}: {config.num_iterations} iterations x {config.steps_per_iteration} "
           f"steps = {steps_per_seed} steps per seed; {machine['cpu']}, "
-          f"{machine['cores']} cores, load {machine['load_average_1_5_15min']}, jax {jax.__version__}")
+          f"{machine['cores']} cores, load {machine['load_average_before']}, jax {jax.__version__}")
 
     if args.profile:
         print("profile (1 seed):")
         profile(config, 50, args.trace_dir)
         return
 
-    result: dict = {"env_id": args.env, "config": to_dict(config), "machine": machine}
+    result: dict = {"env_id": args.env, "config": to_dict(config), "provenance": machine}
 
     # Throughput and learning: 1 seed, then the 8-seed run whose states are evaluated.
     peers = None
     if args.purejaxrl:
         peers, stubbed = load_purejaxrl(args.purejaxrl)
-        result["purejaxrl"] = {"path": args.purejaxrl, "stubbed_modules": stubbed}
+        result["purejaxrl"] = {"stubbed_modules": stubbed}
 
     def measure(name, compiled, keys, num_seeds):
         # CPU seconds of this process are reported beside wall seconds: on a shared machine
@@ -397,7 +397,7 @@ def main() -> None:
     # Before the first episode ends the metric holds its initial 0: leave those points out.
     shown = np.where(np.asarray(metrics["episode_length"]) > 0, curves, np.nan)
     plot_curve(png, args.env, env_steps, shown, "rljax PPO", extra)
-    result["machine"]["load_average_at_end"] = list(__import__("os").getloadavg())
+    _common.finish(result["provenance"])
     json_path = out_dir / f"ppo_{args.env}.json"
     _common.write_json(json_path, result)
     print(f"wrote {json_path} and {png}")

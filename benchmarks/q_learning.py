@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from rljax.algos import q_learning as ql  # noqa: E402
 from rljax.config import to_dict  # noqa: E402
-from rljax.machine import machine_info  # noqa: E402
+from rljax import machine  # noqa: E402
 
 CONFIGS = {
     "4x4": ql.Config(map_name="4x4", total_timesteps=400_000),
@@ -150,15 +150,16 @@ def main() -> None:
     parser.add_argument("--out", default=os.path.join("results", "q_learning.json"))
     args = parser.parse_args()
 
-    info = machine_info()
+    provenance = machine.provenance()
     results = {}
     for name in args.maps:
         results[name] = benchmark_map(CONFIGS[name], args.seeds, args.episodes, args.seed)
-    info["load_average_at_end"] = list(os.getloadavg())
+    machine.finish(provenance)
     print_table(results)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"benchmark": "q_learning", "machine": info, "results": results}, f, indent=2)
+        json.dump({"benchmark": "q_learning", "provenance": provenance, "results": results}, f,
+                  indent=2)
     print(f"wrote {args.out}")
 
 

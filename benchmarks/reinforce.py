@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 
@@ -22,7 +21,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rljax import reinforce  # noqa: E402
+from rljax import machine, reinforce  # noqa: E402
 from rljax.config import to_dict  # noqa: E402
 
 
@@ -85,8 +84,7 @@ def main() -> None:
     parser.add_argument("--out-dir", default="results")
     args = parser.parse_args()
     os.makedirs(args.out_dir, exist_ok=True)
-    results = {"env_id": args.env, "machine": f"{platform.machine()} {os.cpu_count()} CPUs, "
-               f"{jax.devices()[0].platform}, jax {jax.__version__}", "runs": {}}
+    results = {"env_id": args.env, "provenance": machine.provenance(), "runs": {}}
     for baseline in args.baselines:
         config = reinforce.Config(env_id=args.env, total_timesteps=args.steps, baseline=baseline)
         r = bench(config, args.seeds, args.eval_episodes)
@@ -100,6 +98,7 @@ def main() -> None:
               f"({r['slot_steps_per_s']:,.0f} slots/s); real steps per seed "
               f"{int(np.mean(r['real_env_steps_per_seed'])):,}; diverged {sum(r['diverged'])}",
               flush=True)
+    machine.finish(results["provenance"])
     path = os.path.join(args.out_dir, f"reinforce_{args.env}.json")
     with open(path, "w") as f:
         json.dump(results, f)

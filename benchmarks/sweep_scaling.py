@@ -5,6 +5,7 @@ Each measurement runs in a fresh process (XLA's device count is fixed when jax s
 shards the vmapped seeds over them. Writes results/sweep_scaling.json.
 
     python benchmarks/sweep_scaling.py [--seeds 8 32] [--ppo-steps 100000] [--dqn-steps 100000]
+        [--out results/sweep_scaling.json]
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
         compiled = program.lower(jnp.asarray(jax.random.key_data(keys)), jax.tree.map(jnp.asarray, configs)).compile()
         memory = compiled.memory_analysis()
         return {
-            "algo": algo_name, "seeds": seeds, "devices": devices,
+            "algo": algo_name, "seeds": seeds, "devices": devices, "steps_per_seed": steps,
             "temp_bytes": memory.temp_size_in_bytes, "output_bytes": memory.output_size_in_bytes,
             "argument_bytes": memory.argument_size_in_bytes,
             "estimated_by_sweep_check": sweep.check_memory(algo, config, seeds, 100, jax.devices()),
@@ -79,6 +80,9 @@ def main() -> None:
     parser.add_argument("--ppo-steps", type=int, default=100_000, help="env steps per seed for PPO")
     parser.add_argument("--dqn-steps", type=int, default=100_000, help="env steps per seed for DQN")
     parser.add_argument("--memory-seeds", type=int, default=64)
+    parser.add_argument("--memory-steps", type=int, default=500_000,
+                        help="env steps per seed of the compile-only memory measurement")
+    parser.add_argument("--out", default=os.path.join(ROOT, "results", "sweep_scaling.json"))
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--algo"), parser.add_argument("--devices", type=int)
     parser.add_argument("--steps", type=int), parser.add_argument("--compile-only", action="store_true")
@@ -88,8 +92,9 @@ def main() -> None:
         return
 
     sys.path.insert(0, ROOT)
-    from rljax.machine import machine_info
+    from rljax import machine
 
+    provenance = machine.provenance()
     rows = []
     for algo, steps in (("ppo", args.ppo_steps), ("dqn", args.dqn_steps)):
         for seeds in args.seeds:
@@ -105,16 +110,17 @@ def main() -> None:
             pair[2]["speedup_vs_1_device"] = speedup
             print(f"{algo} seeds={seeds}: second core speed-up {speedup:.2f}x", flush=True)
     memory = []
-    for algo, steps in (("ppo", 500_000), ("dqn", 500_000)):
+    for algo, steps in (("ppo", args.memory_steps), ("dqn", args.memory_steps)):
         row = measure("--algo", algo, "--devices", "1", "--seeds", str(args.memory_seeds), "--steps", str(steps), "--compile-only")
         memory.append(row)
-        print(f"{algo} {args.memory_seeds} seeds (defaults, 500k steps): XLA temp {row['temp_bytes'] / 2**20:.1f} MiB, "
+        print(f"{algo} {args.memory_seeds} seeds (defaults, {steps:,} steps): XLA temp {row['temp_bytes'] / 2**20:.1f} MiB, "
               f"outputs {row['output_bytes'] / 2**20:.1f} MiB; sweep's pre-compile estimate "
               f"{row['estimated_by_sweep_check'] / 2**20:.1f} MiB", flush=True)
-    os.makedirs(os.path.join(ROOT, "results"), exist_ok=True)
-    with open(os.path.join(ROOT, "results", "sweep_scaling.json"), "w") as handle:
-        json.dump({"scaling": rows, "memory": memory, "machine": machine_info(),
-                   "command": "python benchmarks/sweep_scaling.py " + " ".join(sys.argv[1:])}, handle, indent=2)
+    machine.finish(provenance)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as handle:
+        json.dump({"scaling": rows, "memory": memory, "provenance": provenance}, handle, indent=2)
+    print("wrote", args.out)
 
 
 if __name__ == "__main__":

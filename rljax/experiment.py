@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import time
 from typing import Any
 
 import jax
 import numpy as np
 
+from rljax import machine
 from rljax.config import stack, to_dict
 
 LEARNING_RATES = (0.01, 0.1, 1.0)
@@ -407,6 +407,7 @@ def run_experiment(
     num_seeds = num_seeds or (2 if quick else 8)
     budgets = {**(QUICK_BUDGETS if quick else FULL_BUDGETS), **(budgets or {})}
     os.makedirs(out_dir, exist_ok=True)
+    provenance = machine.provenance()
     key = jax.random.key(seed)
     summary, timings, reused = {}, {}, False
     start = time.perf_counter()
@@ -449,8 +450,9 @@ def run_experiment(
         "run_s": sum(t["run_s"] for t in timings.values()),
         "grid_s": sum(t["compile_s"] + t["run_s"] for t in timings.values()),
         "reused": reused,
-        "machine": f"{platform.machine()} {os.cpu_count()} CPUs, {jax.devices()[0].platform}, "
-                   f"jax {jax.__version__}",
+        "machine": f"{provenance['cpu']} ({provenance['cores']} cores, "
+                   f"{jax.devices()[0].platform}), jax {jax.__version__}",
+        "provenance": machine.finish(provenance),
         "episode_order_note": __doc__.split("\n\n")[1].replace("\n", " "),
     }
     results["claims"] = claims(summary)

@@ -1,45 +1,222 @@
-"""The machine and package versions, recorded with every run folder and benchmark result."""
+"""Where a result came from: the machine, package versions, rljax's commit and the command line.
+
+`machine_info()` is the machine record of a run folder's summary.json. `provenance()` is the
+block every benchmark writes into its results/*.json (`finish()` adds the load average after the
+measured work); `peer_source()` names a peer implementation by repository and commit, never by
+the local folder it was loaded from.
+"""
 
 from __future__ import annotations
 
 import datetime
 import os
 import platform
-from typing import Any
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "chex", "gymnax", "gymnasium", "numpy")
+"""The distributions whose versions every record carries (rljax's own comes from the package)."""
+
+PROVENANCE_FIELDS = (
+    "command", "date", "rljax", "python", "versions", "cpu", "cores", "platform", "devices",
+    "load_average_before", "load_average_after", "peers",
+)
+"""The keys of a provenance block (`provenance()` then `finish()`)."""
+
+PUBLIC_HOSTS = ("github.com", "gitlab.com", "bitbucket.org", "codeberg.org")
+"""Hosts whose remote URLs name a repository anyone can fetch (others may be local mirrors)."""
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
 
 
-def machine_info() -> dict[str, Any]:
-    """The machine and package versions, recorded with every run and benchmark."""
-    import importlib.metadata as metadata
-
-    import jax
-
+def _cpu_model() -> str:
     cpu = platform.processor() or ""
     try:
         with open("/proc/cpuinfo") as handle:
             for line in handle:
                 if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    versions = {}
-    for package in ("rljax", "jax", "jaxlib", "flax", "optax", "gymnax", "chex", "numpy"):
+    return cpu
+
+
+def load_average() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages, or None where the OS has none."""
+    try:
+        return list(os.getloadavg())
+    except OSError:
+        return None
+
+
+def package_versions() -> dict[str, str | None]:
+    """Versions of rljax (the imported package's own) and of `PACKAGES` (None: not installed)."""
+    import importlib.metadata as metadata
+
+    import rljax
+
+    versions: dict[str, str | None] = {"rljax": rljax.__version__}
+    for package in PACKAGES:
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = None
-    try:
-        load = list(os.getloadavg())
-    except OSError:
-        load = None
+    return versions
+
+
+def machine_info() -> dict[str, Any]:
+    """The machine and package versions, recorded with every run and benchmark.
+
+    Keys: cpu, load_average_1_5_15min, cores, platform, python, devices, versions, date (UTC).
+    """
+    import jax
+
     return {
-        "cpu": cpu,
-        "load_average_1_5_15min": load,
+        "cpu": _cpu_model(),
+        "load_average_1_5_15min": load_average(),
         "cores": os.cpu_count(),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "devices": [str(d) for d in jax.devices()],
-        "versions": versions,
+        "versions": package_versions(),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
+
+
+def _git(folder: Path, *args: str) -> str:
+    done = subprocess.run(
+        ["git", *args], cwd=folder, capture_output=True, text=True, timeout=30, check=False
+    )
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else
+                           f"git {' '.join(args)} exited with {done.returncode}")
+    return done.stdout.strip()
+
+
+def git_state(folder: str | os.PathLike) -> dict[str, Any]:
+    """{"commit": hex or None, "dirty": bool or None, "reason": why None, else None}.
+
+    `folder` may be inside a work tree (dirty: uncommitted changes to tracked files, or
+    untracked files that git does not ignore) or a bare git directory such as a fetched mirror
+    (dirty: None, there is no work tree).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return {"commit": None, "dirty": None, "reason": "the folder does not exist"}
+    try:
+        commit = _git(folder, "rev-parse", "--verify", "HEAD")
+        bare = _git(folder, "rev-parse", "--is-bare-repository") == "true"
+        dirty = None if bare else bool(_git(folder, "status", "--porcelain"))
+    except FileNotFoundError:
+        return {"commit": None, "dirty": None, "reason": "git is not installed"}
+    except (RuntimeError, subprocess.TimeoutExpired) as error:
+        return {"commit": None, "dirty": None, "reason": f"not a git checkout ({error})"}
+    return {"commit": commit, "dirty": dirty, "reason": None}
+
+
+def rljax_source() -> dict[str, Any]:
+    """The version, git commit and dirtiness of the rljax package that is running."""
+    import rljax
+
+    return {"version": rljax.__version__, **git_state(_PACKAGE_DIR)}
+
+
+def _repository_from_url(url: str) -> str | None:
+    """"host/owner/name" from a public host's URL (https, ssh or scp-like), else None."""
+    match = re.match(r"^(?:[a-z+]+://)?(?:[^@/]+@)?([A-Za-z0-9.-]+)[:/]+(.+?)/*$", url)
+    if not match or match.group(1) not in PUBLIC_HOSTS:
+        return None
+    path = match.group(2)
+    if path.endswith(".git"):
+        path = path[: -len(".git")]
+    return f"{match.group(1)}/{path}"
+
+
+def peer_source(path: str | os.PathLike, repository: str) -> dict[str, Any]:
+    """A peer implementation by repository and commit: {"repository", "commit", "dirty", "reason"}.
+
+    `path` is the local checkout (or a folder inside it, or a bare mirror) the peer was loaded
+    from; it is read for its commit and never recorded. `repository` is what the caller knows it
+    to be (e.g. "github.com/luchris429/purejaxrl"); where the checkout's origin is a public
+    host's URL naming another repository (a fork), that one is recorded instead.
+    """
+    state = git_state(path)
+    if state["commit"] is not None:
+        try:
+            remote = _repository_from_url(_git(Path(path), "remote", "get-url", "origin"))
+        except (RuntimeError, subprocess.TimeoutExpired):
+            remote = None
+        if remote is not None:
+            repository = remote
+    return {"repository": repository, **state}
+
+
+def _command_line(argv: Sequence[str], hidden: Mapping[str, str | os.PathLike]) -> str:
+    """argv as a shell line: the script relative to the repository, peer paths replaced."""
+    replace = {}
+    for name, path in hidden.items():
+        for form in (str(path), os.path.abspath(path), os.path.realpath(path)):
+            replace[form.rstrip("/") or form] = f"<{name} checkout>"
+
+    def hide(word: str) -> str | None:
+        for form in (word.rstrip("/") or word, os.path.realpath(word)):
+            if form in replace:
+                return replace[form]
+        return None
+
+    words = []
+    for index, word in enumerate(argv):
+        flag, equals, value = word.partition("=")
+        if hide(word) is not None:
+            word = hide(word)
+        elif equals and flag.startswith("-") and hide(value) is not None:
+            word = f"{flag}={hide(value)}"
+        elif index == 0:
+            script = Path(word).resolve()
+            try:
+                word = str(script.relative_to(_PACKAGE_DIR.parent))
+            except ValueError:
+                word = script.name
+        words.append(word)
+    return shlex.join(["python", *words])
+
+
+def provenance(
+    peers: Mapping[str, tuple[str | os.PathLike, str]] | None = None,
+    argv: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """The provenance block of a results file, taken before the measured work.
+
+    peers: name -> (local path it was loaded from, repository such as
+    "github.com/luchris429/purejaxrl"); each is recorded by repository and commit, and its path
+    is replaced in the command line by "<name checkout>". argv: the command line (sys.argv).
+    Call `finish(block)` after the work to record the load average after it. Keys:
+    `PROVENANCE_FIELDS`.
+    """
+    peers = dict(peers or {})
+    machine = machine_info()
+    return {
+        "command": _command_line(sys.argv if argv is None else argv,
+                                 {name: path for name, (path, _) in peers.items()}),
+        "date": machine["date"],
+        "rljax": rljax_source(),
+        "python": machine["python"],
+        "versions": machine["versions"],
+        "cpu": machine["cpu"],
+        "cores": machine["cores"],
+        "platform": machine["platform"],
+        "devices": machine["devices"],
+        "load_average_before": machine["load_average_1_5_15min"],
+        "load_average_after": None,
+        "peers": {name: peer_source(path, repository) for name, (path, repository) in peers.items()},
+    }
+
+
+def finish(block: dict[str, Any]) -> dict[str, Any]:
+    """Record the load average after the measured work into `block` (returned)."""
+    block["load_average_after"] = load_average()
+    return block
