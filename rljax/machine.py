@@ -119,10 +119,20 @@ def git_state(folder: str | os.PathLike) -> dict[str, Any]:
 
 
 def rljax_source() -> dict[str, Any]:
-    """The version, git commit and dirtiness of the rljax package that is running."""
+    """The version, git commit and dirtiness of the rljax package that is running.
+
+    The commit is rljax's only where the package folder sits at the top of its git work tree
+    (an installed copy inside some other repository reports no commit, with the reason).
+    """
     import rljax
 
-    return {"version": rljax.__version__, **git_state(_PACKAGE_DIR)}
+    state = git_state(_PACKAGE_DIR)
+    if state["commit"] is not None:
+        top = Path(_git(_PACKAGE_DIR, "rev-parse", "--show-toplevel")).resolve()
+        if top != _PACKAGE_DIR.parent:
+            state = {"commit": None, "dirty": None,
+                     "reason": "the rljax package is not at the top of a git checkout (installed?)"}
+    return {"version": rljax.__version__, **state}
 
 
 def _repository_from_url(url: str) -> str | None:

@@ -573,6 +573,17 @@ def test_peer_source_reads_a_bare_mirror_a_fork_and_a_dirty_tree(peer_checkout, 
     assert str(plain) not in json.dumps(source)
 
 
+def test_rljax_source_names_no_commit_outside_its_own_checkout(monkeypatch, tmp_path,
+                                                               peer_checkout):
+    # not a git folder at all, and a folder deep inside some other repository (an installed copy)
+    for folder in (tmp_path / "site-packages" / "rljax", peer_checkout / "lib" / "rljax"):
+        folder.mkdir(parents=True)
+        monkeypatch.setattr(machine, "_PACKAGE_DIR", folder)
+        source = machine.rljax_source()
+        assert source["version"] == rljax.__version__
+        assert source["commit"] is None and source["dirty"] is None and source["reason"]
+
+
 def test_every_benchmark_that_writes_results_records_provenance():
     for script in sorted((ROOT / "benchmarks").glob("*.py")):
         source = script.read_text()
