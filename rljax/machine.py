@@ -114,7 +114,10 @@ def git_state(folder: str | os.PathLike) -> dict[str, Any]:
     except FileNotFoundError:
         return {"commit": None, "dirty": None, "reason": "git is not installed"}
     except (RuntimeError, subprocess.TimeoutExpired) as error:
-        return {"commit": None, "dirty": None, "reason": f"not a git checkout ({error})"}
+        message = str(error)
+        for form in {str(folder), str(folder.resolve())}:
+            message = message.replace(form, "<folder>")  # git may name it: keep paths out
+        return {"commit": None, "dirty": None, "reason": f"not a git checkout ({message})"}
     return {"commit": commit, "dirty": dirty, "reason": None}
 
 

@@ -570,7 +570,12 @@ def test_peer_source_reads_a_bare_mirror_a_fork_and_a_dirty_tree(peer_checkout, 
     plain.mkdir()
     source = machine.peer_source(plain, "github.com/o/p")
     assert source["commit"] is None and "not a git checkout" in source["reason"]
-    assert str(plain) not in json.dumps(source)
+    broken = tmp_path / "broken"  # git's error names the folder: the record must not
+    broken.mkdir()
+    (broken / ".git").write_text("not a gitfile\n")
+    source = machine.peer_source(broken, "github.com/o/p")
+    assert source["commit"] is None and source["reason"]
+    assert str(tmp_path) not in json.dumps(source)
 
 
 def test_rljax_source_names_no_commit_outside_its_own_checkout(monkeypatch, tmp_path,
