@@ -142,10 +142,6 @@ def rate(value: float) -> str:
     return f"{value / 1e3:.0f}k"
 
 
-def ratio_2g(a: float, b: float) -> str:
-    return f"{a / b:.2g}x"
-
-
 def mean_ci(mean: float, low: float, high: float) -> str:
     return f"{mean:.1f} [{low:.1f}, {high:.1f}]"
 
@@ -208,28 +204,24 @@ def parity_figures() -> list[Figure]:
 def throughput_figures() -> list[Figure]:
     columns = {"rljax": "rljax", "gymnax": "gymnax", "Gymnasium SyncVectorEnv": "gymnasium-sync",
                "Gymnasium CartPoleVectorEnv": "gymnasium-vector"}
-    ratios = {"rljax / gymnax": ("gymnax", "{:.2f}x"), "rljax / Sync": ("gymnasium-sync", "{:.0f}x"),
-              "rljax / VectorEnv": ("gymnasium-vector", ratio_2g)}
+    ratios = {"rljax / gymnax": ("gymnax", lambda a, b: f"{a / b:.2f}x"),
+              "rljax / Sync": ("gymnasium-sync", lambda a, b: f"{a / b:.0f}x"),
+              "rljax / VectorEnv": ("gymnasium-vector", lambda a, b: f"{a / b:.2g}x")}
     figures = []
     for env_id in ("CartPole-v1", "Acrobot-v1"):
         for n in (1, 64, 1024, 4096):
             def at(impl):
-                return f"env_throughput.json:results[env_id={env_id},impl={impl},num_envs={n}]" \
-                       ".steps_per_second"
+                return (f"env_throughput.json:results[env_id={env_id},impl={impl},num_envs={n}]"
+                        ".steps_per_second")
+
+            row = (env_id, str(n))
             for column, impl in columns.items():
-                if env_id == "Acrobot-v1" and impl == "gymnasium-vector":
-                    continue  # no numpy vector Acrobot: README shows "–"
-                figures.append(Figure(Cell(THROUGHPUT, (env_id, str(n)), column), (at(impl),), rate))
+                if impl != "gymnasium-vector" or env_id == "CartPole-v1":  # no numpy Acrobot
+                    figures.append(Figure(Cell(THROUGHPUT, row, column), (at(impl),), rate))
             for column, (impl, fmt) in ratios.items():
-                if env_id == "Acrobot-v1" and impl == "gymnasium-vector":
-                    continue
-                if callable(fmt):
-                    figures.append(Figure(Cell(THROUGHPUT, (env_id, str(n)), column),
+                if impl != "gymnasium-vector" or env_id == "CartPole-v1":
+                    figures.append(Figure(Cell(THROUGHPUT, row, column),
                                           (at("rljax"), at(impl)), fmt))
-                else:
-                    figures.append(Figure(Cell(THROUGHPUT, (env_id, str(n)), column),
-                                          (at("rljax"), at(impl)),
-                                          lambda a, b, fmt=fmt: fmt.format(a / b)))
     figures.append(Figure(None, ("env_throughput.json:machine.load_average_1_5_15min.0",
                                  "env_throughput.json:machine.load_average_at_end.0"),
                           "1-minute load average {:.1f} at the start, {:.1f} at the end"))
