@@ -169,7 +169,8 @@ def peer_source(path: str | os.PathLike, repository: str) -> dict[str, Any]:
 
 
 def _command_line(argv: Sequence[str], hidden: Mapping[str, str | os.PathLike]) -> str:
-    """argv as a shell line: the script relative to the repository, peer paths replaced."""
+    """argv as a shell line: a script relative to the repository (or by its name: never a
+    local path), a console script or `python -m` by name, peer paths replaced."""
     replace = {}
     for name, path in hidden.items():
         for form in (str(path), os.path.abspath(path), os.path.realpath(path)):
@@ -182,20 +183,23 @@ def _command_line(argv: Sequence[str], hidden: Mapping[str, str | os.PathLike]) 
         return None
 
     words = []
-    for index, word in enumerate(argv):
+    for word in argv[1:]:
         flag, equals, value = word.partition("=")
         if hide(word) is not None:
             word = hide(word)
         elif equals and flag.startswith("-") and hide(value) is not None:
             word = f"{flag}={hide(value)}"
-        elif index == 0:
-            script = Path(word).resolve()
-            try:
-                word = str(script.relative_to(_PACKAGE_DIR.parent))
-            except ValueError:
-                word = script.name
         words.append(word)
-    return shlex.join(["python", *words])
+    program = Path(argv[0]).resolve() if argv else Path("python")
+    if program.name == "__main__.py":  # python -m package
+        return shlex.join(["python", "-m", program.parent.name, *words])
+    if program.suffix != ".py":  # a console script such as `rljax`
+        return shlex.join([program.name, *words])
+    try:
+        script = str(program.relative_to(_PACKAGE_DIR.parent))
+    except ValueError:
+        script = program.name
+    return shlex.join(["python", script, *words])
 
 
 def provenance(

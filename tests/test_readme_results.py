@@ -545,6 +545,19 @@ def test_provenance_block_has_every_field_and_no_peer_path(peer_checkout):
     assert str(peer_checkout) not in text and str(peer_checkout.parent.parent) not in text
 
 
+@pytest.mark.parametrize("argv, command", [
+    ([str(ROOT / "benchmarks" / "dqn.py"), "--env", "Acrobot-v1"],
+     "python benchmarks/dqn.py --env Acrobot-v1"),
+    (["/opt/venv/bin/rljax", "reproduce", "--quick"], "rljax reproduce --quick"),
+    (["/opt/venv/lib/site-packages/somepkg/__main__.py", "--x"], "python -m somepkg --x"),
+    (["/somewhere/else/run.py", "--purejaxrl=/p/purejaxrl", "a b"],
+     "python run.py '--purejaxrl=<purejaxrl checkout>' 'a b'"),
+])
+def test_command_line_is_recorded_as_run_without_local_paths(argv, command):
+    block = machine.provenance(peers={"purejaxrl": ("/p/purejaxrl", "github.com/o/p")}, argv=argv)
+    assert block["command"] == command
+
+
 def test_peer_source_reads_a_bare_mirror_a_fork_and_a_dirty_tree(peer_checkout, tmp_path):
     commit = git(peer_checkout, "rev-parse", "HEAD")
     bare = tmp_path / "bare"
