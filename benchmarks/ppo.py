@@ -4,8 +4,10 @@
     python benchmarks/ppo.py --env CartPole-v1
     python benchmarks/ppo.py --env Acrobot-v1 --purejaxrl /work/peers/purejaxrl
     python benchmarks/ppo.py --env CartPole-v1 --profile      # where an iteration's time goes
+    python benchmarks/ppo.py --env CartPole-v1 --objective kl_penalty   # or --objective none
 
-Writes results/ppo_<env>.json (figures + machine) and results/ppo_<env>.png (learning curve).
+Writes results/ppo_<env>.json (figures + machine) and results/ppo_<env>.png (learning curve);
+with an --objective other than clip, results/ppo_<env>_<objective>.{json,png}.
 PureJaxRL is loaded from PATH at run time (never copied here); it speaks the old 5-value gymnax
 step, so it is given rljax's environment through a small adapter injected as its `gymnax.make`.
 """
@@ -291,12 +293,20 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="only time rollout vs update")
     parser.add_argument("--trace-dir", default=None, help="with --profile: jax.profiler trace")
     parser.add_argument("--out", default=str(_common.RESULTS_DIR))
+    parser.add_argument("--objective", default="clip", choices=list(ppo.OBJECTIVES),
+                        help="surrogate objective (PureJaxRL, the peer, is clip only)")
     args = parser.parse_args()
+    if args.purejaxrl and args.objective != "clip":
+        parser.error("--purejaxrl compares the clip objective only; drop it or use --objective clip")
 
-    config = ppo.Config(env_id=args.env, total_timesteps=args.total_timesteps)
+    config = ppo.Config(
+        env_id=args.env, total_timesteps=args.total_timesteps, objective=args.objective
+    )
+    # the clip objective keeps its historical file names; the others get their own
+    stem = f"ppo_{args.env}" if args.objective == "clip" else f"ppo_{args.env}_{args.objective}"
     steps_per_seed = config.num_iterations * config.steps_per_iteration
     machine = _common.machine_info()
-    print(f"PPO {args.env}: {config.num_iterations} iterations x {config.steps_per_iteration} "
+    print(f"PPO {args.env} ({args.objective}): {config.num_iterations} iterations x {config.steps_per_iteration} "
           f"steps = {steps_per_seed} steps per seed; {machine['cpu']}, "
           f"{machine['cores']} cores, load {machine['load_average_1_5_15min']}, jax {jax.__version__}")
 
@@ -305,7 +315,8 @@ def main() -> None:
         profile(config, 50, args.trace_dir)
         return
 
-    result: dict = {"env_id": args.env, "config": to_dict(config), "machine": machine}
+    result: dict = {"env_id": args.env, "objective": args.objective, "config": to_dict(config),
+                    "machine": machine}
 
     # Throughput and learning: 1 seed, then the 8-seed run whose states are evaluated.
     peers = None
@@ -393,12 +404,12 @@ def main() -> None:
 
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    png = out_dir / f"ppo_{args.env}.png"
+    png = out_dir / f"{stem}.png"
     # Before the first episode ends the metric holds its initial 0: leave those points out.
     shown = np.where(np.asarray(metrics["episode_length"]) > 0, curves, np.nan)
-    plot_curve(png, args.env, env_steps, shown, "rljax PPO", extra)
+    plot_curve(png, args.env, env_steps, shown, f"rljax PPO ({args.objective})", extra)
     result["machine"]["load_average_at_end"] = list(__import__("os").getloadavg())
-    json_path = out_dir / f"ppo_{args.env}.json"
+    json_path = out_dir / f"{stem}.json"
     _common.write_json(json_path, result)
     print(f"wrote {json_path} and {png}")
 
