@@ -331,14 +331,6 @@ def test_progress_callback_sees_every_iteration_and_changes_nothing(small_run):
     assert sorted(int(m["env_steps"]) for m in seen) == list(32 * np.arange(1, 5))
 
 
-def test_kl_penalty_objective_adapts_beta_by_the_rule():
-    config = dataclasses.replace(SMALL, objective="kl_penalty", kl_beta_init=1.0)
-    _, metrics = train_jit(jax.random.key(0), config)
-    betas = np.concatenate([[1.0], np.asarray(metrics["kl_beta"])])
-    np.testing.assert_array_equal(np.isin(betas[1:] / betas[:-1], [0.5, 1.0, 2.0]), True)
-    assert np.isfinite(np.asarray(metrics["policy_loss"])).all()
-
-
 def test_policy_loss_of_each_objective_matches_its_formula():
     """ppo_loss on a 2-sample minibatch with known ratios, against the formulas by hand."""
     config = dataclasses.replace(SMALL, normalize_advantages=False, ent_coef=0.0, vf_coef=0.0)
@@ -352,7 +344,7 @@ def test_policy_loss_of_each_objective_matches_its_formula():
     old_logits = jnp.zeros_like(logits)
     advantages = jnp.array([2.0, -2.0])
     batch = ppo.Batch(obs, action, old_log_prob, values, old_logits, advantages, values + advantages)
-    kl = float(ppo.categorical_kl(old_logits, logits).mean())
+    kl = float(numpy_kl(old_logits, logits).mean())
     expected = {
         "clip": -(1.2 * 2.0 + 0.8 * -2.0) / 2,  # both ratios clipped
         "none": -(1.5 * 2.0 + 0.5 * -2.0) / 2,
@@ -371,3 +363,104 @@ def test_evaluate_is_vmappable_over_trained_states(seed_sweep):
     returns = jax.jit(jax.vmap(lambda k, s: ppo.evaluate(k, SMALL, s, 4)))(keys, states)
     chex.assert_shape(returns, (2, 4))
     assert (np.asarray(returns) >= 1).all()
+
+
+# ---------------------------------------------------------------------------------------------
+# The KL penalty objective where the KL matters, the beta rule against the measured KL, and
+# the two non-clip objectives learning a probe
+# ---------------------------------------------------------------------------------------------
+
+
+def numpy_kl(old_logits, new_logits) -> np.ndarray:
+    """KL(p_old || p_new) per row, float64, from the two probability vectors."""
+    def softmax(z):
+        z = np.asarray(z, np.float64)
+        e = np.exp(z - z.max(axis=-1, keepdims=True))
+        return e / e.sum(axis=-1, keepdims=True)
+
+    p_old, p_new = softmax(old_logits), softmax(new_logits)
+    return np.sum(p_old * np.log(p_old / p_new), axis=-1)
+
+
+def test_kl_penalty_adds_beta_times_the_exact_kl_where_it_is_a_large_part_of_the_loss():
+    config = dataclasses.replace(SMALL, normalize_advantages=False, ent_coef=0.0, vf_coef=0.0)
+    parts = ppo.make_parts(config)
+    params = parts.network.init(jax.random.key(0), jnp.zeros((4,)))
+    obs = jnp.array([[0.01, 0.0, 0.02, 0.0], [0.0, -0.01, 0.0, 0.03]])
+    logits, values = parts.network.apply(params, obs)
+    action = jnp.array([0, 1])
+    new_log_prob = ppo.categorical_log_prob(logits, action)
+    old_log_prob = new_log_prob - jnp.log(jnp.array([1.5, 0.5]))  # ratios 1.5 and 0.5
+    old_logits = jnp.array([[2.0, -1.0], [-1.5, 1.0]])  # far from the current policy
+    advantages = jnp.array([2.0, -2.0])
+    batch = ppo.Batch(obs, action, old_log_prob, values, old_logits, advantages, values + advantages)
+    kl = numpy_kl(old_logits, logits).mean()
+    assert 0.1 < kl < 2.0, kl
+    beta = 2.0
+    surrogate = (1.5 * 2.0 + 0.5 * -2.0) / 2
+    expected = -surrogate + beta * kl
+    assert beta * kl > 0.2 * abs(expected)  # the penalty is a sizeable part of the loss
+    config_kl = dataclasses.replace(config, objective="kl_penalty")
+    loss, aux = ppo.ppo_loss(params, batch, jnp.float32(beta), config_kl, parts.network)
+    np.testing.assert_allclose(aux["policy_loss"], expected, rtol=1e-5)
+    np.testing.assert_allclose(loss, expected, rtol=1e-5)
+    # and the penalty scales with beta: beta = 0 is the plain surrogate
+    loss0, _ = ppo.ppo_loss(params, batch, jnp.float32(0.0), config_kl, parts.network)
+    np.testing.assert_allclose(loss0, -surrogate, rtol=1e-5)
+
+
+# kl_target as a multiple of the KL measured after the first update: the rule halves beta
+# below kl_target / 1.5, doubles it above kl_target * 1.5 and keeps it in between.
+@pytest.mark.parametrize(
+    "target_over_kl, expected_ratio",
+    [
+        (100.0, 0.5),  # KL far below the band
+        (1.6, 0.5),  # KL = target / 1.6 < target / 1.5
+        (1.4, 1.0),  # KL = target / 1.4: inside
+        (1.0, 1.0),  # on target
+        (1 / 1.4, 1.0),  # KL = 1.4 target: inside
+        (1 / 1.6, 2.0),  # KL = 1.6 target > 1.5 target
+        (0.01, 2.0),  # KL far above the band
+    ],
+)
+def test_kl_penalty_beta_follows_the_rule_on_the_kl_measured_after_the_update(
+    target_over_kl, expected_ratio, first_kl_iteration
+):
+    measured_kl, config = first_kl_iteration
+    config = dataclasses.replace(config, kl_target=float(target_over_kl * measured_kl))
+    state = ppo.init(jax.random.key(0), config)
+    new_state, metrics = run_jit(state, config, 1)
+    np.testing.assert_allclose(float(new_state.kl_beta), expected_ratio * config.kl_beta_init)
+    np.testing.assert_allclose(float(metrics["kl_beta"][0]), expected_ratio * config.kl_beta_init)
+
+
+@pytest.fixture(scope="module")
+def first_kl_iteration():
+    """(KL(pi_old || pi_new) over the first iteration's batch, measured in numpy, the config).
+
+    kl_target only enters the beta rule after the update, so the first iteration's update and
+    its KL are the same whatever kl_target is.
+    """
+    config = dataclasses.replace(
+        SMALL, objective="kl_penalty", kl_beta_init=0.8, learning_rate=1e-2
+    )
+    parts = ppo.make_parts(config)
+    state = ppo.init(jax.random.key(0), config)
+    new_state, _ = run_jit(state, config, 1)
+    _, rollout_key, _ = jax.random.split(state.rng, 3)  # the split `ppo.iterate` makes
+    _, transitions, _, _, _ = ppo.collect(rollout_key, state.params, state.runner, config, parts)
+    obs = transitions.obs.reshape(-1, transitions.obs.shape[-1])
+    old_logits = parts.network.apply(state.params, obs, method=ppo.ActorCritic.logits)
+    new_logits = parts.network.apply(new_state.params, obs, method=ppo.ActorCritic.logits)
+    kl = float(numpy_kl(old_logits, new_logits).mean())
+    assert kl > 1e-4, kl  # the update moved the policy, so the rule has a KL to act on
+    return kl, config
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("objective", ["kl_penalty", "none"])
+def test_non_clip_objectives_learn_the_rewarded_action(objective):
+    config = probe_config("Probe-ActionReward-v0", objective=objective)
+    state, metrics = train_jit(jax.random.key(0), config)
+    assert policy_of(config, state, [[0.0]])[0, 1] > 0.9
+    assert not metrics["diverged"].any()
