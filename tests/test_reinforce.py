@@ -3,6 +3,8 @@ variance reduction, the divergence rule, determinism, seeding, validation and ch
 
 from __future__ import annotations
 
+import dataclasses
+
 import chex
 import jax
 import jax.flatten_util
@@ -228,23 +230,23 @@ def test_returns_to_go_are_discounted_and_the_time_limit_cut_does_not_bootstrap(
 
 
 def test_value_baseline_reduces_gradient_variance():
+    """The variance of REINFORCE's own update direction (`loss_gradients`, the code `train`
+    runs), with the learned baseline against without it, on the same trained networks."""
     base = dict(num_envs=16, gamma=1.0, normalize_returns=False)
     # fit the baseline with a policy step too small to move the policy
     config = tiny("probe/OffsetBandit-v0", iterations=300, baseline="value", optimizer="sgd",
                   learning_rate=1e-9, value_learning_rate=1e-1, **base)
+    plain_config = dataclasses.replace(config, baseline="none")
     state, metrics = jax.jit(reinforce.train, static_argnums=1)(jax.random.key(0), config)
     assert float(metrics["value_loss"][-1]) < 1.0  # V(s) ~ 10.5 + 5 s; raw variance ~ 25
-    value_net = rljax.networks.ValueNetwork(config.value_hidden)
-    params = state.params["policy"]
+    env, env_params = rljax.make(config.env_id)
 
     def both(key):
-        flat = lambda g: jax.flatten_util.ravel_pytree(g)[0]
-        plain = policy_gradient(key, config, params, lambda b: b.returns)
-        baselined = policy_gradient(
-            key, config, params,
-            lambda b: b.returns - value_net.apply(state.params["value"], b.obs),
-        )
-        return flat(plain), flat(baselined)
+        flat = lambda g: jax.flatten_util.ravel_pytree(g)[0]  # noqa: E731
+        batch = reinforce.collect_episodes(key, config, state.params["policy"], env, env_params)
+        plain = reinforce.loss_gradients(state.params, batch, plain_config, env.num_actions)
+        baselined = reinforce.loss_gradients(state.params, batch, config, env.num_actions)
+        return flat(plain.policy_grads), flat(baselined.policy_grads)
 
     plain_grads, baselined_grads = jax.jit(jax.vmap(both))(jax.random.split(jax.random.key(1), 128))
     plain = float(jnp.sum(jnp.var(plain_grads, axis=0)))

@@ -271,14 +271,27 @@ def collect_episodes(
     )
 
 
-def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
-    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
-    policy_net, value_net = _networks(config, env.num_actions)
-    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
-    rng, episodes_key = jax.random.split(state.rng)
-    batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
+class Gradients(NamedTuple):
+    """One update's losses and gradients (`loss_gradients`)."""
+
+    policy_loss: jax.Array  # float[]: the surrogate L of `policy_gradient_loss`
+    entropy: jax.Array  # float[]: mean policy entropy over the real steps
+    value_loss: jax.Array  # float[]: mean (V(S_t) - G_t)^2 over the real steps (0 without V)
+    policy_grads: Any  # dL/d(policy params): minus the estimator g
+    value_grads: Any  # d(value_loss)/d(value params), or None without a baseline
+
+
+def loss_gradients(
+    params: dict, batch: Episodes, config: Config, num_actions: int
+) -> Gradients:
+    """The losses and gradients of one update on `batch` ([T, N] episodes), a pure function.
+
+    The weights are w_t = G_t - V(S_t) with baseline="value" (V from `params["value"]`,
+    before its own update), w_t = G_t otherwise; standardised over the real steps with
+    `normalize_returns`.
+    """
+    policy_net, value_net = _networks(config, num_actions)
     mask, returns = batch.mask, batch.returns
-    real_steps = jnp.sum(batch.episode_length).astype(jnp.int32)
     count = jnp.maximum(jnp.sum(mask), 1)
 
     def value_loss_fn(value_params):
@@ -287,7 +300,7 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
 
     if config.baseline == "value":
         (value_loss, values), value_grads = jax.value_and_grad(value_loss_fn, has_aux=True)(
-            state.params["value"]
+            params["value"]
         )
         weights = returns - values
     else:
@@ -305,18 +318,32 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
         return loss, entropy
 
     (policy_loss, entropy), policy_grads = jax.value_and_grad(policy_loss_fn, has_aux=True)(
-        state.params["policy"]
+        params["policy"]
     )
-    updates, opt_state = policy_opt.update(policy_grads, state.opt_state, state.params["policy"])
+    return Gradients(policy_loss, entropy, value_loss, policy_grads, value_grads)
+
+
+def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
+    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
+    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
+    rng, episodes_key = jax.random.split(state.rng)
+    batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
+    real_steps = jnp.sum(batch.episode_length).astype(jnp.int32)
+    grads = loss_gradients(state.params, batch, config, env.num_actions)
+    updates, opt_state = policy_opt.update(
+        grads.policy_grads, state.opt_state, state.params["policy"]
+    )
     new_params = {"policy": optax.apply_updates(state.params["policy"], updates)}
     value_opt_state = state.value_opt_state
     if config.baseline == "value":
         updates, value_opt_state = value_opt.update(
-            value_grads, state.value_opt_state, state.params["value"]
+            grads.value_grads, state.value_opt_state, state.params["value"]
         )
         new_params["value"] = optax.apply_updates(state.params["value"], updates)
 
-    finite = all_finite(policy_loss, value_loss, policy_grads, value_grads, new_params)
+    finite = all_finite(
+        grads.policy_loss, grads.value_loss, grads.policy_grads, grads.value_grads, new_params
+    )
     (params, opt_state, value_opt_state), diverged = guarded_update(
         state.diverged,
         finite,
@@ -342,9 +369,9 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
         "env_steps": env_steps,
         "episode_return": mean_return,
         "episode_length": mean_length,
-        "policy_loss": policy_loss,
-        "value_loss": value_loss,
-        "entropy": entropy,
+        "policy_loss": grads.policy_loss,
+        "value_loss": grads.value_loss,
+        "entropy": grads.entropy,
         "diverged": diverged,
         "learning_rate": jnp.asarray(config.learning_rate, dtype),
         # per-env return of this update's episode, in env order: the episode sequence
