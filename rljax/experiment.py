@@ -188,7 +188,11 @@ def summarise(algorithm: str, env_id: str, lr: float, seqs: list[tuple], metrics
 
 
 def _median(values: list) -> float | None:
-    """Median over seeds counting a seed that never reached as +inf; None if half never did."""
+    """Median over seeds counting a seed that never reached as +inf.
+
+    So it is a number only when MORE than half the seeds reached (with an even count, exactly
+    half puts +inf among the two middle values), and None otherwise.
+    """
     arr = np.array([math.inf if v is None else v for v in values], float)
     med = float(np.median(arr))
     return None if math.isinf(med) else med
@@ -209,7 +213,8 @@ def _band(curves: list[np.ndarray], points: int = 200) -> dict:
 
 
 def _best(cells: list[dict], key: str) -> dict | None:
-    """The lr whose median `key` is smallest among those where at least half the seeds reached."""
+    """The lr whose median `key` is smallest among those where more than half the seeds
+    reached (the others' median is None)."""
     ok = [c for c in cells if c[key] is not None]
     return min(ok, key=lambda c: c[key]) if ok else None
 
@@ -232,7 +237,8 @@ def claims(summary: dict) -> list[dict]:
             if ppo is None or ref is None:
                 verdict = "undecided: " + (
                     "PPO" if ppo is None else LABELS[algorithm]
-                ) + " did not reach the threshold in at least half the seeds at any lr"
+                ) + (" did not reach the threshold in more than half the seeds at any lr "
+                     "(so its median over seeds is undefined)")
                 ratio = None
             else:
                 ratio = ppo[key] / ref[key]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rljax import experiment
 
@@ -43,3 +44,159 @@ def test_ppo_episode_count_is_estimated_from_the_mean_length():
     (((returns, at),),) = experiment.episode_sequences("ppo", metrics, Config())
     np.testing.assert_array_equal(returns, [20.0] * 5 + [50.0] * 2)
     np.testing.assert_array_equal(at, [200] * 5 + [300] * 2)
+
+
+# --- the verdicts, on synthetic curves --------------------------------------------------------
+#
+# A seed "reaching at episode e" plays e - 19 episodes of return 0, then 500s: the previous-20
+# mean is first >= 475 (= 500 * 19/20) at episode e, when one 0 is left in the window. Each
+# episode is 10 env steps, so it reaches at env step 10 e.
+
+NEVER = None
+
+
+def seed_sequence(reach_at, episodes=80):
+    if reach_at is NEVER:
+        returns = np.zeros(episodes)
+    else:
+        assert reach_at >= 20
+        returns = np.concatenate([np.zeros(reach_at - 19), np.full(episodes, 500.0)])
+    return returns, 10 * np.arange(1, len(returns) + 1)
+
+
+def cell(algorithm, reach_at, lr=0.01, env_id="CartPole-v1"):
+    """experiment.summarise of one (algorithm, env, lr) with a seed per entry of `reach_at`."""
+    seqs = [seed_sequence(e) for e in reach_at]
+    metrics_lr = {"diverged": np.zeros((len(reach_at), 3), bool)}
+    return experiment.summarise(algorithm, env_id, lr, seqs, metrics_lr)
+
+
+def test_seed_sequence_reaches_where_it_says():
+    returns, _ = seed_sequence(37)
+    assert experiment.first_crossing(experiment.running_mean(returns), 475.0) == 37
+
+
+def test_summarise_counts_the_seeds_that_reached_and_where():
+    c = cell("reinforce", [30, NEVER, 50, 40])
+    assert c["episodes_to_threshold"] == [30, None, 50, 40]
+    assert c["steps_to_threshold"] == [300, None, 500, 400]
+    assert c["seeds_reached"] == 3
+    assert c["median_episodes_to_threshold"] == 45.0  # median of 30, 40, 50, inf
+    assert c["median_steps_to_threshold"] == 450.0
+
+
+@pytest.mark.parametrize(
+    "reached, seeds, expected",
+    [
+        ([30, 40, 50, 60], 8, None),  # exactly half: the median is (60 + inf) / 2
+        ([30, 40, 50, 60, 70], 8, 65.0),  # just over half
+        ([30, 40], 4, None),
+        ([30, 40, 50], 4, 45.0),
+        ([30], 3, None),  # odd count: under half
+        ([30, 40], 3, 40.0),  # just over half
+        ([], 2, None),
+    ],
+)
+def test_median_is_defined_only_when_more_than_half_the_seeds_reached(reached, seeds, expected):
+    values = reached + [None] * (seeds - len(reached))
+    assert experiment._median(values) == expected
+    assert experiment._median(list(reversed(values))) == expected
+
+
+def ratio_verdicts(ppo_reach, reinforce_reach, baseline_reach=(20, 20, 20, 20)):
+    summary = {"CartPole-v1": [
+        cell("ppo", ppo_reach), cell("reinforce", reinforce_reach),
+        cell("reinforce_baseline", baseline_reach),
+    ]}
+    out = {}
+    for c in experiment.claims(summary):
+        if "claimed_ratio" in c:
+            out["baseline" if "baseline" in c["claim"] else "reinforce"] = c
+    return out
+
+
+@pytest.mark.parametrize(
+    "ppo_at, reinforce_at, verdict",
+    [
+        (20, 120, "held"),  # ratio 1/6, as claimed
+        (40, 120, "held"),  # 1/3 = 2 x claimed: the edge of "about"
+        (20, 250, "held in direction, stronger than claimed"),  # 0.08 < 1/12
+        (60, 120, "held in direction, weaker than claimed"),  # 0.5
+        (90, 100, "did not hold"),  # 0.9
+        (100, 100, "did not hold"),
+    ],
+)
+def test_ratio_claim_verdict_follows_the_measured_ratio(ppo_at, reinforce_at, verdict):
+    claim = ratio_verdicts([ppo_at] * 4, [reinforce_at] * 4)["reinforce"]
+    np.testing.assert_allclose(claim["measured_ratio"], ppo_at / reinforce_at)
+    assert claim["verdict"] == verdict
+    assert claim["ppo_best"] == {"lr": 0.01, "median_episodes_to_threshold": float(ppo_at)}
+
+
+def test_ratio_claim_is_undecided_at_exactly_half_the_seeds_and_decided_just_over():
+    ppo_at = [20] * 8
+    half = ratio_verdicts(ppo_at, [120] * 4 + [NEVER] * 4)["reinforce"]
+    assert half["measured_ratio"] is None and half["reinforce_best"] is None
+    assert half["verdict"] == (
+        "undecided: REINFORCE did not reach the threshold in more than half the seeds at any "
+        "lr (so its median over seeds is undefined)"
+    )
+    over = ratio_verdicts(ppo_at, [120] * 5 + [NEVER] * 3)["reinforce"]
+    assert over["verdict"] == "held"
+    np.testing.assert_allclose(over["measured_ratio"], 20 / 120)
+    ppo_half = ratio_verdicts([20] * 4 + [NEVER] * 4, [120] * 8)["reinforce"]
+    assert ppo_half["verdict"].startswith("undecided: PPO did not reach")
+
+
+def test_ratio_claim_takes_each_algorithms_best_lr():
+    summary = {"CartPole-v1": [
+        cell("ppo", [60] * 4, lr=0.01), cell("ppo", [20] * 4, lr=0.1),
+        cell("ppo", [NEVER] * 4, lr=1.0),
+        cell("reinforce", [300] * 4, lr=0.01), cell("reinforce", [120] * 4, lr=0.1),
+        cell("reinforce", [NEVER] * 4, lr=1.0),
+    ]}
+    (claim,) = [c for c in experiment.claims(summary) if "claimed_ratio" in c]
+    assert claim["ppo_best"]["lr"] == 0.1 and claim["reinforce_best"]["lr"] == 0.1
+    np.testing.assert_allclose(claim["measured_ratio"], 20 / 120)
+    assert claim["verdict"] == "held"
+
+
+def acrobot_seed(reaches):
+    # Acrobot's threshold is -100: -500 episodes never reach it, -50 ones do at once
+    return (np.full(40, -50.0) if reaches else np.full(40, -500.0)), 10 * np.arange(1, 41)
+
+
+def test_aggressive_failure_holds_when_at_least_half_the_runs_fail():
+    def acrobot_cell(num_failed, seeds=4):
+        seqs = [acrobot_seed(i >= num_failed) for i in range(seeds)]
+        return experiment.summarise(
+            "reinforce", "Acrobot-v1", 1.0, seqs, {"diverged": np.zeros((seeds, 1), bool)}
+        )
+
+    def verdict(num_failed):
+        claims = experiment.claims({"Acrobot-v1": [acrobot_cell(num_failed)]})
+        return next(c for c in claims if c["claim"].startswith("Aggressive"))["verdict"]
+
+    assert verdict(2).startswith("failure held on Acrobot (2/4 runs never reached -100)")
+    assert verdict(3).startswith("failure held on Acrobot (3/4 runs")
+    assert verdict(1).startswith("did not hold on Acrobot (1/4 runs failed)")
+    assert "non-finite) in 0/4 REINFORCE runs" in verdict(2)
+
+
+@pytest.mark.parametrize(
+    "cartpole_reach, verdict",
+    [
+        ([30, 30, NEVER, NEVER], "held"),  # exactly half reached
+        ([30, 30, 30, NEVER], "held"),
+        ([30, NEVER, NEVER, NEVER], "did not hold (1/4 runs reached 475)"),
+    ],
+)
+def test_cartpole_aggressive_claim_holds_when_at_least_half_the_runs_reach(
+    cartpole_reach, verdict
+):
+    summary = {"CartPole-v1": [
+        cell("reinforce", cartpole_reach, lr=0.1), cell("reinforce", [NEVER] * 4, lr=0.01),
+    ]}
+    claim = next(c for c in experiment.claims(summary) if "still finds" in c["claim"])
+    assert (claim["reached"], claim["runs"]) == (4 - cartpole_reach.count(NEVER), 4)
+    assert claim["verdict"] == verdict
