@@ -334,3 +334,75 @@ def test_train_runs_without_jit():
     np.testing.assert_allclose(
         np.asarray(metrics["episode_return"][:5]), np.asarray(jitted_metrics["episode_return"][:5])
     )
+
+
+# --- Double DQN and Polyak averaging, through training --------------------------------------
+
+
+def _constant_q_params(config: dqn.Config, q_values) -> dict:
+    """Q-network parameters whose output is `q_values` for every observation: every kernel and
+    hidden bias zero, the output bias = q_values (so every gradient but the output bias's is 0)."""
+    network = dqn.make_network(config, 2)
+    params = network.init(jax.random.key(0), jnp.zeros((1,)))
+    params = jax.tree.map(jnp.zeros_like, params)
+    output = params["params"]["MLP_0"]["Dense_1"]
+    params["params"]["MLP_0"]["Dense_1"] = {**output, "bias": jnp.asarray(q_values, jnp.float32)}
+    return params
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+def test_double_dqn_changes_the_first_gradient_step_as_computed_by_hand(double_dqn):
+    """The truncated probe: s = s' = [1], reward 1, never terminated. Online Q = (2, 1) and
+    target Q = (0, 3) everywhere; epsilon 0, so every stored action is argmax online = 0.
+
+    vanilla: y = 1 + 0.5 * max(0, 3) = 2.5,  loss (2 - 2.5)^2 = 0.25, dL/dQ(s, 0) = -1
+    double:  y = 1 + 0.5 * Q_target(s', argmax online = 0) = 1,  loss (2 - 1)^2 = 1, dL/dQ = +2
+    Adam's first step moves Q(., 0) by -lr * sign(dL/dQ): to 2 + lr (vanilla), 2 - lr (double).
+    """
+    lr = 0.01
+    config = dqn.Config(
+        env_id="dqn-probe-truncated", total_timesteps=4, num_envs=1, train_frequency=1,
+        buffer_size=8, batch_size=4, learning_starts=3, target_update_interval=1000,
+        hidden_sizes=(4,), learning_rate=lr, gamma=0.5, epsilon_start=0.0, epsilon_end=0.0,
+        double_dqn=double_dqn,
+    )
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(
+        params=_constant_q_params(config, [2.0, 1.0]),
+        target_params=_constant_q_params(config, [0.0, 3.0]),
+    )
+    state, metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    np.testing.assert_array_equal(np.asarray(state.buffer.storage.action[:4]), 0)
+    np.testing.assert_array_equal(np.asarray(metrics["q_loss"][:3]), 0.0)  # before learning
+    np.testing.assert_allclose(float(metrics["q_loss"][3]), 1.0 if double_dqn else 0.25, rtol=1e-6)
+    np.testing.assert_allclose(float(metrics["q_mean"][3]), 2.0, rtol=1e-6)
+    q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
+    np.testing.assert_allclose(np.asarray(q), [2.0 - lr if double_dqn else 2.0 + lr, 1.0], rtol=1e-6)
+
+
+def test_polyak_target_is_the_running_average_of_the_online_params_by_hand():
+    """tau = 0.3, a target update every 2 env steps once learning has started (after 2 steps):
+    target_k = 0.3 * online_k + 0.7 * target_{k-1} at env steps 4, 6, ..., 12, computed in
+    numpy from the online parameters the run produced after each iteration."""
+    tau = 0.3
+    config = dqn.Config(
+        env_id="CartPole-v1", total_timesteps=12, num_envs=1, train_frequency=1,
+        buffer_size=16, batch_size=4, learning_starts=2, target_update_interval=2,
+        hidden_sizes=(8,), learning_rate=1e-2, tau=tau,
+    )
+    one_iteration = jax.jit(dqn.run, static_argnums=2)
+    state = dqn.init(jax.random.key(0), config)
+    expected = jax.tree.map(lambda x: np.asarray(x, np.float64), state.params)
+    updates = 0
+    for env_steps in range(1, config.num_iterations + 1):
+        state, _ = one_iteration(state, config, 1)
+        online = jax.tree.map(np.asarray, state.params)
+        if env_steps > 2 and env_steps % 2 == 0:
+            expected = jax.tree.map(lambda o, t: tau * o + (1 - tau) * t, online, expected)
+            updates += 1
+        chex.assert_trees_all_close(
+            jax.tree.map(np.asarray, state.target_params), expected, rtol=1e-5, atol=1e-7
+        )
+    assert updates == 5
+    # the average lags the online network (it is not a copy)
+    assert not _bitwise_equal(state.target_params, state.params)
