@@ -30,6 +30,8 @@ class MLP(nn.Module):
 
     With `orthogonal=True` (the PPO convention) hidden kernels are orthogonal with gain
     sqrt(2) and the head's with `head_scale`; biases are zero. Otherwise flax's defaults.
+    Parameters are float32, or float64 under `jax_enable_x64` (flax's default would keep them
+    float32 there, and optax then mixes float64 hyperparameters with float32 gradients).
     Returns float[..., out_dim].
     """
 
@@ -47,13 +49,15 @@ class MLP(nn.Module):
         return self._dense(self.out_dim, self.head_scale)(x)
 
     def _dense(self, features: int, scale: float) -> nn.Dense:
+        param_dtype = jnp.result_type(float)
         if self.orthogonal:
             return nn.Dense(
                 features,
                 kernel_init=nn.initializers.orthogonal(scale),
                 bias_init=nn.initializers.zeros,
+                param_dtype=param_dtype,
             )
-        return nn.Dense(features)
+        return nn.Dense(features, param_dtype=param_dtype)
 
 
 class ActorCritic(nn.Module):

@@ -81,11 +81,12 @@ def add(buffer: ReplayBuffer, items: Any) -> ReplayBuffer:
     if num_items > capacity:
         raise ValueError(f"cannot add {num_items} items to a buffer of capacity {capacity}")
     if capacity % num_items == 0:
-        # position is always a multiple of N here, so the slice never crosses the end.
+        # position is always a multiple of N here, so the slice never crosses the end. The
+        # _in_dim form gives the other axes' zero starts the position's dtype (Python zeros
+        # would be int64 under x64 beside the int32 position, which dynamic_update_slice refuses).
         def write(slot_array, item_array):
-            start = (buffer.position,) + (0,) * (slot_array.ndim - 1)
             update = item_array.astype(slot_array.dtype)
-            return jax.lax.dynamic_update_slice(slot_array, update, start)
+            return jax.lax.dynamic_update_slice_in_dim(slot_array, update, buffer.position, axis=0)
 
     else:
         indices = (buffer.position + jnp.arange(num_items, dtype=jnp.int32)) % capacity

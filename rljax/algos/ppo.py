@@ -363,7 +363,7 @@ def ppo_loss(
         "value_loss": v_loss,
         "entropy": entropy,
         "approx_kl": approx_kl(log_ratio),
-        "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > config.clip_eps),
+        "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(ratio.dtype)),
     }
     return loss, aux
 
