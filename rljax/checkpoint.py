@@ -4,6 +4,11 @@ One msgpack file (flax.serialization): a header (format, algorithm, config, leaf
 shapes), the leaves as arrays, and a SHA-256 of the payload. Writes are atomic (temporary file,
 fsync, rename), so a crash never leaves half a checkpoint; loading verifies the checksum, the
 algorithm, the config and every leaf's shape and dtype, and fails with a clear message.
+
+Float width: a checkpoint holds the floats of the process that wrote it, float32, or float64
+under `jax_enable_x64` (the header records which). Loading it in a process with the other
+setting is refused with a message naming `jax_enable_x64`, never converted: float64 -> float32
+loses bits, and a float32 run resumed in float64 would no longer continue the run it was.
 """
 
 from __future__ import annotations
@@ -82,6 +87,7 @@ def save(
         "leaf_paths": _leaf_paths(state),
         "leaf_shapes": [list(np.shape(x)) for x in leaves],
         "leaf_dtypes": [str(x.dtype) for x in leaves],
+        "x64": bool(jax.config.jax_enable_x64),
         "extra": extra or {},
     }
     body = {
@@ -107,12 +113,33 @@ def _read(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"{path} is not a readable rljax checkpoint (truncated or corrupted: {error})") from None
     if hashlib.sha256(payload).hexdigest() != digest:
         raise CheckpointError(f"{path} is corrupted: its checksum does not match its contents")
-    body = serialization.msgpack_restore(payload)
-    header = json.loads(body["header"])
-    if header.get("format") != FORMAT or header.get("version") != VERSION:
-        raise CheckpointError(f"{path} is not an rljax checkpoint of version {VERSION}")
+    try:
+        body = serialization.msgpack_restore(payload)
+        header = json.loads(body["header"])
+        format_, version = header.get("format"), header.get("version")
+    except Exception as error:
+        raise CheckpointError(f"{path} is not a readable rljax checkpoint (its contents: {error})") from None
+    if format_ != FORMAT or version != VERSION:
+        raise CheckpointError(
+            f"{path} is not an rljax checkpoint of version {VERSION} "
+            f"(format {format_!r}, version {version!r})"
+        )
+    for key in ("algo", "config", "num_seeds"):
+        if key not in header:
+            raise CheckpointError(f"{path}: its header has no {key!r}")
+    if not isinstance(body.get("leaves"), dict) or not isinstance(body.get("metrics"), dict):
+        raise CheckpointError(f"{path}: it holds no arrays or no metrics")
     body["header"] = header
     return body
+
+
+def _width_message(path: Path, leaf_path: str, stored: np.dtype, wanted: np.dtype) -> str:
+    written, here = ("on", "off") if stored.itemsize > wanted.itemsize else ("off", "on")
+    return (
+        f"{path}: written with jax_enable_x64 {written} ({leaf_path} is {stored}) but this process "
+        f"has it {here} (expects {wanted}); load it in a process with jax_enable_x64 {written} "
+        "(checkpoints are not converted between float widths)"
+    )
 
 
 def template(algo_module: Any, config: Any, num_seeds: int | None) -> Any:
@@ -126,12 +153,16 @@ def template(algo_module: Any, config: Any, num_seeds: int | None) -> Any:
 def load(path: str | os.PathLike, expected_config: Any = None) -> Checkpoint:
     """Read a checkpoint back; raises CheckpointError on any mismatch or damage.
 
-    With `expected_config`, the stored config must equal it field for field.
+    With `expected_config`, the stored config must equal it field for field. A checkpoint
+    written with the other `jax_enable_x64` setting is refused (see the module docstring).
     """
     path = Path(path)
     body = _read(path)
     header = body["header"]
-    module = algos.get(header["algo"])
+    try:
+        module = algos.get(header["algo"])
+    except ValueError as error:
+        raise CheckpointError(f"{path}: {error}") from None
     try:
         config = from_dict(module.Config, header["config"])
     except (TypeError, ValueError) as error:
@@ -156,7 +187,10 @@ def load(path: str | os.PathLike, expected_config: Any = None) -> Checkpoint:
                 raise CheckpointError(f"{path}: rng {leaf_path} has shape {stored.shape}, expected {expected_shape}")
             leaves.append(jax.random.wrap_key_data(stored, impl=jax.random.key_impl(jax.random.key(0))))
             continue
-        if stored.shape != tuple(want.shape) or stored.dtype != np.dtype(want.dtype):
+        wanted = np.dtype(want.dtype)
+        if {stored.dtype, wanted} == {np.dtype(np.float32), np.dtype(np.float64)}:
+            raise CheckpointError(_width_message(path, leaf_path, stored.dtype, wanted))
+        if stored.shape != tuple(want.shape) or stored.dtype != wanted:
             raise CheckpointError(
                 f"{path}: {leaf_path} is {stored.dtype}{list(stored.shape)} but the config gives "
                 f"{np.dtype(want.dtype)}{list(want.shape)}"

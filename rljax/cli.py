@@ -13,7 +13,9 @@ import datetime
 import json
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Annotated, Any, Callable, Optional
@@ -22,7 +24,7 @@ from rljax.machine import machine_info
 
 COMMANDS = {
     "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
-    "resume": "continue a run folder that was trained in chunks (--chunks) from its checkpoint",
+    "resume": "continue an interrupted run folder from its last periodic checkpoint",
     "eval": "evaluate a run folder's final agents greedily",
     "render": "draw one episode of a run's agent as a GIF",
     "plot": "learning curves (mean and 95% bootstrap CI over seeds) of one or more runs",
@@ -34,6 +36,14 @@ COMMANDS = {
 
 class UsageError(Exception):
     """Bad command-line input: printed as one line, exit status 2."""
+
+
+class Interrupted(Exception):
+    """Training stopped on SIGINT/SIGTERM after checkpointing: one line, exit status 128 + signal."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
 
 
 # --------------------------------------------------------------------------------------------
@@ -54,8 +64,9 @@ class RunOptions:
     """replace an existing run folder"""
     eval_episodes: int = 100
     """greedy evaluation episodes per seed after training"""
-    chunks: int = 1
-    """train in this many chunks with a checkpoint after each (resume with `rljax resume`)"""
+    chunks: Optional[int] = None
+    """train in this many chunks with a checkpoint after each (default: about 10 of equal
+    length, see `auto_chunks`; 1: a checkpoint only at the end); `rljax resume` continues"""
     progress: bool = True
     """show a live progress bar (updated from inside the compiled program)"""
 
@@ -140,6 +151,8 @@ def _check_flags(cls: type, args: list[str], prog: str) -> None:
         base = hints[f.name]
         if typing.get_origin(base) is Annotated:
             base = typing.get_args(base)[0]
+        if typing.get_origin(base) is typing.Union:  # Optional[int]: its value must be an int
+            base = next(a for a in typing.get_args(base) if a is not type(None))
         known["--" + f.name.replace("_", "-")] = base
         if f.name == "env_id":
             known["--env"] = base
@@ -299,10 +312,28 @@ def _chunk_sizes(total: int, chunks: int) -> list[int]:
     return [base + (1 if i < extra else 0) for i in range(chunks) if base + (1 if i < extra else 0) > 0]
 
 
+# The default periodic checkpoint: about every tenth of the run.
+DEFAULT_CHUNKS = 10
+
+
+def auto_chunks(num_iterations: int, target: int = DEFAULT_CHUNKS) -> int:
+    """The default chunk count: the divisor of `num_iterations` nearest `target` in
+    [target/2, 2 target], so every chunk has one length and the run compiles one program
+    (chunks of two lengths cost a second compilation); `target` itself if none divides it;
+    `num_iterations` when that is at most `target` (a checkpoint per iteration)."""
+    if num_iterations <= target:
+        return num_iterations
+    candidates = [k for k in range(max(1, target // 2), 2 * target + 1) if num_iterations % k == 0]
+    return min(candidates, key=lambda k: (abs(k - target), k)) if candidates else target
+
+
 def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterations: int | None = None,
-                progress: Callable | None = None) -> tuple[Any, dict, float]:
+                progress: Callable | None = None,
+                programs: dict[int, Any] | None = None) -> tuple[Any, dict, float, float]:
     """vmapped `init` (unless `state` is given) and `run` over seed keys [S].
 
+    `programs` (chunk length -> compiled program) lets the chunks of one run share a
+    compilation: pass the same dict for every chunk of the same config and progress hook.
     Returns (state [S, ...], metrics [S, iterations], compile seconds, run seconds).
     """
     import jax
@@ -310,10 +341,14 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
     n = config.num_iterations if num_iterations is None else num_iterations
     if state is None:
         state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)), static_argnums=())(keys, config)
-    run = jax.jit(jax.vmap(lambda s, c: algo.run(s, c, n, progress), in_axes=(0, None)))
-    start = time.perf_counter()
-    compiled = run.lower(state, config).compile()
-    compile_s = time.perf_counter() - start
+    compiled, compile_s = (programs or {}).get(n), 0.0
+    if compiled is None:
+        run = jax.jit(jax.vmap(lambda s, c: algo.run(s, c, n, progress), in_axes=(0, None)))
+        start = time.perf_counter()
+        compiled = run.lower(state, config).compile()
+        compile_s = time.perf_counter() - start
+        if programs is not None:
+            programs[n] = compiled
     start = time.perf_counter()
     state, metrics = compiled(state, config)
     jax.block_until_ready(metrics)
@@ -336,10 +371,58 @@ def command_train(args: list[str]) -> int:
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax train {algo_name}")
     options, config = _split_options(values, algo.Config)
     for name in ("seeds", "eval_episodes", "chunks"):
-        if getattr(options, name) < 1:
+        value = getattr(options, name)
+        if value is not None and value < 1:
             raise UsageError(f"rljax train: --{name.replace('_', '-')} must be a positive integer")
+    if options.chunks is None:
+        options = dataclasses.replace(options, chunks=auto_chunks(config.num_iterations))
     folder = prepare_run_folder(options.out, algo_name, config.env_id, options.overwrite)
     return _train_into(folder, algo_name, algo, config, options)
+
+
+STATUS_FILE = "status.json"
+
+
+def write_status(folder: Path, done_iterations: int, num_iterations: int, complete: bool) -> None:
+    """status.json: whether the run is complete (summary written) and how far training got."""
+    write_json(folder / STATUS_FILE, {
+        "complete": complete,
+        "iterations_done": done_iterations,
+        "iterations_total": num_iterations,
+        "updated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    })
+
+
+def run_is_complete(folder: Path) -> bool:
+    """True once a run folder's training, metrics.csv and summary.json are all written."""
+    status = folder / STATUS_FILE
+    if status.is_file():
+        return bool(json.loads(status.read_text()).get("complete", False))
+    return (folder / "summary.json").is_file()  # a folder from before status.json
+
+
+class _StopOnSignal:
+    """While training: SIGINT/SIGTERM let the running chunk finish and be checkpointed, then
+    stop (a compiled chunk cannot be cut short anyway); a second signal stops at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self) -> "_StopOnSignal":
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
 
 def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: RunOptions,
@@ -360,6 +443,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     }
     if resume is None:
         write_json(folder / "config.json", run_info)
+        write_status(folder, 0, config.num_iterations, complete=False)
     keys = jax.random.split(jax.random.key(options.seed), options.seeds)
     sizes = _chunk_sizes(config.num_iterations, options.chunks)
     done_iterations = 0 if resume is None else int(resume["iterations"])
@@ -372,6 +456,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     if options.progress:
         bar = ProgressBar(config.num_iterations * steps_per_iteration, options.seeds,
                           start_steps=done_iterations * steps_per_iteration)
+    programs: dict[int, Any] = {}
     try:
         remaining = sizes
         consumed = 0
@@ -380,16 +465,25 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
                 break
             consumed += size
             remaining = remaining[1:]
-        for size in remaining:
-            state, metrics, compile_s, run_s = train_seeds(algo, config, keys, state, size, bar)
-            compile_total += compile_s
-            run_total += run_s
-            all_metrics.append(jax.device_get(metrics))
-            done_iterations += size
-            merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
-            checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
-                            num_seeds=options.seeds, extra={"iterations": done_iterations},
-                            overwrite=True)
+        with _StopOnSignal() as stop:
+            for size in remaining:
+                state, metrics, compile_s, run_s = train_seeds(algo, config, keys, state, size, bar,
+                                                               programs)
+                compile_total += compile_s
+                run_total += run_s
+                all_metrics.append(jax.device_get(metrics))
+                done_iterations += size
+                merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
+                checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
+                                num_seeds=options.seeds, extra={"iterations": done_iterations},
+                                overwrite=True)
+                write_status(folder, done_iterations, config.num_iterations, complete=False)
+                if stop.signum is not None and done_iterations < config.num_iterations:
+                    raise Interrupted(
+                        f"interrupted ({signal.Signals(stop.signum).name}) after {done_iterations} "
+                        f"of {config.num_iterations} iterations; continue with: rljax resume {folder}",
+                        stop.signum,
+                    )
     finally:
         if bar is not None:
             bar.close()
@@ -420,6 +514,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)
+    write_status(folder, done_iterations, config.num_iterations, complete=True)
     print(
         f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
         f"{summary['eval_return_mean']:.1f} (IQM {summary['eval_return_iqm']:.1f}, 95% CI "
@@ -460,11 +555,11 @@ def command_resume(args: list[str]) -> int:
 
     values = _parse(_positional_class("Resume", "run", {"progress": (bool, True, "show a progress bar")}),
                     args, "rljax resume")
+    path = Path(values.run)
+    if (path / "config.json").is_file() and run_is_complete(path):
+        raise UsageError(f"{path} is a complete run ({STATUS_FILE}); there is nothing to resume")
     path, info, ckpt = load_run(values.run)
     iterations = int(ckpt.extra.get("iterations", 0))
-    if iterations >= ckpt.config.num_iterations:
-        print(f"{path}: already complete ({iterations} iterations)")
-        return 0
     options = RunOptions(seeds=info["seeds"], seed=info["seed"], out=str(path),
                          eval_episodes=info["eval_episodes"], chunks=info["chunks"],
                          progress=values.progress)
@@ -764,6 +859,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(f"rljax: error: {error}", file=sys.stderr)
         return 2
+    except Interrupted as stopped:
+        print(f"rljax: {stopped}", file=sys.stderr)
+        return 128 + stopped.signum
     except KeyboardInterrupt:
         print("rljax: interrupted", file=sys.stderr)
         return 130
