@@ -1,12 +1,16 @@
 """Checkpoints: round trip, refusal to overwrite, damage and mismatch errors, bit-exact resume."""
 
+import hashlib
+import json
+
 import chex
 import jax
 import numpy as np
 import pytest
+from flax import serialization
 
 from rljax import checkpoint
-from rljax.algos import ppo
+from rljax.algos import dqn, ppo
 from tests.tiny import raw, tiny_config
 
 NUM_SEEDS = 2
@@ -102,5 +106,144 @@ def test_resumed_run_continues_bit_identically(tmp_path):
     for name in whole_metrics:
         np.testing.assert_array_equal(
             np.concatenate([first[name], second[name]], axis=1), whole_metrics[name], err_msg=name
+        )
+    chex.assert_trees_all_equal(raw(final_state), raw(whole_state))
+
+
+def rewrite(path, change):
+    """Apply `change(header, body)` to a checkpoint and write it back with a valid checksum,
+    so that only the check under test (not the checksum) can catch the change."""
+    wrapper = serialization.msgpack_restore(path.read_bytes())
+    body = serialization.msgpack_restore(wrapper["payload"])
+    header = json.loads(body["header"])
+    change(header, body)
+    body["header"] = json.dumps(header, sort_keys=True)
+    payload = serialization.msgpack_serialize(body)
+    digest = hashlib.sha256(payload).hexdigest()
+    path.write_bytes(serialization.msgpack_serialize({"sha256": digest, "payload": payload}))
+
+
+@pytest.fixture
+def saved(tmp_path, trained):
+    config, state, metrics = trained
+    return checkpoint.save(tmp_path / "run.msgpack", "ppo", config, state, metrics, num_seeds=NUM_SEEDS)
+
+
+def test_rewrite_alone_keeps_the_checkpoint_loadable(saved, trained):
+    rewrite(saved, lambda header, body: None)
+    chex.assert_trees_all_equal(raw(checkpoint.load(saved).state), raw(trained[1]))
+
+
+@pytest.mark.parametrize("field, value", [("format", "orbax"), ("version", 2), ("version", None)])
+def test_other_format_or_version_is_refused(saved, field, value):
+    rewrite(saved, lambda header, body: header.__setitem__(field, value))
+    with pytest.raises(checkpoint.CheckpointError, match="not an rljax checkpoint of version 1"):
+        checkpoint.load(saved)
+
+
+def test_checksum_mismatch_is_reported(saved):
+    wrapper = serialization.msgpack_restore(saved.read_bytes())
+    payload = bytearray(wrapper["payload"])
+    payload[-1] ^= 0x01  # the last byte of the metrics: still valid msgpack, wrong digest
+    wrapper["payload"] = bytes(payload)
+    saved.write_bytes(serialization.msgpack_serialize(wrapper))
+    with pytest.raises(checkpoint.CheckpointError, match="checksum does not match"):
+        checkpoint.load(saved)
+
+
+@pytest.mark.parametrize("contents", [b"", b"not msgpack at all", serialization.msgpack_serialize({"a": 1})])
+def test_file_that_is_not_a_checkpoint_is_reported(tmp_path, contents):
+    path = tmp_path / "other.msgpack"
+    path.write_bytes(contents)
+    with pytest.raises(checkpoint.CheckpointError, match="not a readable rljax checkpoint"):
+        checkpoint.load(path)
+
+
+def test_payload_without_a_header_is_reported(tmp_path):
+    payload = serialization.msgpack_serialize({"leaves": {}})
+    path = tmp_path / "headless.msgpack"
+    path.write_bytes(serialization.msgpack_serialize(
+        {"sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}))
+    with pytest.raises(checkpoint.CheckpointError, match="not a readable rljax checkpoint"):
+        checkpoint.load(path)
+
+
+def test_unknown_algorithm_is_a_checkpoint_error(saved):
+    rewrite(saved, lambda header, body: header.__setitem__("algo", "sac"))
+    with pytest.raises(checkpoint.CheckpointError, match="sac"):
+        checkpoint.load(saved)
+
+
+def test_config_that_does_not_fit_the_algorithm_is_reported(saved):
+    rewrite(saved, lambda header, body: header["config"].__setitem__("buffer_size", 64))
+    with pytest.raises(checkpoint.CheckpointError, match="does not fit ppo.Config.*buffer_size"):
+        checkpoint.load(saved)
+
+
+def test_missing_array_is_reported(saved, trained):
+    count = len(jax.tree.leaves(trained[1]))
+    rewrite(saved, lambda header, body: body["leaves"].pop(str(count - 1)))
+    with pytest.raises(checkpoint.CheckpointError, match=f"holds {count - 1} arrays but ppo state has {count}"):
+        checkpoint.load(saved)
+
+
+def test_rng_of_the_wrong_shape_is_reported(saved):
+    def widen_rng(header, body):
+        index = header["leaf_paths"].index(".rng")
+        body["leaves"][str(index)] = np.zeros((NUM_SEEDS, 4), np.uint32)
+
+    rewrite(saved, widen_rng)
+    with pytest.raises(checkpoint.CheckpointError, match=r"rng \.rng has shape \(2, 4\), expected \(2, 2\)"):
+        checkpoint.load(saved)
+
+
+def test_array_of_another_dtype_is_reported(saved):
+    def halve(header, body):
+        key = next(k for k, v in body["leaves"].items() if np.asarray(v).dtype == np.float32)
+        body["leaves"][key] = np.asarray(body["leaves"][key]).astype(np.float16)
+
+    rewrite(saved, halve)
+    with pytest.raises(checkpoint.CheckpointError, match=r"is float16\[.*but the config gives float32"):
+        checkpoint.load(saved)
+
+
+def test_float64_checkpoint_is_refused_without_x64(saved):
+    # what a process with jax_enable_x64 on writes: every float array float64
+    def widen(header, body):
+        header["x64"] = True
+        for key, value in body["leaves"].items():
+            if np.asarray(value).dtype == np.float32:
+                body["leaves"][key] = np.asarray(value).astype(np.float64)
+
+    rewrite(saved, widen)
+    with pytest.raises(checkpoint.CheckpointError,
+                       match="written with jax_enable_x64 on .* has it off .*expects float32"):
+        checkpoint.load(saved)
+
+
+def test_header_records_the_float_width(saved):
+    body = serialization.msgpack_restore(serialization.msgpack_restore(saved.read_bytes())["payload"])
+    assert json.loads(body["header"])["x64"] is False
+
+
+@pytest.mark.timeout(300)
+def test_resumed_dqn_run_equals_the_unchunked_run_bit_for_bit(tmp_path):
+    # 24 iterations of 2 steps; learning starts at step 8 and the buffer (64 slots) is not yet
+    # full at the cut, so a resumed run that lost or reordered its replay buffer would differ.
+    config = tiny_config("dqn")
+    key = jax.random.key(3)
+    whole_state, whole_metrics = jax.jit(dqn.train)(key, config)
+
+    half = config.num_iterations // 2
+    run_half = jax.jit(lambda state: dqn.run(state, config, half))
+    first_state, first = run_half(jax.jit(dqn.init)(key, config))
+    path = checkpoint.save(tmp_path / "dqn.msgpack", "dqn", config, first_state, first)
+    resumed = checkpoint.load(path, expected_config=config)
+    assert int(resumed.state.buffer.size) == 2 * half  # 2 envs x `half` steps stored so far
+    final_state, second = run_half(resumed.state)
+
+    for name in whole_metrics:
+        np.testing.assert_array_equal(
+            np.concatenate([first[name], second[name]]), whole_metrics[name], err_msg=name
         )
     chex.assert_trees_all_equal(raw(final_state), raw(whole_state))
