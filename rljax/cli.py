@@ -747,6 +747,9 @@ def command_sweep(args: list[str]) -> int:
     grid_args, rest = _take_grid(rest)
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax sweep {algo_name}")
     options, config = _split_options(values, algo.Config)
+    for name in ("seeds", "eval_episodes"):
+        if getattr(options, name) < 1:
+            raise UsageError(f"rljax sweep: --{name.replace('_', '-')} must be a positive integer")
     grid = {}
     for text in grid_args:
         name, _, listed = text.partition("=")

@@ -1,6 +1,13 @@
 """The `rljax` command line end to end with tiny configs in a temporary folder."""
 
 import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -8,7 +15,8 @@ import pytest
 from PIL import Image
 
 from rljax import checkpoint, cli
-from rljax.algos import ppo
+from rljax import sweep as sweep_lib
+from rljax.algos import ppo, q_learning
 from tests.tiny import tiny_config, tiny_flags
 
 pytestmark = pytest.mark.timeout(300)
@@ -149,3 +157,167 @@ def test_every_algorithm_trains_and_evaluates_from_the_command_line(algo_name, t
     assert cli.main(argv) == 0
     assert cli.main(["eval", str(out), "--episodes", "2"]) == 0
     assert "seed 1:" in capsys.readouterr().out
+
+
+ROOT = Path(__file__).resolve().parents[1]
+SUBPROCESS_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+def snapshot(folder):
+    """Every file and folder under `folder`, files with their bytes and modification time."""
+    return {str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns) if p.is_file() else None
+            for p in sorted(Path(folder).rglob("*"))}
+
+
+def assert_one_error_line(capsys, message):
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rljax: error: "), err
+    assert message in lines[0]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "q_learning", "--seeds", "0"], "--seeds must be a positive integer"),
+        (["train", "q_learning", "--chunks", "0"], "--chunks must be a positive integer"),
+        (["train", "q_learning", "--chunks", "-3"], "--chunks must be a positive integer"),
+        (["train", "q_learning", "--chunks", "some"], "option --chunks expects int"),
+        (["sweep", "q_learning", "--grid", "learning_rate"], "--grid expects FIELD=V1,V2,..."),
+        (["sweep", "q_learning", "--grid", "learning_rate="], "--grid expects FIELD=V1,V2,..."),
+        (["sweep", "q_learning", "--grid", "learning_rat=0.1,0.2"], "'learning_rat' is not a q_learning Config field"),
+        (["sweep", "q_learning", "--grid", "learning_rate=fast,slow"], "--grid learning_rate values must be float"),
+        (["sweep", "q_learning", "--grid"], "--grid needs FIELD=V1,V2,..."),
+        (["sweep", "q_learning", "--seeds", "0", "--grid", "learning_rate=0.1"], "--seeds must be a positive integer"),
+    ],
+)
+def test_bad_run_options_print_one_line_exit_2_and_write_nothing(argv, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # the default run folder would go to ./runs
+    (tmp_path / "keep.txt").write_text("a user's file")
+    before = snapshot(tmp_path)
+    assert cli.main([*argv[:2], *tiny_flags("q_learning"), *argv[2:]]) == 2
+    assert_one_error_line(capsys, message)
+    assert snapshot(tmp_path) == before
+
+
+def test_eval_of_a_corrupted_checkpoint_is_one_line_and_changes_nothing(run_folder, tmp_path, capsys):
+    folder = tmp_path / "corrupted"
+    shutil.copytree(run_folder, folder)
+    data = bytearray((folder / "checkpoint.msgpack").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (folder / "checkpoint.msgpack").write_bytes(bytes(data))
+    before = snapshot(folder)
+    assert cli.main(["eval", str(folder)]) == 2
+    assert_one_error_line(capsys, "corrupted")
+    assert snapshot(folder) == before
+
+
+def test_resume_of_a_complete_run_is_refused_and_changes_nothing(run_folder, capsys):
+    assert json.loads((run_folder / "status.json").read_text())["complete"] is True
+    before = snapshot(run_folder)
+    assert cli.main(["resume", str(run_folder), "--no-progress"]) == 2
+    assert_one_error_line(capsys, "is a complete run")
+    assert snapshot(run_folder) == before
+
+
+def test_sweep_on_the_command_line_writes_its_files(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    rates = [0.1, 0.5]
+    argv = ["sweep", "q_learning", "--grid", "learning_rate=0.1,0.5", "--seeds", "2", "--seed", "4",
+            "--eval-episodes", "3", "--out", str(out), *tiny_flags("q_learning")]
+    assert cli.main(argv) == 0
+    config = tiny_config("q_learning")
+    info = json.loads((out / "config.json").read_text())
+    assert info["algo"] == "q_learning" and info["grid"] == {"learning_rate": rates} and info["seeds"] == 2
+    summary = json.loads((out / "summary.json").read_text())
+    assert [row["learning_rate"] for row in summary["summary"]] == rates
+    assert all(row["num_seeds"] == 2 for row in summary["summary"])
+    table = (out / "summary.md").read_text().strip().splitlines()
+    assert len(table) == 2 + len(rates) and table[2].startswith("| 0.1 |") and table[3].startswith("| 0.5 |")
+    with Image.open(out / "curves.png") as image:
+        assert image.size[0] > 300 and image.size[1] > 200
+
+    # the files hold what the library's sweep gives for the same arguments
+    expected = sweep_lib.sweep(q_learning, jax.random.key(4), config, num_seeds=2,
+                               grid={"learning_rate": rates}, num_eval_episodes=3)
+    for point in range(len(rates)):
+        written = cli.read_metrics_csv(out / f"metrics_{point}.csv")
+        assert written["episode_return"].shape == (2, config.num_iterations)
+        np.testing.assert_array_equal(written["episode_return"],
+                                      expected["metrics"]["episode_return"][point].astype(float))
+        assert summary["summary"][point]["mean"] == expected["summary"][point]["mean"]
+    assert "| 0.5 |" in capsys.readouterr().out
+
+
+def test_default_chunk_count_is_about_ten_of_one_length():
+    assert cli.auto_chunks(3) == 3  # short runs: a checkpoint per iteration
+    assert cli.auto_chunks(10) == 10
+    assert cli.auto_chunks(195) == 13  # 195 = 13 x 15 (10, 11, 12 do not divide it)
+    assert cli.auto_chunks(200) == 10
+    assert cli.auto_chunks(976) == 8  # 976 = 8 x 122; 9 ... 12 do not divide it
+    assert cli.auto_chunks(97) == 10  # a prime: no length fits, two lengths it is
+    for n in (3, 10, 195, 200, 976, 97, 4000):
+        k = cli.auto_chunks(n)
+        assert 1 <= k <= max(n, 1) and (n <= 10 or 5 <= k <= 20)
+
+
+# Big enough batches that each of the 10 default chunks takes a noticeable time after compiling,
+# so that SIGINT sent when the first checkpoint appears lands before the last chunk ends.
+INTERRUPT_FLAGS = ["--num-envs", "64", "--num-steps", "500", "--total-timesteps", str(64 * 500 * 100),
+                   "--seeds", "2", "--eval-episodes", "2", "--no-progress"]
+
+
+@pytest.mark.timeout(600)
+def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_path):
+    signum = signal.SIGINT
+    # uninterrupted, and in one chunk: default chunking must not change a bit either
+    whole = tmp_path / "whole"
+    assert cli.main(["train", "q_learning", "--out", str(whole), "--chunks", "1", *INTERRUPT_FLAGS]) == 0
+
+    cut = tmp_path / "cut"
+    command = [sys.executable, "-m", "rljax", "train", "q_learning", "--out", str(cut), *INTERRUPT_FLAGS]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=SUBPROCESS_ENV)
+    deadline = time.monotonic() + 400
+    while not (cut / "checkpoint.msgpack").exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no periodic checkpoint appeared"
+        time.sleep(0.005)
+    process.send_signal(signum)
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 128 + signum, stderr
+    assert f"interrupted ({signal.Signals(signum).name}) after" in stderr and "rljax resume" in stderr
+    status = json.loads((cut / "status.json").read_text())
+    assert status["complete"] is False and 0 < status["iterations_done"] < status["iterations_total"] == 100
+    assert not (cut / "metrics.csv").exists() and not (cut / "summary.json").exists()
+    assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == status["iterations_done"]
+
+    resumed = subprocess.run([sys.executable, "-m", "rljax", "resume", str(cut), "--no-progress"],
+                             capture_output=True, text=True, timeout=400,
+                             env=SUBPROCESS_ENV)
+    assert resumed.returncode == 0, resumed.stderr
+    assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+    assert json.loads((cut / "status.json").read_text())["complete"] is True
+
+
+def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_path, monkeypatch, capsys):
+    status, whole = train(tmp_path, "--chunks", "1", name="whole", algo="q_learning")
+    assert status == 0
+    real_save = checkpoint.save
+    saves = []
+
+    def save_then_terminate(*args, **kwargs):
+        real_save(*args, **kwargs)
+        saves.append(kwargs["extra"]["iterations"])
+        if len(saves) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)  # handled: the run stops after this checkpoint
+
+    monkeypatch.setattr(checkpoint, "save", save_then_terminate)
+    status, cut = train(tmp_path, name="cut", algo="q_learning")  # default chunks: 3 of 1 iteration
+    assert status == 128 + signal.SIGTERM and saves == [1]
+    assert "interrupted (SIGTERM) after 1 of 3 iterations" in capsys.readouterr().err
+    assert json.loads((cut / "status.json").read_text())["complete"] is False
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is gone again
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    assert cli.main(["resume", str(cut), "--no-progress"]) == 0
+    assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
