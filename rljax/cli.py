@@ -13,7 +13,9 @@ import datetime
 import json
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Annotated, Any, Callable, Optional
@@ -22,7 +24,7 @@ from rljax.machine import machine_info
 
 COMMANDS = {
     "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
-    "resume": "continue a run folder that was trained in chunks (--chunks) from its checkpoint",
+    "resume": "continue an interrupted run folder from its last periodic checkpoint",
     "eval": "evaluate a run folder's final agents greedily",
     "render": "draw one episode of a run's agent as a GIF",
     "plot": "learning curves (mean and 95% bootstrap CI over seeds) of one or more runs",
@@ -34,6 +36,14 @@ COMMANDS = {
 
 class UsageError(Exception):
     """Bad command-line input: printed as one line, exit status 2."""
+
+
+class Interrupted(Exception):
+    """Training stopped on SIGINT/SIGTERM after checkpointing: one line, exit status 128 + signal."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
 
 
 # --------------------------------------------------------------------------------------------
@@ -54,11 +64,12 @@ class RunOptions:
     """replace an existing run folder"""
     eval_episodes: int = 100
     """greedy evaluation episodes per seed after training"""
-    chunks: int = 10
-    """checkpoints per run: one about every 1/chunks of the iterations and one at the end, so an
-    interrupted run (Ctrl-C, SIGTERM) continues with `rljax resume`"""
+    chunks: Optional[int] = None
+    """checkpoints per run: one about every 1/chunks of the iterations and one at the end
+    (default: about 10, see `auto_chunks`; 1: only at the end), so an interrupted run
+    (Ctrl-C, SIGTERM) continues with `rljax resume`"""
     progress: bool = True
-    """show a live progress bar (updated from inside the compiled program)"""
+    """show the compiling phase and a progress bar (updated between chunks of iterations)"""
 
 
 def _flag_type(default: Any) -> Any:
@@ -141,6 +152,8 @@ def _check_flags(cls: type, args: list[str], prog: str) -> None:
         base = hints[f.name]
         if typing.get_origin(base) is Annotated:
             base = typing.get_args(base)[0]
+        if typing.get_origin(base) is typing.Union:  # Optional[int]: its value must be an int
+            base = next(a for a in typing.get_args(base) if a is not type(None))
         known["--" + f.name.replace("_", "-")] = base
         if f.name == "env_id":
             known["--env"] = base
@@ -463,16 +476,72 @@ def command_train(args: list[str]) -> int:
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax train {algo_name}")
     options, config = _split_options(values, algo.Config)
     for name in ("seeds", "eval_episodes", "chunks"):
-        if getattr(options, name) < 1:
+        value = getattr(options, name)
+        if value is not None and value < 1:
             raise UsageError(f"rljax train: --{name.replace('_', '-')} must be a positive integer")
+    if options.chunks is None:
+        options = dataclasses.replace(options, chunks=auto_chunks(config.num_iterations))
     folder = prepare_run_folder(options.out, algo_name, config.env_id, options.overwrite)
     return _train_into(folder, algo_name, algo, config, options)
 
 
-def _write_status(folder: Path, done: int, total: int) -> None:
-    """status.json: whether the run is complete, and how far its checkpoint got."""
-    write_json(folder / "status.json", {"complete": done >= total, "iterations_done": done,
-                                        "iterations_total": total})
+# The default periodic checkpoint: about every tenth of the run.
+DEFAULT_CHUNKS = 10
+
+
+def auto_chunks(num_iterations: int, target: int = DEFAULT_CHUNKS) -> int:
+    """The default checkpoint count: the divisor of `num_iterations` nearest `target` in
+    [target/2, 2 target], so checkpoints fall at equal intervals; `target` itself if none
+    divides it; `num_iterations` when that is at most `target` (a checkpoint per iteration)."""
+    if num_iterations <= target:
+        return num_iterations
+    candidates = [k for k in range(max(1, target // 2), 2 * target + 1) if num_iterations % k == 0]
+    return min(candidates, key=lambda k: (abs(k - target), k)) if candidates else target
+
+
+STATUS_FILE = "status.json"
+
+
+def write_status(folder: Path, done_iterations: int, num_iterations: int, complete: bool) -> None:
+    """status.json: whether the run is complete (summary written) and how far training got."""
+    write_json(folder / STATUS_FILE, {
+        "complete": complete,
+        "iterations_done": done_iterations,
+        "iterations_total": num_iterations,
+        "updated": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    })
+
+
+def run_is_complete(folder: Path) -> bool:
+    """True once a run folder's training, metrics.csv and summary.json are all written."""
+    status = folder / STATUS_FILE
+    if status.is_file():
+        return bool(json.loads(status.read_text()).get("complete", False))
+    return (folder / "summary.json").is_file()  # a folder from before status.json
+
+
+class _StopOnSignal:
+    """While training: SIGINT/SIGTERM let the running chunk finish and be checkpointed, then
+    stop (a compiled chunk cannot be cut short anyway); a second signal stops at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self) -> "_StopOnSignal":
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
 
 def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: RunOptions,
@@ -494,7 +563,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     total = config.num_iterations
     if resume is None:
         write_json(folder / "config.json", run_info)
-        _write_status(folder, 0, total)
+        write_status(folder, 0, total, complete=False)
     keys = jax.random.split(jax.random.key(options.seed), options.seeds)
     done_before = 0 if resume is None else int(resume["iterations"])
     earlier = [] if resume is None else [jax.device_get(resume["metrics"])]
@@ -508,21 +577,25 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
                if t > done_before]
 
     def save(state, parts, done):
-        if not pending or done < pending[0]:
-            return
-        while pending and pending[0] <= done:
-            pending.pop(0)
-        merged = {k: np.concatenate([m[k] for m in earlier + parts], axis=1) for k in parts[0]}
-        checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
-                        num_seeds=options.seeds, extra={"iterations": done}, overwrite=True)
-        _write_status(folder, done, total)
+        if (stop.signum is not None and done < total) or (pending and done >= pending[0]):
+            while pending and pending[0] <= done:
+                pending.pop(0)
+            merged = {k: np.concatenate([m[k] for m in earlier + parts], axis=1) for k in parts[0]}
+            checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
+                            num_seeds=options.seeds, extra={"iterations": done}, overwrite=True)
+            write_status(folder, done, total, complete=False)
+        if stop.signum is not None and done < total:  # also a signal that came while saving
+            raise Interrupted(
+                f"interrupted ({signal.Signals(stop.signum).name}) after {done} of {total} "
+                f"iterations; continue with: rljax resume {folder}", stop.signum)
 
     target_chunks = PROGRESS_CHUNKS if options.progress else len(pending)
     start = time.perf_counter()
     try:
-        state, metrics, compile_s, run_s = train_seeds(
-            algo, config, keys, None if resume is None else resume["state"], progress=progress,
-            start_iteration=done_before, on_chunk=save, target_chunks=target_chunks)
+        with _StopOnSignal() as stop:
+            state, metrics, compile_s, run_s = train_seeds(
+                algo, config, keys, None if resume is None else resume["state"], progress=progress,
+                start_iteration=done_before, on_chunk=save, target_chunks=target_chunks)
     finally:
         if progress is not None:
             progress.close()
@@ -556,6 +629,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)
+    write_status(folder, total, total, complete=True)
     print(
         f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
         f"{summary['eval_return_mean']:.1f} (IQM {summary['eval_return_iqm']:.1f}, 95% CI "
@@ -596,11 +670,11 @@ def command_resume(args: list[str]) -> int:
 
     values = _parse(_positional_class("Resume", "run", {"progress": (bool, True, "show a progress bar")}),
                     args, "rljax resume")
+    path = Path(values.run)
+    if (path / "config.json").is_file() and run_is_complete(path):
+        raise UsageError(f"{path} is a complete run ({STATUS_FILE}); there is nothing to resume")
     path, info, ckpt = load_run(values.run)
     iterations = int(ckpt.extra.get("iterations", 0))
-    if iterations >= ckpt.config.num_iterations:
-        print(f"{path}: already complete ({iterations} iterations)")
-        return 0
     options = RunOptions(seeds=info["seeds"], seed=info["seed"], out=str(path),
                          eval_episodes=info["eval_episodes"], chunks=info["chunks"],
                          progress=values.progress)
@@ -788,6 +862,9 @@ def command_sweep(args: list[str]) -> int:
     grid_args, rest = _take_grid(rest)
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax sweep {algo_name}")
     options, config = _split_options(values, algo.Config)
+    for name in ("seeds", "eval_episodes"):
+        if getattr(options, name) < 1:
+            raise UsageError(f"rljax sweep: --{name.replace('_', '-')} must be a positive integer")
     grid = {}
     for text in grid_args:
         name, _, listed = text.partition("=")
@@ -897,19 +974,9 @@ def _apply_cache(argv: list[str]) -> list[str]:
     return argv
 
 
-def _terminate_as_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rljax` console script; returns the exit status."""
-    import signal
-
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        previous_handler = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
-    except ValueError:  # not the main thread
-        previous_handler = None
     try:
         argv = _apply_cpu_devices(argv)
         if argv and argv[0] not in ("-h", "--help"):
@@ -924,13 +991,13 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(f"rljax: error: {error}", file=sys.stderr)
         return 2
+    except Interrupted as stopped:
+        print(f"rljax: {stopped}", file=sys.stderr)
+        return 128 + stopped.signum
     except KeyboardInterrupt:
         print("rljax: interrupted; a run folder keeps its last checkpoint (rljax resume FOLDER)",
               file=sys.stderr)
         return 130
-    finally:
-        if previous_handler is not None:
-            signal.signal(signal.SIGTERM, previous_handler)
 
 
 if __name__ == "__main__":

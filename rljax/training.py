@@ -36,8 +36,8 @@ def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -
     return select_tree(diverged, old, new), diverged
 
 
-# At most this many progress callbacks per `run` call: each is a host round trip, and one per
-# iteration made a short PPO run three times slower.
+# At most this many progress callbacks per `run` call and member: each is a host round trip,
+# and one per iteration made a short PPO run three times slower.
 PROGRESS_UPDATES = 100
 
 
@@ -52,7 +52,10 @@ def scan_iterations(
     Returns the final state and the metrics stacked to leading axis [num_iterations]. If
     `progress` is given, it receives the scalar (0-d) metrics of every k-th iteration and of the
     last one (k = ceil(num_iterations / PROGRESS_UPDATES)) on the host through
-    `jax.debug.callback`; that changes no result.
+    `jax.debug.callback`; that changes no result. Under vmap the callback runs once per member,
+    so S seeds make up to S x 100 host calls; and jax never writes a program with a host
+    callback to the persistent compilation cache (the CLI drives its progress from the host
+    between chunks instead, see `chunk_sizes`).
     """
     every = max(1, -(-num_iterations // PROGRESS_UPDATES))
 

@@ -363,7 +363,7 @@ def ppo_loss(
         "value_loss": v_loss,
         "entropy": entropy,
         "approx_kl": approx_kl(log_ratio),
-        "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > config.clip_eps),
+        "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(ratio.dtype)),
     }
     return loss, aux
 
@@ -482,7 +482,9 @@ def run(
     """`num_iterations` (a Python int) iterations as one `lax.scan`.
 
     Returns the state and metrics with leading axis [num_iterations]. `progress`, if given,
-    receives each iteration's scalar metrics through `jax.debug.callback`.
+    receives the scalar metrics of about 100 evenly spaced iterations per call (per member under
+    vmap) through `jax.debug.callback` (`rljax.training.scan_iterations`); a program with it is
+    not written to the persistent compilation cache.
     """
     parts = make_parts(config)
 

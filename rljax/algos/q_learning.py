@@ -280,8 +280,9 @@ def run(
     """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations].
 
     Keys come from `state.rng` and schedules from `state.iteration`, so two chunks give bitwise
-    the result of one call. `progress`, if given, is called once per iteration with that
-    iteration's scalar metrics (through `jax.debug.callback`; it does not change results).
+    the result of one call. `progress`, if given, receives the scalar metrics of about 100
+    evenly spaced iterations per call (per member under vmap) through `jax.debug.callback`; it
+    does not change results, but keeps the program out of the persistent compilation cache.
     """
 
     return scan_iterations(lambda s: _iteration(s, config), state, num_iterations, progress)
