@@ -314,7 +314,7 @@ def test_make_unknown_id_lists_rljax_ids():
 
 
 def test_make_falls_back_to_gymnax():
-    env, params = rljax.make("MountainCar-v0")
+    env, params = rljax.make("Catch-bsuite")  # MountainCar-v0 is rljax's own now
     assert type(env).__module__.startswith("gymnax")
 
 

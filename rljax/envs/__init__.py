@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 from rljax.envs.acrobot import Acrobot
 from rljax.envs.cartpole import CartPole
+from rljax.envs.continuous_mountain_car import ContinuousMountainCar
 from rljax.envs.frozen_lake import FrozenLake
+from rljax.envs.mountain_car import MountainCar
+from rljax.envs.pendulum import Pendulum
 
 _REGISTRY: dict[str, Callable[[], Any]] = {
     "CartPole-v1": CartPole,
     "Acrobot-v1": Acrobot,
     "FrozenLake-v1": FrozenLake,
+    "Pendulum-v1": Pendulum,
+    "MountainCar-v0": MountainCar,
+    "MountainCarContinuous-v0": ContinuousMountainCar,
 }
 
 
@@ -47,6 +53,27 @@ def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
         ) from None
 
 
+class EnvInfo(NamedTuple):
+    """An environment with its default params and its spaces (gymnax `spaces.Discrete`/`Box`)."""
+
+    env: Any
+    params: Any
+    observation_space: Any
+    action_space: Any
+
+
+def make_env_info(env_id: str, **env_kwargs: Any) -> EnvInfo:
+    """`EnvInfo(env, params, observation_space, action_space)` for `env_id`, as `make` builds it.
+
+    The spaces are the env's own, read with the default params: `action_space` is
+    `spaces.Discrete(n)` (actions int32 in [0, n)) or `spaces.Box(low, high, shape)` (actions
+    float[shape], clipped to [low, high] by rljax's envs); `observation_space.shape` is one
+    observation's shape. Errors as `make`.
+    """
+    env, params = make(env_id, **env_kwargs)
+    return EnvInfo(env, params, env.observation_space(params), env.action_space(params))
+
+
 def is_known(env_id: str) -> bool:
     """Whether `make(env_id)` would succeed (rljax's ids or gymnax's registry)."""
     if env_id in _REGISTRY:
@@ -56,4 +83,17 @@ def is_known(env_id: str) -> bool:
     return env_id in gymnax.registered_envs
 
 
-__all__ = ["Acrobot", "CartPole", "FrozenLake", "make", "register", "known_ids", "is_known"]
+__all__ = [
+    "Acrobot",
+    "CartPole",
+    "ContinuousMountainCar",
+    "EnvInfo",
+    "FrozenLake",
+    "MountainCar",
+    "Pendulum",
+    "make",
+    "make_env_info",
+    "register",
+    "known_ids",
+    "is_known",
+]

@@ -1,4 +1,5 @@
-"""What CartPole and Acrobot share: the float dtype rule and the out-of-range action rule."""
+"""What rljax's environments share: the float dtype rule, auto-reset, and the out-of-range action
+rules (Discrete: concrete -> ValueError, traced -> clipped; Box: clipped to the bounds)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from gymnax.environments import environment
+from gymnax.environments import environment, spaces
 
 
 def float_dtype() -> jnp.dtype:
@@ -16,19 +17,19 @@ def float_dtype() -> jnp.dtype:
     return jnp.result_type(float)
 
 
-class DiscreteEnvironment(environment.Environment):
-    """A gymnax Environment with a defined rule for out-of-range discrete actions.
+class AutoResetEnvironment(environment.Environment):
+    """A gymnax Environment whose `step` checks a concrete action, then steps and auto-resets.
 
-    A concrete action (a Python int, a numpy value, a non-traced jax array) outside
-    `range(num_actions)` raises ValueError before anything is compiled. A traced action
-    (under `jit`/`vmap`/`scan`) cannot be checked; it is clipped into
-    `[0, num_actions - 1]`, so action 2 in CartPole pushes right, never with 30 N.
+    Subclasses define `validate_action` (called on the action before anything is compiled).
     """
 
-    # Whether `step_env` draws random numbers. CartPole's and Acrobot's dynamics are
-    # deterministic, so their `step` hands the whole key to the auto-reset instead of splitting
-    # it first: one threefry call fewer per env step (RNG, not physics, dominates on CPU).
+    # Whether `step_env` draws random numbers. The classic-control dynamics are deterministic,
+    # so their `step` hands the whole key to the auto-reset instead of splitting it first: one
+    # threefry call fewer per env step (RNG, not physics, dominates on CPU).
     step_uses_key: bool = True
+
+    def validate_action(self, action: Any, params: Any) -> None:
+        """Raise ValueError for a concrete action the env cannot take (traced: never checked)."""
 
     def step(self, key: jax.Array, state: Any, action: Any, params: Any = None):
         """gymnax 1.0 step: `(obs, state, reward, terminated, truncated, info)`, auto-reset.
@@ -36,9 +37,9 @@ class DiscreteEnvironment(environment.Environment):
         Where an episode ends (terminated or truncated) the returned obs and state are a fresh
         reset's and `info["final_observation"]` is the observation the step reached.
         """
-        check_action(action, self.num_actions, self.name)
         if params is None:
             params = self.default_params
+        self.validate_action(action, params)
         return self._step(key, state, action, params)
 
     def split_step_key(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -60,9 +61,65 @@ class DiscreteEnvironment(environment.Environment):
         info = {**info, "terminated": terminated, "truncated": truncated, "final_observation": obs_step}
         return obs, state, reward, terminated, truncated, info
 
+
+class DiscreteEnvironment(AutoResetEnvironment):
+    """A gymnax Environment with a defined rule for out-of-range discrete actions.
+
+    A concrete action (a Python int, a numpy value, a non-traced jax array) outside
+    `range(num_actions)` raises ValueError before anything is compiled. A traced action
+    (under `jit`/`vmap`/`scan`) cannot be checked; it is clipped into
+    `[0, num_actions - 1]`, so action 2 in CartPole pushes right, never with 30 N.
+    """
+
+    def validate_action(self, action: Any, params: Any) -> None:
+        """ValueError for a concrete action outside `range(num_actions)` or not an integer."""
+        check_action(action, self.num_actions, self.name)
+
     def clip_action(self, action: jax.Array) -> jax.Array:
         """The documented rule for traced actions: clip into `[0, num_actions - 1]`."""
         return jnp.clip(jnp.asarray(action).astype(jnp.int32), 0, self.num_actions - 1)
+
+
+class BoxEnvironment(AutoResetEnvironment):
+    """A gymnax Environment with one-dimensional continuous actions, float[1], and a defined
+    rule for out-of-range values: every action is clipped into `action_bounds(params)` before
+    the dynamics and the reward see it (Gymnasium's env under `gymnasium.wrappers.ClipAction`).
+
+    A concrete action of the wrong size or with a NaN/inf raises ValueError before compiling;
+    an in-range action is stepped exactly as Gymnasium steps it.
+    """
+
+    def action_bounds(self, params: Any) -> tuple[Any, Any]:
+        """(low, high) of the action, from `params`."""
+        raise NotImplementedError
+
+    def validate_action(self, action: Any, params: Any) -> None:
+        """ValueError for a concrete action that is not one finite number (shape () or (1,))."""
+        if isinstance(action, jax.core.Tracer):
+            return
+        values = np.asarray(action)
+        if values.size != 1 or values.ndim > 1:
+            raise ValueError(
+                f"{self.name}: action must be float[1] (or a scalar), got shape {values.shape}"
+            )
+        if values.dtype.kind not in "iufb" or not np.all(np.isfinite(values.astype(float))):
+            raise ValueError(f"{self.name}: action {action!r} is not a finite number")
+
+    def clip_action(self, action: Any, params: Any) -> jax.Array:
+        """The action as a float scalar, clipped into [low, high]."""
+        low, high = self.action_bounds(params)
+        value = jnp.reshape(jnp.asarray(action, float_dtype()), ())
+        return jnp.clip(value, low, high)
+
+    @property
+    def num_actions(self) -> int:
+        """gymnax's convention for a Box: the action's dimension."""
+        return 1
+
+    def action_space(self, params: Any = None) -> spaces.Box:
+        """Box(low, high, (1,), float32) from `params` (defaults when None)."""
+        low, high = self.action_bounds(params if params is not None else self.default_params)
+        return spaces.Box(low=low, high=high, shape=(1,), dtype=jnp.float32)
 
 
 def check_action(action: Any, num_actions: int, env_name: str) -> None:
