@@ -41,6 +41,10 @@ class EnvParams(environment.EnvParams):
     link_moi: float = 1.0
     max_vel_1: float = 4 * math.pi
     max_vel_2: float = 9 * math.pi
+    # Half-width of the uniform noise added to the torque every step (Gymnasium's class
+    # attribute, gymnax's field); 0 turns it off. Static (part of the tree structure, not a
+    # leaf), so the default pays for no random draw; a new value compiles a new program.
+    torque_noise_max: float = struct.field(pytree_node=False, default=0.0)
     max_steps_in_episode: int = 500
 
 
@@ -63,7 +67,9 @@ class Acrobot(DiscreteEnvironment):
 
     "book" dynamics, one rk4 step of dt = 0.2 s, angles wrapped and velocities clipped after
     integration; reward -1 per step and 0 on the terminating step; terminated when the tip
-    rises above the bar (-cos(a1) - cos(a1 + a2) > 1); truncated at step 500.
+    rises above the bar (-cos(a1) - cos(a1 + a2) > 1); truncated at step 500. With
+    `params.torque_noise_max > 0`, noise uniform in [-max, max] is added to the torque (as
+    Gymnasium); the default is 0.
     Observations are `float[6]` = (cos a1, sin a1, cos a2, sin a2, v1, v2).
     """
 
@@ -84,6 +90,13 @@ class Acrobot(DiscreteEnvironment):
         dtype = float_dtype()
         action = self.clip_action(action)
         torque = jnp.asarray(params.available_torque, dtype)[action]
+        if params.torque_noise_max:
+            # `step` hands this key to the auto-reset too (step_uses_key is False), so the
+            # noise takes a key folded from it, independent of the reset's draws.
+            noise_max = params.torque_noise_max
+            torque = torque + jax.random.uniform(
+                jax.random.fold_in(key, 1), (), dtype, minval=-noise_max, maxval=noise_max
+            )
         # A tuple of four arrays, not one stacked array: under vmap a stack becomes an
         # interleaved [N, 4] buffer that every rk4 stage writes and re-slices. The float
         # operations, and so the results, are the same bit for bit.

@@ -53,6 +53,7 @@ class ContinuousMountainCar(BoxEnvironment):
     """
 
     step_uses_key = False  # deterministic dynamics: the step's key is the auto-reset's
+    _supports_transition_gradients = True  # as gymnax's: `with_transition_gradients()` works
 
     def __init__(self) -> None:
         super().__init__()
