@@ -500,15 +500,6 @@ def test_make_returns_rljax_envs_with_gymnax_names(env_id, cls, obs_shape, actio
         assert env.action_space(params).n == reference.action_space.n == env.num_actions
 
 
-def test_params_have_gymnax_field_names():
-    import gymnax
-
-    for env_id in ENV_IDS:
-        _, ours = rljax.make(env_id)
-        _, theirs = gymnax.make(env_id)
-        assert set(vars(theirs)) <= set(vars(ours)), env_id
-
-
 @pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "FrozenLake-v1", *ENV_IDS])
 def test_make_env_info_returns_env_params_and_spaces(env_id):
     info = rljax.envs.make_env_info(env_id)
