@@ -1,4 +1,4 @@
-"""Frames of CartPole and Acrobot drawn with Pillow from environment states (no display, no
+"""Frames of CartPole, Acrobot, Pendulum and MountainCar (both) drawn with Pillow from environment states (no display, no
 pygame), in the geometry and colours of Gymnasium's renderers, and GIFs of whole episodes.
 
 The episode itself runs as one `lax.scan`; only the drawing happens on the host.
@@ -29,9 +29,14 @@ CART_POLE = (202, 152, 101)
 CART_AXLE = (129, 132, 203)
 ACROBOT_LINK = (0, 204, 204)
 ACROBOT_JOINT = (204, 204, 0)
+PENDULUM_ROD = (204, 77, 77)
+CAR_WHEEL = (128, 128, 128)
+GOAL_FLAG = (204, 204, 0)
 
 CARTPOLE_SIZE = (600, 400)  # width, height in pixels
 ACROBOT_SIZE = (500, 500)
+PENDULUM_SIZE = (500, 500)
+MOUNTAIN_CAR_SIZE = (600, 400)
 
 
 class _Canvas:
@@ -64,6 +69,12 @@ class _Canvas:
 
     def line(self, start: tuple[float, float], end: tuple[float, float], colour) -> None:
         self.draw.line([self._point(*start), self._point(*end)], fill=colour, width=self.scale)
+
+    def polyline(self, points: Sequence[tuple[float, float]], colour, width: float = 1.0) -> None:
+        self.draw.line(
+            [self._point(x, y) for x, y in points], fill=colour,
+            width=max(1, int(round(width * self.scale))), joint="curve",
+        )
 
     def pixels(self) -> np.ndarray:
         image = self.image
@@ -133,7 +144,92 @@ def _acrobot_frame(state: Any, params: Any, supersample: int) -> np.ndarray:
     return canvas.pixels()
 
 
-_DRAWERS = {"CartPole-v1": _cartpole_frame, "Acrobot-v1": _acrobot_frame}
+def _pendulum_frame(state: Any, params: Any, supersample: int) -> np.ndarray:
+    size = PENDULUM_SIZE[0]
+    scale = size / (2 * 2.2)  # Gymnasium's view: +-2.2 m around the pivot
+    offset = size // 2
+    rod_length, rod_width = 1.0 * scale, 0.2 * scale  # drawn 1 m long whatever params.l is
+    # theta = 0 points straight up; angles are counter-clockwise.
+    angle = float(state.theta) + math.pi / 2
+    canvas = _Canvas(PENDULUM_SIZE, supersample)
+    canvas.polygon(
+        _rotated_box(0.0, rod_length, -rod_width / 2, rod_width / 2, angle, offset, offset),
+        PENDULUM_ROD,
+    )
+    canvas.circle(offset, offset, int(rod_width / 2), PENDULUM_ROD)
+    end_x = int(offset + rod_length * math.cos(angle))
+    end_y = int(offset + rod_length * math.sin(angle))
+    canvas.circle(end_x, end_y, int(rod_width / 2), PENDULUM_ROD)
+    torque = float(state.last_u)
+    if torque != 0.0:
+        _torque_arrow(canvas, offset, offset, scale * abs(torque) / 4, clockwise=torque < 0)
+    canvas.circle(offset, offset, int(0.05 * scale), BLACK)
+    return canvas.pixels()
+
+
+def _torque_arrow(canvas: _Canvas, x: float, y: float, radius: float, clockwise: bool) -> None:
+    """Gymnasium's torque picture, drawn: an arc from 12 o'clock round 260 degrees, ending in
+    an arrowhead, clockwise for negative torque; its size (radius) grows with |torque|."""
+    turn = -1.0 if clockwise else 1.0
+    angles = [math.pi / 2 + turn * math.radians(t) for t in range(0, 261, 5)]
+    width = max(1.0, 0.07 * radius)
+    canvas.polyline([(x + radius * math.cos(a), y + radius * math.sin(a)) for a in angles],
+                    BLACK, width)
+    end = angles[-1]
+    tip_x, tip_y = x + radius * math.cos(end), y + radius * math.sin(end)
+    # along the motion (the tangent) and across it (the radius)
+    along = (-turn * math.sin(end), turn * math.cos(end))
+    across = (math.cos(end), math.sin(end))
+    head = 0.35 * radius
+    canvas.polygon(
+        [
+            (tip_x + along[0] * head, tip_y + along[1] * head),
+            (tip_x + across[0] * head / 2, tip_y + across[1] * head / 2),
+            (tip_x - across[0] * head / 2, tip_y - across[1] * head / 2),
+        ],
+        BLACK,
+    )
+
+
+def _hill_height(position: np.ndarray | float) -> np.ndarray | float:
+    return np.sin(3 * np.asarray(position)) * 0.45 + 0.55
+
+
+def _mountain_car_frame(state: Any, params: Any, supersample: int) -> np.ndarray:
+    width = MOUNTAIN_CAR_SIZE[0]
+    min_position, max_position = float(params.min_position), float(params.max_position)
+    scale = width / (max_position - min_position)
+    car_width, car_height, clearance = 40.0, 20.0, 10.0
+    canvas = _Canvas(MOUNTAIN_CAR_SIZE, supersample)
+    xs = np.linspace(min_position, max_position, 100)
+    canvas.polyline(list(zip((xs - min_position) * scale, _hill_height(xs) * scale)), BLACK)
+    position = float(state.position)
+    # Gymnasium tilts the car by cos(3 x) radians (not the slope's angle); so do we.
+    tilt = math.cos(3 * position)
+    car_x = (position - min_position) * scale
+    car_y = clearance + float(_hill_height(position)) * scale
+    canvas.polygon(
+        _rotated_box(-car_width / 2, car_width / 2, 0.0, car_height, tilt, car_x, car_y), BLACK
+    )
+    for wheel_offset in (car_width / 4, -car_width / 4):
+        wheel_x = int(car_x + wheel_offset * math.cos(tilt))
+        wheel_y = int(car_y + wheel_offset * math.sin(tilt))
+        canvas.circle(wheel_x, wheel_y, int(car_height / 2.5), CAR_WHEEL)
+    flag_x = int((float(params.goal_position) - min_position) * scale)
+    flag_y1 = int(float(_hill_height(float(params.goal_position))) * scale)
+    flag_y2 = flag_y1 + 50
+    canvas.line((flag_x, flag_y1), (flag_x, flag_y2), BLACK)
+    canvas.polygon([(flag_x, flag_y2), (flag_x, flag_y2 - 10), (flag_x + 25, flag_y2 - 5)], GOAL_FLAG)
+    return canvas.pixels()
+
+
+_DRAWERS = {
+    "CartPole-v1": _cartpole_frame,
+    "Acrobot-v1": _acrobot_frame,
+    "Pendulum-v1": _pendulum_frame,
+    "MountainCar-v0": _mountain_car_frame,
+    "MountainCarContinuous-v0": _mountain_car_frame,
+}
 
 
 def renderable_ids() -> tuple[str, ...]:
@@ -160,10 +256,12 @@ def _default_params(env_id: str) -> Any:
 
 
 def render_frame(env_id: str, state: Any, params: Any = None, supersample: int = 2) -> np.ndarray:
-    """uint8[H, W, 3] picture of one (unbatched) env state: CartPole 400x600, Acrobot 500x500.
+    """uint8[H, W, 3] picture of one (unbatched) env state: CartPole and MountainCar 400x600,
+    Acrobot and Pendulum 500x500.
 
     `params` (the env's EnvParams; defaults when None) sets the geometry: CartPole's
-    x_threshold and pole length, Acrobot's link lengths. `supersample` is the anti-aliasing
+    x_threshold and pole length, Acrobot's link lengths, MountainCar's track and goal.
+    Pendulum draws its last torque (`state.last_u`) as a curved arrow, as Gymnasium does. `supersample` is the anti-aliasing
     factor (1 draws hard edges).
     """
     drawer = _drawer(env_id)

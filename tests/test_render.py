@@ -94,8 +94,8 @@ def test_acrobot_second_link_angle_is_relative_to_the_first():
 
 
 def test_unknown_environment_is_refused_by_name():
-    with pytest.raises(ValueError, match="MountainCar-v0.*CartPole-v1"):
-        render.render_frame("MountainCar-v0", None)
+    with pytest.raises(ValueError, match="Breakout-MinAtar.*CartPole-v1"):
+        render.render_frame("Breakout-MinAtar", None)
 
 
 @pytest.mark.timeout(120)
