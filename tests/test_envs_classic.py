@@ -150,9 +150,10 @@ def compare_with_gymnasium(env_id, policy, num_steps, seed, env=None, params=Non
     return errors, counts
 
 
-# Gymnasium's MountainCarContinuous stores its state as float32 after every step, so against
-# float64 it agrees only to float32 rounding (half an ulp: 6e-8 relative).
-X64_STATE_TOLERANCE = {"Pendulum-v1": 2e-14, "MountainCar-v0": 2e-14, "MountainCarContinuous-v0": 1.2e-7}
+# Relative to 1 + |state|: a few float64 ulp (2.2e-16 each). Gymnasium's MountainCarContinuous
+# stores its state as float32 after every step, so against float64 it agrees only to float32
+# rounding (half an ulp: 6e-8 relative).
+X64_STATE_TOLERANCE = {"Pendulum-v1": 1e-15, "MountainCar-v0": 1e-15, "MountainCarContinuous-v0": 1.2e-7}
 
 
 def check_flag_counts(env_id, totals):
