@@ -70,3 +70,14 @@ def test_returns_are_jittable_and_keep_shapes():
     chex.assert_shape([advantages, targets], (3, 2))
     returns = jax.jit(discounted_returns)(REWARDS, TERMINATED, TRUNCATED, NEXT_VALUES, 0.99)
     chex.assert_shape(returns, (3, 2))
+
+
+def test_discounted_returns_keep_the_rewards_dtype_when_values_differ():
+    # float16 rewards with float32 values: G1 = 2 + 0.5 * 0.25 = 2.125, G0 = 1 + 0.5 * G1 = 2.0625
+    # (both exact in float16); the scan's carry stays in the rewards' dtype.
+    rewards = jnp.array([[1.0], [2.0]], jnp.float16)
+    next_values = jnp.array([[0.5], [0.25]], jnp.float32)
+    flags = jnp.zeros((2, 1), bool)
+    returns = discounted_returns(rewards, flags, flags, next_values, 0.5)
+    assert returns.dtype == jnp.float16
+    np.testing.assert_array_equal(np.asarray(returns, np.float32), [[2.0625], [2.125]])
