@@ -102,3 +102,25 @@ def test_experience_from_transition_keeps_the_real_next_observation():
     experience = replay.experience_from_transition(transition)
     np.testing.assert_array_equal(np.asarray(experience.next_obs), [[7.0], [8.0]])
     np.testing.assert_array_equal(np.asarray(experience.terminated), [False, True])
+
+
+def test_experience_from_transition_keeps_every_field():
+    from rljax.rollout import Transition
+
+    transition = Transition(
+        obs=jnp.array([[1.0], [2.0]]), action=jnp.array([3, 4], jnp.int32),
+        reward=jnp.array([5.0, 6.0]), terminated=jnp.array([True, False]),
+        truncated=jnp.array([False, True]), next_obs=jnp.array([[7.0], [8.0]]), extras=None,
+    )
+    experience = replay.experience_from_transition(transition)
+    assert isinstance(experience, replay.Experience)
+    expected = {"obs": [[1.0], [2.0]], "action": [3, 4], "reward": [5.0, 6.0],
+                "terminated": [True, False], "next_obs": [[7.0], [8.0]]}
+    for field, value in expected.items():
+        np.testing.assert_array_equal(np.asarray(getattr(experience, field)), value, err_msg=field)
+
+
+def test_sample_of_a_one_item_buffer_returns_only_that_item():
+    buffer = replay.add(replay.init(_example(), capacity=4), _items(7, 1))
+    batch = replay.sample(buffer, jax.random.key(0), 64)
+    np.testing.assert_array_equal(np.asarray(batch.reward), np.full(64, 7.0, np.float32))
