@@ -124,3 +124,20 @@ def test_sample_of_a_one_item_buffer_returns_only_that_item():
     buffer = replay.add(replay.init(_example(), capacity=4), _items(7, 1))
     batch = replay.sample(buffer, jax.random.key(0), 64)
     np.testing.assert_array_equal(np.asarray(batch.reward), np.full(64, 7.0, np.float32))
+
+
+def test_a_buffer_of_one_array_fills_to_exactly_its_capacity():
+    # The storage may be any pytree, a bare array included; adding C items at once fills it.
+    buffer = replay.init(jnp.zeros((2,)), capacity=3)
+    buffer = replay.add(buffer, jnp.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]))
+    assert int(buffer.size) == 3 and int(buffer.position) == 0
+    np.testing.assert_array_equal(np.asarray(buffer.storage), [[1, 2], [3, 4], [5, 6]])
+
+
+@pytest.mark.parametrize("capacity, primitive", [(6, "dynamic_update_slice"), (7, "scatter")])
+def test_add_writes_one_contiguous_slice_when_the_count_divides_the_capacity(capacity, primitive):
+    buffer = replay.init(_example(), capacity)
+    jaxpr = str(jax.make_jaxpr(replay.add)(buffer, _items(0, 3)))
+    assert primitive in jaxpr
+    other = "scatter" if primitive == "dynamic_update_slice" else "dynamic_update_slice"
+    assert other not in jaxpr
