@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -141,3 +143,23 @@ def test_add_writes_one_contiguous_slice_when_the_count_divides_the_capacity(cap
     assert primitive in jaxpr
     other = "scatter" if primitive == "dynamic_update_slice" else "dynamic_update_slice"
     assert other not in jaxpr
+
+
+@pytest.mark.parametrize("capacity", [6, 7])
+def test_add_keeps_position_and_size_int32_for_a_scan_carry(capacity):
+    buffer = replay.add(replay.init(_example(), capacity), _items(0, 3))
+    assert buffer.position.dtype == jnp.int32 and buffer.position.shape == ()
+    assert buffer.size.dtype == jnp.int32 and buffer.size.shape == ()
+
+
+def test_wrapped_add_casts_items_to_the_storage_dtypes_without_a_warning():
+    # capacity 7, 3 items: the scatter path. JAX warns (and will refuse) when a scatter's update
+    # cannot be cast safely to the array's dtype, e.g. float into the int32 action slots.
+    buffer = replay.init(_example(), capacity=7)
+    items = _items(0, 3)._replace(reward=jnp.array([1.0, 2.0, 3.0], jnp.float16))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        buffer = replay.add(buffer, items)
+    assert buffer.storage.action.dtype == jnp.int32 and buffer.storage.reward.dtype == jnp.float32
+    np.testing.assert_array_equal(np.asarray(buffer.storage.action[:3]), [0, 1, 0])
+    np.testing.assert_array_equal(np.asarray(buffer.storage.reward[:3]), [1.0, 2.0, 3.0])
