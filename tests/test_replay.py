@@ -36,6 +36,7 @@ def test_init_is_empty_with_storage_shaped_like_the_example():
     assert buffer.storage.terminated.dtype == jnp.bool_
     assert buffer.capacity == 6
     assert int(buffer.size) == 0 and int(buffer.position) == 0
+    assert buffer.size.dtype == jnp.int32 and buffer.position.dtype == jnp.int32
 
 
 @pytest.mark.parametrize("capacity", [6, 7])  # 6: contiguous writes of 2/3; 7: wrapped scatter
@@ -163,3 +164,11 @@ def test_wrapped_add_casts_items_to_the_storage_dtypes_without_a_warning():
     assert buffer.storage.action.dtype == jnp.int32 and buffer.storage.reward.dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(buffer.storage.action[:3]), [0, 1, 0])
     np.testing.assert_array_equal(np.asarray(buffer.storage.reward[:3]), [1.0, 2.0, 3.0])
+
+
+def test_a_one_slot_buffer_keeps_the_newest_item():
+    buffer = replay.init(_example(), capacity=1)
+    for start in (4, 9):
+        buffer = replay.add(buffer, _items(start, 1))
+    assert int(buffer.size) == 1 and int(buffer.position) == 0
+    np.testing.assert_array_equal(np.asarray(buffer.storage.reward), [9.0])
