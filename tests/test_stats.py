@@ -39,3 +39,58 @@ def test_bootstrap_ci_ignores_nan_seeds():
     mean, low, high = stats.bootstrap_ci(values)
     np.testing.assert_allclose(mean, [3.0, 3.0])
     assert np.all(low <= mean) and np.all(mean <= high)
+
+
+# The exact bootstrap distribution of a tiny sample fixes each quantile of the interval: with
+# 2000 resamples the empirical CDF sits within ~0.01 (one sd) of the exact one, and every level
+# below is at least 0.05 from a jump.
+
+
+def test_iqm_ci_levels_of_two_seeds_match_the_exact_bootstrap_distribution():
+    # Seeds {0, 1}, n < 4 so nothing is cut: resample IQMs 0, 0.5, 1 with probability 1/4, 1/2,
+    # 1/4, i.e. CDF 0.25 at 0 and 0.75 at 0.5.
+    scores = np.array([0.0, 1.0])
+    # confidence 0.4: levels 0.3 and 0.7 -> 0.5 and 0.5
+    assert stats.iqm_ci(scores, confidence=0.4) == (0.5, 0.5, 0.5)
+    # confidence 0.8: levels 0.1 and 0.9 -> 0 and 1
+    assert stats.iqm_ci(scores, confidence=0.8) == (0.5, 0.0, 1.0)
+
+
+def test_iqm_ci_cuts_a_quarter_of_the_pooled_resample():
+    # Tasks [0, 0] and [10, 20]: each resample pools 4 scores, 0 0 and two of task B's, and the
+    # IQM drops one at each end: B draws 10 10 or 10 20 (p = 3/4) -> mean(0, 10) = 5; 20 20 -> 10.
+    scores = np.array([[0.0, 0.0], [10.0, 20.0]])
+    assert stats.iqm_ci(scores, confidence=0.4) == (5.0, 5.0, 5.0)  # levels 0.3, 0.7
+    assert stats.iqm_ci(scores, confidence=0.8) == (5.0, 5.0, 10.0)  # levels 0.1, 0.9
+
+
+def test_iqm_ci_defaults_are_2000_resamples_and_seed_0():
+    # The intervals in results/*.json were made with the defaults; they must not drift.
+    scores = np.random.default_rng(5).normal(size=(3, 7))
+    assert stats.iqm_ci(scores) == stats.iqm_ci(scores, 0.95, num_resamples=2000, seed=0)
+    assert stats.iqm_ci(scores) != stats.iqm_ci(scores, 0.95, num_resamples=2001, seed=0)
+    assert stats.iqm_ci(scores) != stats.iqm_ci(scores, 0.95, num_resamples=2000, seed=1)
+
+
+def test_iqm_and_its_interval_average_in_float64():
+    # float32(1/3) ten times averages back to itself in float64, not in float32; 20 scores keep
+    # the middle 10.
+    third = np.float32(1.0 / 3.0)
+    assert np.full(10, third).mean() != third  # the float32 mean would be off
+    assert stats.iqm(np.full(20, third)) == float(third)
+    assert stats.iqm_ci(np.full(20, third)) == (float(third),) * 3
+
+
+def test_iqm_of_one_score_is_that_score():
+    assert stats.iqm(np.array([7.0])) == 7.0
+    assert stats.iqm_ci(np.array([7.0])) == (7.0, 7.0, 7.0)
+
+
+def test_iqm_and_iqm_ci_reject_empty_and_three_dimensional_scores():
+    with pytest.raises(ValueError, match="^iqm of an empty array$"):
+        stats.iqm(np.array([]))
+    message = r"^scores must be \[seeds\] or \[tasks, seeds\], got shape \(1, 0\)$"
+    with pytest.raises(ValueError, match=message):
+        stats.iqm_ci(np.array([]))
+    with pytest.raises(ValueError, match=r"got shape \(2, 2, 2\)"):
+        stats.iqm_ci(np.ones((2, 2, 2)))
