@@ -94,3 +94,27 @@ def test_iqm_and_iqm_ci_reject_empty_and_three_dimensional_scores():
         stats.iqm_ci(np.array([]))
     with pytest.raises(ValueError, match=r"got shape \(2, 2, 2\)"):
         stats.iqm_ci(np.ones((2, 2, 2)))
+
+
+def test_bootstrap_ci_defaults_are_2000_resamples_and_seed_0():
+    values = np.random.default_rng(6).normal(size=(40, 3))
+    default = stats.bootstrap_ci(values)
+    for explicit, same in [((2000, 0), True), ((2001, 0), False), ((2000, 1), False)]:
+        other = stats.bootstrap_ci(values, 0.95, num_resamples=explicit[0], seed=explicit[1])
+        assert all(np.array_equal(a, b) for a, b in zip(default, other)) == same, explicit
+
+
+def test_bootstrap_ci_averages_in_float64():
+    third = np.float32(1.0 / 3.0)
+    assert np.full(20, third).sum() / np.float32(20) != third  # the float32 mean would be off
+    mean, low, high = stats.bootstrap_ci(np.full(20, third))
+    assert (mean, low, high) == (float(third),) * 3
+
+
+def test_resample_counts_draw_each_row_of_items_with_replacement():
+    counts = stats._resample_counts(np.random.default_rng(0), num_items=5, num_resamples=300)
+    assert counts.shape == (300, 5) and counts.dtype == np.int64
+    np.testing.assert_array_equal(counts.sum(1), np.full(300, 5))  # 5 draws per resample
+    assert counts.min() == 0 and counts.max() > 1  # with replacement: some twice, some never
+    # every item drawn 1 time per resample on average
+    np.testing.assert_allclose(counts.mean(0), np.ones(5), atol=0.2)
