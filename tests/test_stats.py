@@ -118,3 +118,11 @@ def test_resample_counts_draw_each_row_of_items_with_replacement():
     assert counts.min() == 0 and counts.max() > 1  # with replacement: some twice, some never
     # every item drawn 1 time per resample on average
     np.testing.assert_allclose(counts.mean(0), np.ones(5), atol=0.2)
+
+
+@pytest.mark.parametrize("shape", [(0,), (0, 3), (2, 2, 2)])
+def test_bootstrap_ci_rejects_no_seeds_and_three_dimensional_values(shape):
+    message = r"^values must be \[seeds, points\] with seeds >= 1, got shape \("
+    with pytest.raises(ValueError, match=message):
+        stats.bootstrap_ci(np.ones(shape))
+
