@@ -1,5 +1,7 @@
 """IQM and bootstrap intervals against hand-checked values."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,11 @@ def test_bootstrap_ci_rejects_no_seeds_and_three_dimensional_values(shape):
     with pytest.raises(ValueError, match=message):
         stats.bootstrap_ci(np.ones(shape))
 
+
+
+def test_bootstrap_ci_of_a_point_without_finite_seeds_is_nan_without_a_warning():
+    values = np.array([[1.0, np.nan], [3.0, np.inf]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mean, low, high = stats.bootstrap_ci(values)
+    assert mean[0] == 2.0 and np.isnan([mean[1], low[1], high[1]]).all()
