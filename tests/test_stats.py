@@ -136,3 +136,10 @@ def test_bootstrap_ci_of_a_point_without_finite_seeds_is_nan_without_a_warning()
         warnings.simplefilter("error")
         mean, low, high = stats.bootstrap_ci(values)
     assert mean[0] == 2.0 and np.isnan([mean[1], low[1], high[1]]).all()
+
+
+@pytest.mark.parametrize("confidence", [0.0, 1.0, 1.5, -0.1])
+@pytest.mark.parametrize("interval", [stats.bootstrap_ci, stats.iqm_ci])
+def test_confidence_must_lie_strictly_between_zero_and_one(interval, confidence):
+    with pytest.raises(ValueError, match=rf"^confidence must be in \(0, 1\), got {confidence}$"):
+        interval(np.ones(4), confidence=confidence)
