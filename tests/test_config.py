@@ -13,18 +13,26 @@ from rljax import config as config_lib
 from rljax.config import config_dataclass, leaf, static
 
 
-@config_dataclass
-class Toy:
-    """A config with every kind of field the algorithms use."""
+def _define_toy() -> type:
+    """A config with every kind of field the algorithms use (built inside tests too, so that a
+    mutation tester sees `config_dataclass`, `static` and `leaf` run under a test)."""
 
-    env_id: str = static("CartPole-v1", "environment id")
-    hidden: tuple = static((8, 4), "layer widths")
-    steps: int = static(3, "a positive count")
-    learning_rate: float = leaf(0.5, "a vmappable number")
-    gamma: float = leaf(0.9)
+    @config_dataclass
+    class Toy:
+        env_id: str = static("CartPole-v1", "environment id")
+        hidden: tuple = static((8, 4), "layer widths")
+        steps: int = static(3, "a positive count")
+        learning_rate: float = leaf(0.5, "a vmappable number")
+        gamma: float = leaf(0.9)
+
+    return Toy
+
+
+Toy = _define_toy()
 
 
 def test_static_and_leaf_fields_split_the_pytree():
+    Toy = _define_toy()
     assert Toy.static_fields == ("env_id", "hidden", "steps")
     assert Toy.leaf_fields == ("learning_rate", "gamma")
     fields = {f.name: f for f in dataclasses.fields(Toy)}
@@ -33,9 +41,16 @@ def test_static_and_leaf_fields_split_the_pytree():
     toy = Toy()
     assert jax.tree.leaves(toy) == [0.5, 0.9]
     doubled = jax.tree.map(lambda x: 2 * x, toy)
-    assert (doubled.learning_rate, doubled.gamma, doubled.steps, doubled.hidden) == (1.0, 1.8, 3, (8, 4))
+    assert (doubled.learning_rate, doubled.gamma) == (1.0, 1.8)
+    assert (doubled.steps, doubled.hidden) == (3, (8, 4))
+    # a stacked config vmaps over its leaves only
+    scaled = jax.vmap(lambda c: c.learning_rate * c.steps)(config_lib.stack([toy, doubled]))
+    np.testing.assert_allclose(scaled, [1.5, 3.0])
     with pytest.raises(dataclasses.FrozenInstanceError):
         toy.steps = 4
+    for make, is_static in [(static, True), (leaf, False)]:
+        field = make(7)
+        assert (field.default, dict(field.metadata)) == (7, {"rljax_static": is_static, "doc": ""})
 
 
 def test_concrete_values_are_arrays_and_tracers_are_not():
