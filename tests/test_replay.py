@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -34,6 +36,7 @@ def test_init_is_empty_with_storage_shaped_like_the_example():
     assert buffer.storage.terminated.dtype == jnp.bool_
     assert buffer.capacity == 6
     assert int(buffer.size) == 0 and int(buffer.position) == 0
+    assert buffer.size.dtype == jnp.int32 and buffer.position.dtype == jnp.int32
 
 
 @pytest.mark.parametrize("capacity", [6, 7])  # 6: contiguous writes of 2/3; 7: wrapped scatter
@@ -102,3 +105,70 @@ def test_experience_from_transition_keeps_the_real_next_observation():
     experience = replay.experience_from_transition(transition)
     np.testing.assert_array_equal(np.asarray(experience.next_obs), [[7.0], [8.0]])
     np.testing.assert_array_equal(np.asarray(experience.terminated), [False, True])
+
+
+def test_experience_from_transition_keeps_every_field():
+    from rljax.rollout import Transition
+
+    transition = Transition(
+        obs=jnp.array([[1.0], [2.0]]), action=jnp.array([3, 4], jnp.int32),
+        reward=jnp.array([5.0, 6.0]), terminated=jnp.array([True, False]),
+        truncated=jnp.array([False, True]), next_obs=jnp.array([[7.0], [8.0]]), extras=None,
+    )
+    experience = replay.experience_from_transition(transition)
+    assert isinstance(experience, replay.Experience)
+    expected = {"obs": [[1.0], [2.0]], "action": [3, 4], "reward": [5.0, 6.0],
+                "terminated": [True, False], "next_obs": [[7.0], [8.0]]}
+    for field, value in expected.items():
+        np.testing.assert_array_equal(np.asarray(getattr(experience, field)), value, err_msg=field)
+
+
+def test_sample_of_a_one_item_buffer_returns_only_that_item():
+    buffer = replay.add(replay.init(_example(), capacity=4), _items(7, 1))
+    batch = replay.sample(buffer, jax.random.key(0), 64)
+    np.testing.assert_array_equal(np.asarray(batch.reward), np.full(64, 7.0, np.float32))
+
+
+def test_a_buffer_of_one_array_fills_to_exactly_its_capacity():
+    # The storage may be any pytree, a bare array included; adding C items at once fills it.
+    buffer = replay.init(jnp.zeros((2,)), capacity=3)
+    buffer = replay.add(buffer, jnp.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]))
+    assert int(buffer.size) == 3 and int(buffer.position) == 0
+    np.testing.assert_array_equal(np.asarray(buffer.storage), [[1, 2], [3, 4], [5, 6]])
+
+
+@pytest.mark.parametrize("capacity, primitive", [(6, "dynamic_update_slice"), (7, "scatter")])
+def test_add_writes_one_contiguous_slice_when_the_count_divides_the_capacity(capacity, primitive):
+    buffer = replay.init(_example(), capacity)
+    jaxpr = str(jax.make_jaxpr(replay.add)(buffer, _items(0, 3)))
+    assert primitive in jaxpr
+    other = "scatter" if primitive == "dynamic_update_slice" else "dynamic_update_slice"
+    assert other not in jaxpr
+
+
+@pytest.mark.parametrize("capacity", [6, 7])
+def test_add_keeps_position_and_size_int32_for_a_scan_carry(capacity):
+    buffer = replay.add(replay.init(_example(), capacity), _items(0, 3))
+    assert buffer.position.dtype == jnp.int32 and buffer.position.shape == ()
+    assert buffer.size.dtype == jnp.int32 and buffer.size.shape == ()
+
+
+def test_wrapped_add_casts_items_to_the_storage_dtypes_without_a_warning():
+    # capacity 7, 3 items: the scatter path. JAX warns (and will refuse) when a scatter's update
+    # cannot be cast safely to the array's dtype, e.g. float into the int32 action slots.
+    buffer = replay.init(_example(), capacity=7)
+    items = _items(0, 3)._replace(reward=jnp.array([1.0, 2.0, 3.0], jnp.float16))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        buffer = replay.add(buffer, items)
+    assert buffer.storage.action.dtype == jnp.int32 and buffer.storage.reward.dtype == jnp.float32
+    np.testing.assert_array_equal(np.asarray(buffer.storage.action[:3]), [0, 1, 0])
+    np.testing.assert_array_equal(np.asarray(buffer.storage.reward[:3]), [1.0, 2.0, 3.0])
+
+
+def test_a_one_slot_buffer_keeps_the_newest_item():
+    buffer = replay.init(_example(), capacity=1)
+    for start in (4, 9):
+        buffer = replay.add(buffer, _items(start, 1))
+    assert int(buffer.size) == 1 and int(buffer.position) == 0
+    np.testing.assert_array_equal(np.asarray(buffer.storage.reward), [9.0])
