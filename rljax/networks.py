@@ -1,6 +1,10 @@
 """Flax MLPs for policies, values, actor-critics and Q-functions, and categorical helpers.
 
-Every network maps observations [..., obs_dim] to outputs [..., k]; leading axes are free.
+Every network maps observations [..., *obs_shape] to outputs [..., k]; leading axes are free.
+An observation with `obs_ndim` > 1 axes (MinAtar's [10, 10, C]) is flattened to one vector
+first, and a non-float one (bsuite's int32 grids) is cast to float, so an MLP can read it.
+A policy's output is what its head (`rljax.policies`) reads: logits [..., A] for a categorical,
+`GaussianParams(mean, log_std)` [..., d] for a Gaussian (`log_std_init` not None).
 """
 
 from __future__ import annotations
@@ -11,6 +15,8 @@ from typing import Callable, Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+
+from rljax.policies import Categorical, GaussianParams
 
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": nn.tanh,
@@ -23,6 +29,33 @@ def activation_fn(name: str) -> Callable[[jax.Array], jax.Array]:
     if name not in ACTIVATIONS:
         raise ValueError(f"activation {name!r} is unknown: allowed are {', '.join(ACTIVATIONS)}")
     return ACTIVATIONS[name]
+
+
+def flatten_observations(obs: jax.Array, obs_ndim: int) -> jax.Array:
+    """obs [..., *obs_shape] with `obs_ndim` trailing observation axes -> float[..., prod(obs_shape)].
+
+    A 1-D float observation passes through untouched.
+    """
+    if not jnp.issubdtype(obs.dtype, jnp.floating):
+        obs = obs.astype(jnp.result_type(float))
+    if obs_ndim == 1:
+        return obs
+    leading = obs.shape[: obs.ndim - obs_ndim]
+    return obs.reshape(leading + (math.prod(obs.shape[obs.ndim - obs_ndim :]),))
+
+
+def _policy_output(outputs: jax.Array, log_std: jax.Array | None) -> jax.Array | GaussianParams:
+    """Logits as they are, or the means with the learned log-std broadcast beside them."""
+    if log_std is None:
+        return outputs
+    return GaussianParams(outputs, jnp.broadcast_to(log_std, outputs.shape).astype(outputs.dtype))
+
+
+def _log_std_param(module: nn.Module, log_std_init: float | None, action_dim: int):
+    """The state-independent log-std vector [action_dim] (Gaussian heads), or None."""
+    if log_std_init is None:
+        return None
+    return module.param("log_std", nn.initializers.constant(log_std_init), (action_dim,))
 
 
 class MLP(nn.Module):
@@ -57,86 +90,106 @@ class MLP(nn.Module):
 
 
 class ActorCritic(nn.Module):
-    """Separate actor and critic torsos: obs [..., d] -> (logits [..., A], value [...])."""
+    """Separate actor and critic torsos: obs [..., *obs_shape] -> (dist, value [...]).
 
-    num_actions: int
+    `dist` is logits [..., num_actions], or with `log_std_init` set (a Gaussian head)
+    `GaussianParams` whose mean [..., num_actions] is the actor's output and whose log-std is
+    one learned vector, initialised to `log_std_init`.
+    """
+
+    num_actions: int  # actor outputs: logits (categorical) or means (Gaussian)
     actor_hidden: Sequence[int] = (64, 64)
     critic_hidden: Sequence[int] = (64, 64)
     activation: str = "tanh"
+    log_std_init: float | None = None
+    obs_ndim: int = 1
 
     def setup(self) -> None:
         self.actor = MLP(self.actor_hidden, self.num_actions, self.activation, head_scale=0.01)
         self.critic = MLP(self.critic_hidden, 1, self.activation, head_scale=1.0)
+        self.log_std = _log_std_param(self, self.log_std_init, self.num_actions)
 
-    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        return self.actor(obs), self.critic(obs)[..., 0]
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array | GaussianParams, jax.Array]:
+        obs = flatten_observations(obs, self.obs_ndim)
+        return _policy_output(self.actor(obs), self.log_std), self.critic(obs)[..., 0]
 
     def value(self, obs: jax.Array) -> jax.Array:
         """V(obs), float[...]."""
-        return self.critic(obs)[..., 0]
+        return self.critic(flatten_observations(obs, self.obs_ndim))[..., 0]
 
-    def logits(self, obs: jax.Array) -> jax.Array:
-        """Policy logits, float[..., A]."""
-        return self.actor(obs)
+    def distribution(self, obs: jax.Array) -> jax.Array | GaussianParams:
+        """The policy head's input: logits [..., A] or GaussianParams [..., d]."""
+        obs = flatten_observations(obs, self.obs_ndim)
+        return _policy_output(self.actor(obs), self.log_std)
+
+    def logits(self, obs: jax.Array) -> jax.Array | GaussianParams:
+        """Policy logits, float[..., A] (the categorical name of `distribution`)."""
+        return self.distribution(obs)
 
 
 class PolicyNetwork(nn.Module):
-    """A categorical policy: obs [..., d] -> logits [..., A]."""
+    """A policy: obs [..., *obs_shape] -> logits [..., A] (or GaussianParams, see ActorCritic)."""
 
-    num_actions: int
+    num_actions: int  # outputs: logits (categorical) or means (Gaussian)
     hidden_sizes: Sequence[int] = (64, 64)
     activation: str = "tanh"
+    log_std_init: float | None = None
+    obs_ndim: int = 1
 
     @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP(self.hidden_sizes, self.num_actions, self.activation, head_scale=0.01)(obs)
+    def __call__(self, obs: jax.Array) -> jax.Array | GaussianParams:
+        obs = flatten_observations(obs, self.obs_ndim)
+        outputs = MLP(self.hidden_sizes, self.num_actions, self.activation, head_scale=0.01)(obs)
+        return _policy_output(outputs, _log_std_param(self, self.log_std_init, self.num_actions))
 
 
 class ValueNetwork(nn.Module):
-    """A state-value function: obs [..., d] -> V [...]."""
+    """A state-value function: obs [..., *obs_shape] -> V [...]."""
 
     hidden_sizes: Sequence[int] = (64, 64)
     activation: str = "tanh"
+    obs_ndim: int = 1
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
+        obs = flatten_observations(obs, self.obs_ndim)
         return MLP(self.hidden_sizes, 1, self.activation, head_scale=1.0)(obs)[..., 0]
 
 
 class QNetwork(nn.Module):
-    """Action values: obs [..., d] -> Q [..., A] (DQN: 120-84 ReLU, flax default init)."""
+    """Action values: obs [..., *obs_shape] -> Q [..., A] (DQN: 120-84 ReLU, flax default init)."""
 
     num_actions: int
     hidden_sizes: Sequence[int] = (120, 84)
     activation: str = "relu"
     orthogonal: bool = False
+    obs_ndim: int = 1
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
         return MLP(
             self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal
-        )(obs)
+        )(flatten_observations(obs, self.obs_ndim))
+
+
+_CATEGORICAL = Categorical(num_actions=0)  # the functions below read only the logits' shape
 
 
 def categorical_sample(key: jax.Array, logits: jax.Array) -> jax.Array:
     """Sample actions int32[...] from logits [..., A]."""
-    return jax.random.categorical(key, logits).astype(jnp.int32)
+    return _CATEGORICAL.sample(key, logits)
 
 
 def categorical_log_prob(logits: jax.Array, actions: jax.Array) -> jax.Array:
     """log pi(action) float[...] for logits [..., A] and integer actions [...]."""
-    log_probs = jax.nn.log_softmax(logits)
-    return jnp.take_along_axis(log_probs, actions[..., None].astype(jnp.int32), axis=-1)[..., 0]
+    return _CATEGORICAL.log_prob(logits, actions)
 
 
 def categorical_entropy(logits: jax.Array) -> jax.Array:
     """Entropy of the categorical distribution, float[...]."""
-    log_probs = jax.nn.log_softmax(logits)
-    return -jnp.sum(jnp.exp(log_probs) * log_probs, axis=-1)
+    return _CATEGORICAL.entropy(logits)
 
 
 def categorical_kl(old_logits: jax.Array, new_logits: jax.Array) -> jax.Array:
     """KL(pi_old || pi_new) per state, float[...]."""
-    old_log_probs = jax.nn.log_softmax(old_logits)
-    new_log_probs = jax.nn.log_softmax(new_logits)
-    return jnp.sum(jnp.exp(old_log_probs) * (old_log_probs - new_log_probs), axis=-1)
+    return _CATEGORICAL.kl(old_logits, new_logits)

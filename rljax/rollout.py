@@ -10,15 +10,17 @@ from typing import Any, Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
-# policy(params, obs [N, *obs_shape], key) -> (action [N], extras pytree with leading N)
+# policy(params, obs [N, *obs_shape], key) -> (action [N] or [N, d], extras pytree, leading N)
 Policy = Callable[[Any, jax.Array, jax.Array], tuple[jax.Array, Any]]
+# action_to_env(action) -> the action the env is stepped with (e.g. a Box action clipped)
+ActionToEnv = Callable[[jax.Array], jax.Array]
 
 
 class Transition(NamedTuple):
     """One step of N environments; stacked by `rollout` to leading axes [T, N]."""
 
     obs: jax.Array  # [T, N, *obs_shape] observation the action was chosen in
-    action: jax.Array  # [T, N] int32
+    action: jax.Array  # the policy's action: int32[T, N] (Discrete) or float[T, N, d] (Box, unclipped)
     reward: jax.Array  # [T, N] float
     terminated: jax.Array  # [T, N] bool: a true end; targets do not bootstrap
     truncated: jax.Array  # [T, N] bool: a time-limit cut; targets bootstrap from next_obs
@@ -63,17 +65,24 @@ def init_runner(key: jax.Array, env: Any, env_params: Any, num_envs: int) -> Env
 
 
 def step_envs(
-    key: jax.Array, runner: EnvRunner, action: jax.Array, env: Any, env_params: Any
+    key: jax.Array,
+    runner: EnvRunner,
+    action: jax.Array,
+    env: Any,
+    env_params: Any,
+    action_to_env: ActionToEnv | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
-    """Step N environments once with `action` [N]; auto-resets where an episode ended.
+    """Step N environments once with `action` [N, ...]; auto-resets where an episode ended.
 
-    Returns the new runner, the Transition (leaves [N, ...], `extras` None) and the
-    episodes completed at this step (leaves [N]).
+    The envs receive `action_to_env(action)` (default: `action` itself) and the Transition
+    records `action` as given. Returns the new runner, the Transition (leaves [N, ...],
+    `extras` None) and the episodes completed at this step (leaves [N]).
     """
     num_envs = runner.obs.shape[0]
+    env_action = action if action_to_env is None else action_to_env(action)
     obs, env_state, reward, terminated, truncated, info = jax.vmap(
         env.step, in_axes=(0, 0, 0, None)
-    )(jax.random.split(key, num_envs), runner.env_state, action, env_params)
+    )(jax.random.split(key, num_envs), runner.env_state, env_action, env_params)
     done = jnp.logical_or(terminated, truncated)
     episode_return = runner.episodes.running_return + reward
     episode_length = runner.episodes.running_length + 1
@@ -102,17 +111,22 @@ def rollout(
     env: Any,
     env_params: Any,
     num_steps: int,
+    action_to_env: ActionToEnv | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
     """Run `num_steps` steps of N environments under `policy` as one `lax.scan`.
 
-    Returns the final runner, a `Transition` with leaves [T, N, ...] and the
-    `CompletedEpisodes` with leaves [T, N].
+    The envs are stepped with `action_to_env(action)` while the Transition keeps the policy's
+    own action (a policy head's `to_env`: a Gaussian sample is clipped to the Box bounds for
+    the env, and its log-prob stays that of the unclipped sample). Returns the final runner,
+    a `Transition` with leaves [T, N, ...] and the `CompletedEpisodes` with leaves [T, N].
     """
 
     def one_step(runner: EnvRunner, step_key: jax.Array):
         policy_key, env_key = jax.random.split(step_key)
         action, extras = policy(policy_params, runner.obs, policy_key)
-        runner, transition, completed = step_envs(env_key, runner, action, env, env_params)
+        runner, transition, completed = step_envs(
+            env_key, runner, action, env, env_params, action_to_env
+        )
         return runner, (transition._replace(extras=extras), completed)
 
     runner, (transitions, completed) = jax.lax.scan(

@@ -56,6 +56,10 @@ class Config:
     `epsilon_decay_steps`) are environment steps summed over all `num_envs` environments.
     """
 
+    ALGORITHM = "DQN"
+    ACTION_SPACES = ("Discrete",)  # argmax over a finite set of actions
+    OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLP
+
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
     total_timesteps: int = static(
         500_000, "env steps in the run, all envs (rounded down to whole iterations)"
@@ -173,9 +177,17 @@ class TrainState:
     episode_length: jax.Array  # float[]: likewise, length
 
 
-def make_network(config: Config, num_actions: int) -> QNetwork:
-    """The Q-network: obs [..., d] -> Q [..., num_actions]."""
-    return QNetwork(num_actions=num_actions, hidden_sizes=tuple(config.hidden_sizes))
+def make_network(config: Config, num_actions: int, obs_ndim: int = 1) -> QNetwork:
+    """The Q-network: obs [..., *obs_shape] (`obs_ndim` axes) -> Q [..., num_actions]."""
+    return QNetwork(
+        num_actions=num_actions, hidden_sizes=tuple(config.hidden_sizes), obs_ndim=obs_ndim
+    )
+
+
+def _network_for(config: Config, env: Any, env_params: Any) -> QNetwork:
+    """The Q-network for the env's action count and observation shape."""
+    obs_ndim = len(env.observation_space(env_params).shape)
+    return make_network(config, env.action_space(env_params).n, obs_ndim)
 
 
 def make_optimizer(config: Config) -> optax.GradientTransformation:
@@ -253,7 +265,7 @@ def td_loss(
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh run: network and target (equal), Adam state, reset envs, an empty buffer."""
     env, env_params = rljax.make(config.env_id)
-    network = make_network(config, env.num_actions)
+    network = _network_for(config, env, env_params)
     param_key, env_key, rng = jax.random.split(rng, 3)
     obs_shape = env.observation_space(env_params).shape
     params = network.init(param_key, jnp.zeros(obs_shape, jnp.result_type(float)))
@@ -380,7 +392,7 @@ def run(
     q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts).
     """
     env, env_params = rljax.make(config.env_id)
-    network = make_network(config, env.num_actions)
+    network = _network_for(config, env, env_params)
 
     return scan_iterations(
         lambda s: _iteration(s, config, env, env_params, network), state, num_iterations, progress
@@ -408,8 +420,8 @@ def act(
 
     Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
-    env, _ = rljax.make(config.env_id)
-    q_values = make_network(config, env.num_actions).apply(state.params, obs)
+    env, env_params = rljax.make(config.env_id)
+    q_values = _network_for(config, env, env_params).apply(state.params, obs)
     if greedy:
         return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
     return epsilon_greedy(key, q_values, config.epsilon_end if epsilon is None else epsilon)

@@ -4,6 +4,10 @@ An iteration collects `num_steps` steps from `num_envs` environments, computes G
 that bootstrap from V(final observation) at a time-limit truncation, then takes
 `update_epochs` passes of minibatch Adam over the batch on one of three surrogate objectives:
 "clip" (L^CLIP), "kl_penalty" (the PPO paper's adaptive KL penalty) or "none" (r·A).
+
+The policy head comes from the env's action space (`rljax.policies`): categorical for
+Discrete, Gaussian with a learned state-independent log-std for a 1-D Box, whose samples are
+clipped to the bounds for the env while the log-prob is of the unclipped sample.
 """
 
 from __future__ import annotations
@@ -27,13 +31,14 @@ from rljax.config import (
 )
 from rljax.envs import make
 from rljax.evaluate import episode_returns
-from rljax.networks import (
+from rljax.networks import (  # noqa: F401  (the categorical helpers stay importable from here)
     ActorCritic,
     categorical_entropy,
     categorical_kl,
     categorical_log_prob,
     categorical_sample,
 )
+from rljax.policies import Categorical, Gaussian, head_for
 from rljax.returns import gae
 from rljax.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
 from rljax.training import all_finite, guarded_update, scan_iterations
@@ -49,6 +54,10 @@ OBJECTIVES = ("clip", "kl_penalty", "none")
 @config_dataclass
 class Config:
     """PPO hyperparameters; defaults are PureJaxRL's and CleanRL's CartPole setting."""
+
+    ALGORITHM = "PPO"
+    ACTION_SPACES = ("Discrete", "Box")  # categorical or Gaussian head
+    OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
     total_timesteps: int = static(500_000, "environment steps over all envs (rounded down to iterations)")
@@ -214,10 +223,10 @@ class Batch(NamedTuple):
     """One iteration's experience flattened to [B] = [num_steps * num_envs]."""
 
     obs: jax.Array  # [B, *obs_shape]
-    action: jax.Array  # [B] int32
+    action: jax.Array  # int32[B] (Discrete) or float[B, d] (Box, the unclipped sample)
     log_prob: jax.Array  # [B] log pi_old(action | obs)
     value: jax.Array  # [B] V_old(obs)
-    logits: jax.Array | None  # [B, A] pi_old's logits ("kl_penalty" only, else None)
+    dist: Any  # pi_old's head input, logits [B, A] or GaussianParams [B, d] ("kl_penalty", else None)
     advantage: jax.Array  # [B] GAE advantage
     target: jax.Array  # [B] value target = advantage + V_old(obs)
 
@@ -231,22 +240,27 @@ class Learner(NamedTuple):
 
 
 class Parts(NamedTuple):
-    """The fixed, non-pytree pieces a config builds: env, network, optimizer."""
+    """The fixed, non-pytree pieces a config builds: env, policy head, network, optimizer."""
 
     env: Any
     env_params: Any
     network: ActorCritic
     optimizer: optax.GradientTransformation
+    head: Categorical | Gaussian
 
 
 def make_parts(config: Config) -> Parts:
-    """The env, the actor-critic and the optimizer (gradient clip, then Adam without lr)."""
+    """The env, the policy head of its action space, the actor-critic and the optimizer
+    (gradient clip, then Adam without lr)."""
     env, env_params = make(config.env_id)
+    head = head_for(env.action_space(env_params))
     network = ActorCritic(
-        num_actions=env.num_actions,
+        num_actions=head.output_dim,
         actor_hidden=config.actor_hidden,
         critic_hidden=config.critic_hidden,
         activation=config.activation,
+        log_std_init=head.log_std_init,
+        obs_ndim=len(env.observation_space(env_params).shape),
     )
     # The learning rate is applied by hand from the iteration counter, so a chunked run and a
     # full run follow the same schedule (and the rate can be a vmapped leaf).
@@ -254,7 +268,7 @@ def make_parts(config: Config) -> Parts:
         optax.clip_by_global_norm(config.max_grad_norm),
         optax.scale_by_adam(eps=config.adam_eps),
     )
-    return Parts(env, env_params, network, optimizer)
+    return Parts(env, env_params, network, optimizer, head)
 
 
 def init(rng: jax.Array, config: Config) -> TrainState:
@@ -291,18 +305,18 @@ def collect(
     targets [T, N]). V(next observation) is one batched critic pass over all T·N final
     observations, so a truncated step's target is r + gamma·V(final observation).
     """
-    network = parts.network
+    network, head = parts.network, parts.head
 
     def policy(params, obs, key):
-        logits, value = network.apply(params, obs)
-        action = categorical_sample(key, logits)
-        extras = {"log_prob": categorical_log_prob(logits, action), "value": value}
+        dist, value = network.apply(params, obs)
+        action = head.sample(key, dist)
+        extras = {"log_prob": head.log_prob(dist, action), "value": value}
         if config.objective == "kl_penalty":  # the exact KL needs pi_old's whole distribution
-            extras["logits"] = logits
+            extras["dist"] = dist
         return action, extras
 
     runner, transitions, completed = rollout(
-        key, runner, policy, params, parts.env, parts.env_params, config.num_steps
+        key, runner, policy, params, parts.env, parts.env_params, config.num_steps, head.to_env
     )
     next_values = network.apply(params, transitions.next_obs, method=ActorCritic.value)
     advantages, targets = gae(
@@ -324,7 +338,7 @@ def flatten_batch(transitions: Transition, advantages: jax.Array, targets: jax.A
         action=transitions.action,
         log_prob=transitions.extras["log_prob"],
         value=transitions.extras["value"],
-        logits=transitions.extras.get("logits"),
+        dist=transitions.extras.get("dist"),
         advantage=advantages,
         target=targets,
     )
@@ -332,14 +346,23 @@ def flatten_batch(transitions: Transition, advantages: jax.Array, targets: jax.A
 
 
 def ppo_loss(
-    params: Any, minibatch: Batch, kl_beta: jax.Array, config: Config, network: ActorCritic
+    params: Any,
+    minibatch: Batch,
+    kl_beta: jax.Array,
+    config: Config,
+    network: ActorCritic,
+    head: Categorical | Gaussian | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Scalar loss to minimise and its parts:
 
         loss = -E[surrogate] (+ beta·E[KL(pi_old || pi)]) + vf_coef·L^VF - ent_coef·E[H(pi)]
+
+    `head` is the policy head of the network's output (default: categorical).
     """
-    logits, values = network.apply(params, minibatch.obs)
-    log_prob = categorical_log_prob(logits, minibatch.action)
+    if head is None:
+        head = Categorical(network.num_actions)
+    dist, values = network.apply(params, minibatch.obs)
+    log_prob = head.log_prob(dist, minibatch.action)
     log_ratio = log_prob - minibatch.log_prob
     ratio = jnp.exp(log_ratio)
     advantages = minibatch.advantage
@@ -351,12 +374,12 @@ def ppo_loss(
     else:
         policy_loss = -importance_weighted_surrogate(ratio, advantages).mean()
     if config.objective == "kl_penalty":
-        policy_loss = policy_loss + kl_beta * categorical_kl(minibatch.logits, logits).mean()
+        policy_loss = policy_loss + kl_beta * head.kl(minibatch.dist, dist).mean()
 
     v_loss = value_loss(
         values, minibatch.value, minibatch.target, config.clip_eps, config.clip_value_loss
     )
-    entropy = categorical_entropy(logits).mean()
+    entropy = head.entropy(dist).mean()
     loss = policy_loss + config.vf_coef * v_loss - config.ent_coef * entropy
     aux = {
         "policy_loss": policy_loss,
@@ -394,7 +417,9 @@ def update(
 
     def minibatch_step(learner: Learner, minibatch: Batch):
         grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
-        (loss, aux), grads = grad_fn(learner.params, minibatch, kl_beta, config, parts.network)
+        (loss, aux), grads = grad_fn(
+            learner.params, minibatch, kl_beta, config, parts.network, parts.head
+        )
         updates, opt_state = parts.optimizer.update(grads, learner.opt_state, learner.params)
         params = optax.apply_updates(learner.params, jax.tree.map(lambda u: -lr * u, updates))
         # one scalar test covers every gradient entry: a NaN or inf makes the norm non-finite
@@ -437,8 +462,8 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     )
     kl_beta = state.kl_beta
     if config.objective == "kl_penalty":
-        new_logits = parts.network.apply(params, batch.obs, method=ActorCritic.logits)
-        kl = categorical_kl(batch.logits, new_logits).mean()
+        new_dist = parts.network.apply(params, batch.obs, method=ActorCritic.distribution)
+        kl = parts.head.kl(batch.dist, new_dist).mean()
         kl_beta = jnp.where(diverged, kl_beta, kl_penalty_update(kl_beta, kl, config.kl_target))
     episode_return, episode_length = mean_completed(
         completed, state.last_return, state.last_length
@@ -497,11 +522,14 @@ def train(
 
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
-    """Actions int32[N] for observations [N, ...]: the most probable one, or sampled."""
-    logits = make_parts(config).network.apply(state.params, obs, method=ActorCritic.logits)
-    if greedy:
-        return jnp.argmax(logits, axis=-1).astype(jnp.int32)
-    return categorical_sample(key, logits)
+    """Env actions for observations [N, ...]: int32[N] (Discrete) or float[N, d] (Box).
+
+    Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
+    clipped to the bounds, as in training.
+    """
+    parts = make_parts(config)
+    dist = parts.network.apply(state.params, obs, method=ActorCritic.distribution)
+    return parts.head.act(key, dist, greedy)
 
 
 def evaluate(

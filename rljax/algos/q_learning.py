@@ -16,7 +16,15 @@ import numpy as np
 from flax import struct
 
 import rljax.envs
-from rljax.config import check, check_choice, check_positive_int, config_dataclass, leaf, static
+from rljax.config import (
+    check,
+    check_choice,
+    check_env_id,
+    check_positive_int,
+    config_dataclass,
+    leaf,
+    static,
+)
 from rljax.envs.frozen_lake import MAPS
 from rljax.evaluate import episode_returns
 from rljax.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
@@ -58,8 +66,14 @@ class Config:
     exploration_fraction: float = leaf(0.5, "fraction of the run over which epsilon decays")
     initial_q: float = leaf(0.0, "initial value of every Q(s, a)")
 
+    ALGORITHM = "Q-learning"
+    ACTION_SPACES = ("Discrete",)  # a table row per state, a column per action
+    OBSERVATION_SPACES = ("Discrete",)  # the state indexes the table
+    ENV_IDS = ("FrozenLake-v1",)  # the env must also give its number of states (env_params)
+
     def __post_init__(self) -> None:
-        check_choice(self, "env_id", ("FrozenLake-v1",))
+        check_env_id(self)
+        check_choice(self, "env_id", self.ENV_IDS)
         check_choice(self, "map_name", tuple(MAPS))
         check_choice(self, "is_slippery", (True, False))
         check_positive_int(self, "total_timesteps", "num_envs", "num_steps")

@@ -26,6 +26,10 @@ REINFORCE is a Monte-Carlo method (the plain variant has no V to bootstrap from)
 cut counted as the episode's end the estimator is exactly unbiased for the objective it
 optimises, the expected discounted return of the first 500 steps. The tail it ignores,
 gamma^(500-t) * V(S_500), matters only for the last ~1/(1-gamma) steps of a maximal episode.
+
+Actions: the policy head comes from the env's action space (`rljax.policies`), categorical for
+Discrete and Gaussian for a 1-D Box (clipped to the bounds for the env, log-prob of the
+unclipped sample), as in PPO.
 """
 
 from __future__ import annotations
@@ -49,13 +53,8 @@ from rljax.config import (
     static,
 )
 from rljax.evaluate import episode_returns
-from rljax.networks import (
-    PolicyNetwork,
-    ValueNetwork,
-    categorical_entropy,
-    categorical_log_prob,
-    categorical_sample,
-)
+from rljax.networks import PolicyNetwork, ValueNetwork
+from rljax.policies import Categorical, Gaussian, head_for
 from rljax.returns import discounted_returns
 from rljax.rollout import init_runner, rollout
 from rljax.training import all_finite, guarded_update, scan_iterations
@@ -70,6 +69,10 @@ class Config:
     normalize_returns, discount_weighting (the textbook's gamma^t factor), network sizes and
     activation are static; learning_rate, value_learning_rate and gamma are leaves.
     """
+
+    ALGORITHM = "REINFORCE"
+    ACTION_SPACES = ("Discrete", "Box")  # categorical or Gaussian head
+    OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     env_id: str = static("CartPole-v1", "environment id (rljax.make)")
     num_envs: int = static(8, "parallel environments = complete episodes per update")
@@ -150,10 +153,17 @@ class TrainState:
     last_length: jax.Array  # float[]: their mean length
 
 
-def _networks(config: Config, num_actions: int) -> tuple[PolicyNetwork, ValueNetwork]:
-    policy = PolicyNetwork(num_actions, config.policy_hidden, config.activation)
-    value = ValueNetwork(config.value_hidden, config.activation)
-    return policy, value
+def _networks(
+    config: Config, env: Any, env_params: Any
+) -> tuple[Categorical | Gaussian, PolicyNetwork, ValueNetwork]:
+    """The policy head of the env's action space, the policy network and the baseline."""
+    head = head_for(env.action_space(env_params))
+    obs_ndim = len(env.observation_space(env_params).shape)
+    policy = PolicyNetwork(
+        head.output_dim, config.policy_hidden, config.activation, head.log_std_init, obs_ndim
+    )
+    value = ValueNetwork(config.value_hidden, config.activation, obs_ndim)
+    return head, policy, value
 
 
 def _policy_optimizer(config: Config) -> optax.GradientTransformation:
@@ -169,7 +179,7 @@ def _value_optimizer(config: Config) -> optax.GradientTransformation:
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh TrainState: initialised networks and optimizers, counters at zero."""
     env, env_params = rljax.make(config.env_id)
-    policy_net, value_net = _networks(config, env.num_actions)
+    _, policy_net, value_net = _networks(config, env, env_params)
     rng, policy_key, value_key = jax.random.split(rng, 3)
     dummy_obs = jnp.zeros(env.observation_space(env_params).shape, jnp.result_type(float))
     params = {"policy": policy_net.init(policy_key, dummy_obs)}
@@ -232,7 +242,7 @@ class Episodes(NamedTuple):
     """One complete episode per env, padded to the time limit T; leaves [T, N] unless noted."""
 
     obs: jax.Array  # [T, N, *obs_shape]
-    action: jax.Array  # [T, N] int32
+    action: jax.Array  # int32[T, N] (Discrete) or float[T, N, d] (Box, unclipped samples)
     reward: jax.Array  # [T, N]
     mask: jax.Array  # [T, N] bool: the step belongs to the env's episode (not after its end)
     returns: jax.Array  # [T, N]: exact returns-to-go G_t (meaningful where mask)
@@ -244,15 +254,22 @@ def collect_episodes(
     key: jax.Array, config: Config, policy_params: Any, env: Any, env_params: Any
 ) -> Episodes:
     """Reset N envs and play one whole episode each under the policy (a T-step `lax.scan`)."""
-    policy_net, _ = _networks(config, env.num_actions)
+    head, policy_net, _ = _networks(config, env, env_params)
     reset_key, rollout_key = jax.random.split(key)
 
     def act(params, obs, key):
-        return categorical_sample(key, policy_net.apply(params, obs)), None
+        return head.sample(key, policy_net.apply(params, obs)), None
 
     runner = init_runner(reset_key, env, env_params, config.num_envs)
     _, batch, completed = rollout(
-        rollout_key, runner, act, policy_params, env, env_params, config.max_steps_in_episode
+        rollout_key,
+        runner,
+        act,
+        policy_params,
+        env,
+        env_params,
+        config.max_steps_in_episode,
+        head.to_env,
     )
     mask = alive_mask(batch.terminated, batch.truncated)
     # Pure Monte-Carlo: zeros for next_values, so neither termination nor the cut bootstraps.
@@ -273,7 +290,7 @@ def collect_episodes(
 
 def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
     """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
-    policy_net, value_net = _networks(config, env.num_actions)
+    head, policy_net, value_net = _networks(config, env, env_params)
     policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
     rng, episodes_key = jax.random.split(state.rng)
     batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
@@ -296,12 +313,12 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
         weights = masked_standardise(weights, mask)
 
     def policy_loss_fn(policy_params):
-        logits = policy_net.apply(policy_params, batch.obs)
-        log_probs = categorical_log_prob(logits, batch.action)
+        dist = policy_net.apply(policy_params, batch.obs)
+        log_probs = head.log_prob(dist, batch.action)
         loss = policy_gradient_loss(
             log_probs, weights, mask, config.gamma, config.discount_weighting
         )
-        entropy = jnp.sum(jnp.where(mask, categorical_entropy(logits), 0.0)) / count
+        entropy = jnp.sum(jnp.where(mask, head.entropy(dist), 0.0)) / count
         return loss, entropy
 
     (policy_loss, entropy), policy_grads = jax.value_and_grad(policy_loss_fn, has_aux=True)(
@@ -379,13 +396,14 @@ def train(
 
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
-    """Actions int32[N] for observations [N, ...]: the most probable one, or sampled."""
-    env, _ = rljax.make(config.env_id)
-    policy_net, _ = _networks(config, env.num_actions)
-    logits = policy_net.apply(state.params["policy"], obs)
-    if greedy:
-        return jnp.argmax(logits, axis=-1).astype(jnp.int32)
-    return categorical_sample(key, logits)
+    """Env actions for observations [N, ...]: int32[N] (Discrete) or float[N, d] (Box).
+
+    Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
+    clipped to the bounds, as in training.
+    """
+    env, env_params = rljax.make(config.env_id)
+    head, policy_net, _ = _networks(config, env, env_params)
+    return head.act(key, policy_net.apply(state.params["policy"], obs), greedy)
 
 
 def evaluate(
