@@ -8,6 +8,9 @@ points at the broken part. Importing this module registers them with `rljax.make
     Probe-ActionReward-v0       obs 0, reward +1 for action 1 else -1, one step:  pi(1) -> 1
     Probe-TwoStepCredit-v0      action at step 0 decides the reward (1 or 0) at step 1
     Probe-TimeLimit-v0          obs = time / limit, reward +1, never terminates, truncated at 3
+    Probe-ContinuousTarget-v0   obs 0, Box action a in [-1, 1], reward -(a - 0.7)^2, one step:
+                                the greedy action -> 0.7; the final observation echoes the
+                                action the env received (it does not clip it itself)
 """
 
 from __future__ import annotations
@@ -143,12 +146,36 @@ class TimeLimit(ProbeEnv):
         return (time / params.max_steps_in_episode)[None], 1.0, False
 
 
+class ContinuousTarget(ProbeEnv):
+    """obs 0, one step, a Box action in [-1, 1]: reward -(a - 0.7)^2, so the best action is 0.7.
+
+    The env takes the action it is given as it is (no clip of its own), so its reward and its
+    final observation (the action received) show what the agent sent it.
+    """
+
+    target = 0.7
+
+    def step_env(self, key: jax.Array, state: ProbeState, action: Any, params: ProbeParams):
+        received = jnp.asarray(action, _float()).reshape((1,))
+        reward = -jnp.square(received[0] - self.target)
+        new_state = ProbeState(time=state.time + 1, obs=received, first_action=state.first_action)
+        return received, new_state, reward, jnp.asarray(True), {}
+
+    @property
+    def num_actions(self) -> int:
+        return 1
+
+    def action_space(self, params: Any = None) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (1,), jnp.float32)
+
+
 PROBES = {
     "Probe-ConstantReward-v0": ConstantReward,
     "Probe-ObservationReward-v0": ObservationReward,
     "Probe-ActionReward-v0": ActionReward,
     "Probe-TwoStepCredit-v0": TwoStepCredit,
     "Probe-TimeLimit-v0": TimeLimit,
+    "Probe-ContinuousTarget-v0": ContinuousTarget,
 }
 for _env_id, _factory in PROBES.items():
     register(_env_id, _factory)
