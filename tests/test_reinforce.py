@@ -244,8 +244,8 @@ def test_value_baseline_reduces_gradient_variance():
     def both(key):
         flat = lambda g: jax.flatten_util.ravel_pytree(g)[0]  # noqa: E731
         batch = reinforce.collect_episodes(key, config, state.params["policy"], env, env_params)
-        plain = reinforce.loss_gradients(state.params, batch, plain_config, env.num_actions)
-        baselined = reinforce.loss_gradients(state.params, batch, config, env.num_actions)
+        plain = reinforce.loss_gradients(state.params, batch, plain_config, env, env_params)
+        baselined = reinforce.loss_gradients(state.params, batch, config, env, env_params)
         return flat(plain.policy_grads), flat(baselined.policy_grads)
 
     plain_grads, baselined_grads = jax.jit(jax.vmap(both))(jax.random.split(jax.random.key(1), 128))
