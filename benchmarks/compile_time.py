@@ -1,0 +1,219 @@
+"""What a user waits for: compile times beside PureJaxRL's, the persistent cache, repeated sweeps.
+
+Every measurement runs in a fresh process, so no in-memory cache of jax serves it:
+1. per-program compile time (trace + lower + XLA compile) of rljax's PPO, DQN and REINFORCE and
+   of PureJaxRL's PPO on the same config, 1 seed and 8 vmapped seeds, the two libraries
+   alternating, median of `--repeats`;
+2. the CLI cold and warm: `rljax train ppo --env CartPole-v1 --seeds 8 --total-timesteps 40960`
+   and `rljax reproduce --quick`, each twice in fresh processes with one fresh cache folder
+   (wall time of the whole command, and whether the two runs' metrics are identical);
+3. two `sweep.sweep` calls in one process (8 PPO seeds, CartPole, 125k steps each, 100
+   evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the second
+   call again with 1 evaluation episode).
+Writes results/compile_time.json with the provenance block.
+
+    python benchmarks/compile_time.py --purejaxrl /path/to/purejaxrl [--repeats 3] [--skip-cli]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+# ---------------------------------------------------------------------------------------------
+# workers (each in its own process)
+
+
+def compile_worker(program: str, seeds: int, purejaxrl: str | None) -> dict:
+    import jax
+
+    from rljax import algos
+
+    os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+    if program == "purejaxrl_ppo":
+        import ppo as ppo_benchmark  # benchmarks/ppo.py: the PureJaxRL adapter
+
+        module, _ = ppo_benchmark.load_purejaxrl(purejaxrl)
+        config = algos.get("ppo").Config(env_id="CartPole-v1")
+        train = module.make_train(ppo_benchmark.purejaxrl_config(config))
+        example = jax.random.PRNGKey(0)
+        if seeds > 1:
+            train, example = jax.vmap(train), jax.random.split(example, seeds)
+        start = time.perf_counter()
+        lowered = jax.jit(train).lower(example)
+        lower_s = time.perf_counter() - start
+    else:
+        algo = algos.get(program)
+        config = algo.Config(env_id="CartPole-v1")
+        train, example = algo.train, jax.random.key(0)
+        if seeds > 1:
+            train = jax.vmap(algo.train, in_axes=(0, None))
+            example = jax.random.split(example, seeds)
+        start = time.perf_counter()
+        lowered = jax.jit(train).lower(example, config)
+        lower_s = time.perf_counter() - start
+    start = time.perf_counter()
+    lowered.compile()
+    compile_s = time.perf_counter() - start
+    return {"program": program, "seeds": seeds, "trace_lower_s": lower_s, "xla_compile_s": compile_s,
+            "total_s": lower_s + compile_s}
+
+
+def sweep_worker(devices: int) -> dict:
+    os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    import hashlib
+
+    import jax
+    import numpy as np
+
+    from rljax import sweep
+    from rljax.algos import ppo
+
+    config = ppo.Config(env_id="CartPole-v1", total_timesteps=125_000)
+    calls = []
+    for episodes in (100, 100, 1):
+        start = time.perf_counter()
+        result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=8, num_eval_episodes=episodes)
+        calls.append({"eval_episodes": episodes, "wall_s": time.perf_counter() - start,
+                      "compile_s": result["timing"][0]["compile_s"], "run_s": result["timing"][0]["run_s"]})
+        if len(calls) == 2:
+            digest = hashlib.sha256()
+            for name in sorted(result["metrics"]):
+                digest.update(np.ascontiguousarray(result["metrics"][name]).tobytes())
+            digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
+    return {"devices": len(jax.devices()), "calls": calls, "results_sha256": digest.hexdigest()}
+
+
+def _run_worker(args: list[str], env: dict | None = None, timeout: int = 1800) -> dict:
+    done = subprocess.run([sys.executable, __file__, "--worker", *args], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {}), "PYTHONPATH": str(ROOT)})
+    if done.returncode != 0:
+        raise RuntimeError(f"worker {args} failed:\n{done.stderr[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------------------------
+# the CLI, cold and warm
+
+
+def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Path) -> dict:
+    cache = workdir / f"cache-{name}"
+    runs = []
+    for attempt in ("cold", "warm"):
+        out = workdir / f"{name}-{attempt}"
+        env = {**os.environ, "RLJAX_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+        start = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "rljax", *command, "--out", str(out)], cwd=workdir,
+                              env=env, capture_output=True, text=True, timeout=1800)
+        wall = time.perf_counter() - start
+        if done.returncode != 0:
+            raise RuntimeError(f"{command} failed:\n{done.stderr[-3000:]}")
+        runs.append({"attempt": attempt, "wall_s": wall, "out": out})
+    same = (runs[0]["out"] / metrics_file).read_bytes() == (runs[1]["out"] / metrics_file).read_bytes()
+    cache_mb = sum(f.stat().st_size for f in cache.glob("*")) / 2**20
+    return {
+        "command": "rljax " + " ".join(command),
+        "cold_wall_s": runs[0]["wall_s"],
+        "warm_wall_s": runs[1]["wall_s"],
+        "warm_over_cold": runs[1]["wall_s"] / runs[0]["wall_s"],
+        "identical_" + metrics_file.replace(".", "_"): same,
+        "cache_mb": cache_mb,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--purejaxrl", default=None, help="path to a PureJaxRL checkout")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--skip-cli", action="store_true")
+    parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument("--out", default=str(ROOT / "results" / "compile_time.json"))
+    args = parser.parse_args()
+
+    import _common
+
+    provenance = _common.provenance(args.purejaxrl)
+    result: dict = {"provenance": provenance}
+
+    programs = ["ppo"] + (["purejaxrl_ppo"] if args.purejaxrl else []) + ["dqn", "reinforce"]
+    samples: dict[tuple, list] = {}
+    for _ in range(args.repeats):
+        for seeds in (1, 8):
+            for program in programs:  # alternating: PPO, PureJaxRL, ... in each round
+                row = _run_worker(["compile", program, str(seeds), args.purejaxrl or ""])
+                samples.setdefault((program, seeds), []).append(row)
+                print(f"{program} x{seeds}: trace+lower {row['trace_lower_s']:.1f} s, "
+                      f"XLA {row['xla_compile_s']:.1f} s", flush=True)
+    compile_rows = []
+    for (program, seeds), rows in samples.items():
+        compile_rows.append({
+            "program": program, "seeds": seeds,
+            "median_total_s": statistics.median(r["total_s"] for r in rows),
+            "median_trace_lower_s": statistics.median(r["trace_lower_s"] for r in rows),
+            "median_xla_compile_s": statistics.median(r["xla_compile_s"] for r in rows),
+            "samples_total_s": [r["total_s"] for r in rows],
+        })
+    result["compile"] = compile_rows
+    if args.purejaxrl:
+        by = {(r["program"], r["seeds"]): r["median_total_s"] for r in compile_rows}
+        result["ppo_compile_over_purejaxrl"] = {
+            str(s): by[("ppo", s)] / by[("purejaxrl_ppo", s)] for s in (1, 8)}
+        print("rljax PPO compile / PureJaxRL's:", result["ppo_compile_over_purejaxrl"], flush=True)
+
+    if not args.skip_cli:
+        workdir = Path(tempfile.mkdtemp(prefix="rljax-compile-time-"))
+        try:
+            result["cli"] = [
+                cli_cold_warm("train", ["train", "ppo", "--env", "CartPole-v1", "--seeds", "8",
+                                        "--total-timesteps", "40960", "--no-progress"],
+                              "metrics.csv", workdir),
+                cli_cold_warm("reproduce", ["reproduce", "--quick"], "seed_experiment.json", workdir),
+            ]
+        finally:
+            shutil.rmtree(workdir, ignore_errors=True)
+        for row in result["cli"]:
+            print(f"{row['command']}: cold {row['cold_wall_s']:.1f} s, warm {row['warm_wall_s']:.1f} s "
+                  f"({row['warm_over_cold']:.2f}x)", flush=True)
+
+    if not args.skip_sweep:
+        sweeps = [_run_worker(["sweep", str(devices)]) for devices in (1, 2)]
+        one, two = sweeps
+        result["sweep"] = {
+            "config": "ppo.Config(env_id='CartPole-v1', total_timesteps=125_000), num_seeds=8",
+            "runs": sweeps,
+            "second_call_speedup_2_devices": one["calls"][1]["wall_s"] / two["calls"][1]["wall_s"],
+            "same_results_on_1_and_2_devices": one["results_sha256"] == two["results_sha256"],
+            # the program's run time with 100 evaluation episodes per member against 1
+            "evaluation_share_of_run": {
+                str(s["devices"]): 1 - s["calls"][2]["run_s"] / s["calls"][1]["run_s"] for s in sweeps},
+        }
+        print(json.dumps(result["sweep"], indent=1, default=str), flush=True)
+
+    _common.finish(provenance)
+    _common.write_json(Path(args.out), result)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--worker":
+        kind = sys.argv[2]
+        if kind == "compile":
+            out = compile_worker(sys.argv[3], int(sys.argv[4]), sys.argv[5] or None)
+        else:
+            out = sweep_worker(int(sys.argv[3]))
+        print(json.dumps(out))
+    else:
+        main()
