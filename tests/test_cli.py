@@ -37,7 +37,9 @@ def test_train_writes_the_run_folder(run_folder, capsys):
     summary = json.loads((run_folder / "summary.json").read_text())
     assert len(summary["eval_return_per_seed"]) == 2
     assert summary["machine"]["versions"]["jax"] == jax.__version__
-    assert summary["env_steps_per_s"] > 0
+    config = tiny_config("ppo")
+    assert summary["env_steps_total"] == 2 * config.num_iterations * config.steps_per_iteration
+    assert summary["env_steps_per_s"] == pytest.approx(summary["env_steps_total"] / summary["run_s"])
     rows = (run_folder / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("seed,iteration,")
     assert len(rows) == 1 + 2 * tiny_config("ppo").num_iterations
@@ -78,7 +80,11 @@ def test_plot_writes_curves_of_several_runs(run_folder, tmp_path):
     png = tmp_path / "curves.png"
     assert cli.main(["plot", str(run_folder), str(run_folder), "--out", str(png)]) == 0
     with Image.open(png) as image:
-        assert image.size[0] > 300
+        assert image.size == (700, 450)  # plotting.learning_curves: 7 x 4.5 in at 100 dpi
+        pixels = np.asarray(image.convert("RGB")).astype(int)
+    # one line per run, in matplotlib's first two colours (tab:blue, tab:orange)
+    for colour in [(31, 119, 180), (255, 127, 14)]:
+        assert (np.abs(pixels - colour).max(axis=-1) <= 10).sum() > 20, colour
 
 
 def test_plot_objective(tmp_path):

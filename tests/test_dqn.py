@@ -177,7 +177,12 @@ def test_metrics_have_one_entry_per_iteration_and_count_env_steps():
                  "diverged"):
         chex.assert_shape(metrics[name], (TINY.num_iterations,))
     np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 101))
-    assert float(metrics["episode_return"][-1]) > 0
+    # CartPole pays +1 per step: each iteration's mean return of the episodes that ended in it
+    # is their mean length, and episodes end (at least 8 steps long) once the first has
+    returns, lengths = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_length"])
+    np.testing.assert_allclose(returns, lengths, rtol=1e-6)
+    ended = lengths > 0
+    assert ended[-1] and (lengths[ended] >= 8).all() and len(np.unique(lengths[ended])) > 1
     assert np.all(np.asarray(metrics["q_loss"][:9]) == 0)  # no learning through 36 env steps
     assert np.all(np.asarray(metrics["q_loss"][10:]) > 0)
 
@@ -247,7 +252,20 @@ def test_vmapped_seeds_differ_and_a_member_ignores_its_neighbours():
         jax.random.split(jax.random.key(8), 2), state_a
     )
     chex.assert_shape(returns, (2, 3))
-    assert np.all(np.asarray(returns) >= 1)
+    keys = jax.random.split(jax.random.key(8), 2)
+    for i in range(2):
+        member = jax.tree.map(lambda x: x[i], state_a)
+        np.testing.assert_array_equal(returns[i], dqn.evaluate(keys[i], TINY, member, 3))
+    _assert_cartpole_episode_returns(returns)
+
+
+def _assert_cartpole_episode_returns(returns):
+    """Returns of complete CartPole episodes of a barely trained policy: +1 per step, so whole
+    numbers; at least 8 (a constant push drops the pole in 8 steps at the fastest, Gymnasium);
+    under the 500-step limit."""
+    returns = np.asarray(returns)
+    np.testing.assert_array_equal(returns, np.round(returns))
+    assert (returns >= 8).all() and (returns < 500).all(), returns
 
 
 @pytest.mark.timeout(180)
@@ -284,7 +302,7 @@ def test_greedy_evaluation_returns_complete_episode_returns():
     state, _ = TRAIN(jax.random.key(0), TINY)
     returns = jax.jit(lambda k: dqn.evaluate(k, TINY, state, num_episodes=4))(jax.random.key(1))
     chex.assert_shape(returns, (4,))
-    assert np.all((np.asarray(returns) >= 1) & (np.asarray(returns) <= 500))
+    _assert_cartpole_episode_returns(returns)
 
 
 # --- validation ---------------------------------------------------------------------------

@@ -156,8 +156,13 @@ def test_auto_reset_returns_final_observation_and_fresh_state(env_id):
             break
         state = next_state
     assert bool(terminated) and not bool(truncated)
-    expected_final, expected_state, *_ = env.step_env(key, state, policy(state, key), params)
+    expected_final, final_state, expected_reward, *_ = env.step_env(
+        key, state, policy(state, key), params
+    )
+    assert bool(env.is_terminated(final_state, params))
     chex.assert_trees_all_close(info["final_observation"], expected_final)
+    # the terminating step's own reward, not the reset's: Gymnasium gives 1 (CartPole), 0 (Acrobot)
+    assert float(reward) == float(expected_reward) == (1.0 if env_id == "CartPole-v1" else 0.0)
     reset_obs, reset_state = env.reset_env(env.split_step_key(key)[1], params)
     chex.assert_trees_all_close(obs, reset_obs)
     chex.assert_trees_all_close(next_state, reset_state)

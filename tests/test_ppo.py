@@ -362,7 +362,18 @@ def test_evaluate_is_vmappable_over_trained_states(seed_sweep):
     keys, (states, _) = seed_sweep
     returns = jax.jit(jax.vmap(lambda k, s: ppo.evaluate(k, SMALL, s, 4)))(keys, states)
     chex.assert_shape(returns, (2, 4))
-    assert (np.asarray(returns) >= 1).all()
+    for i in range(2):
+        np.testing.assert_array_equal(returns[i], ppo.evaluate(keys[i], SMALL, member(states, i), 4))
+    assert_cartpole_episode_returns(returns)
+
+
+def assert_cartpole_episode_returns(returns):
+    """Returns of complete CartPole episodes of a barely trained policy: +1 per step, so whole
+    numbers; at least 8 (a constant push drops the pole in 8 steps at the fastest, Gymnasium);
+    under the 500-step limit."""
+    returns = np.asarray(returns)
+    np.testing.assert_array_equal(returns, np.round(returns))
+    assert (returns >= 8).all() and (returns < 500).all(), returns
 
 
 # ---------------------------------------------------------------------------------------------

@@ -345,7 +345,13 @@ def test_evaluate_returns_complete_episode_returns():
         jax.random.key(1), config, state, 6, False
     )
     chex.assert_shape(returns, (6,))
-    assert np.all((np.asarray(returns) >= 1) & (np.asarray(returns) <= 500))
+    # complete CartPole episodes of an untrained policy: +1 per step, so whole numbers; at
+    # least 8 (the fastest a constant push drops the pole, Gymnasium); under the 500 limit;
+    # and sampled actions make the six episodes differ
+    returns = np.asarray(returns)
+    np.testing.assert_array_equal(returns, np.round(returns))
+    assert (returns >= 8).all() and (returns < 500).all(), returns
+    assert len(np.unique(returns)) > 1
 
 
 # --- validation -------------------------------------------------------------------------------
