@@ -106,7 +106,7 @@ def test_rollout_frames_show_one_episode_from_reset_to_its_end():
     key = jax.random.key(3)
     states, length, episode_return = render.rollout_states(key, env_id, act, None, 60, params)
     length = int(length)
-    assert 1 <= length < 60  # a random policy drops the pole well within 60 steps
+    assert 8 <= length < 60  # a random policy drops the pole within 60 steps, never under 8
     assert float(episode_return) == length  # +1 per step
     final = jax.tree.map(lambda leaf: leaf[length], states)
     assert bool(env.is_terminated(final, params))
