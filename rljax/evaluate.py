@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from rljax.rollout import init_runner, step_envs
 
-# act(params, obs [N, *obs_shape], key) -> action [N]
+# act(params, obs [N, *obs_shape], key) -> env action int32[N] or float[N, d] (already clipped)
 Act = Callable[[Any, jax.Array, jax.Array], jax.Array]
 
 

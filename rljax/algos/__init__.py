@@ -8,7 +8,10 @@ The contract (what the CLI, checkpoints, resume and sweeps rely on):
 - `metrics`: dict of arrays [iterations], at least env_steps, episode_return, episode_length,
   diverged.
 - `evaluate(key, config, state, num_episodes=100, greedy=True) -> float[num_episodes]`.
-- `act(config, state, obs [N, ...], key, greedy=True) -> int32[N]`: the trained agent's actions.
+- `act(config, state, obs [N, ...], key, greedy=True) -> int32[N]` (Discrete) or float[N, d]
+  (Box, clipped to the bounds): the trained agent's actions, as the env receives them.
+- `Config` class attributes `ALGORITHM`, `ACTION_SPACES`, `OBSERVATION_SPACES` (and optionally
+  `ENV_IDS`) say what it can run; `config.check_env_id` refuses the rest, naming who can.
 """
 
 from __future__ import annotations
