@@ -318,7 +318,7 @@ class Progress:
             result = compile_call()
         finally:
             done.set()
-            _unregister_event_listener(listener)
+            jax.monitoring.unregister_event_listener(listener)
         seconds = time.perf_counter() - start
         cached = bool(hits)
         word = "loaded from the compilation cache" if cached else "compiled"
@@ -356,15 +356,6 @@ class Progress:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
-
-
-def _unregister_event_listener(listener: Callable) -> None:
-    from jax._src import monitoring
-
-    try:
-        monitoring._unregister_event_listener_by_callback(listener)  # noqa: SLF001
-    except Exception:  # no public way to unregister in jax 0.9; a stale listener is harmless
-        pass
 
 
 # --------------------------------------------------------------------------------------------
