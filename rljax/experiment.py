@@ -157,6 +157,7 @@ def summarise(algorithm: str, env_id: str, lr: float, seqs: list[tuple], metrics
     """Per-(algorithm, env, lr) numbers over seeds."""
     threshold = ENVS[env_id]["threshold"]
     episodes, steps, finals, curves = [], [], [], []
+    episodes_seen, steps_seen = [], []
     for returns, at in seqs:
         curve = running_mean(returns)
         curves.append(curve)
@@ -164,6 +165,9 @@ def summarise(algorithm: str, env_id: str, lr: float, seqs: list[tuple], metrics
         episodes.append(hit)
         steps.append(int(at[hit - 1]) if hit is not None else None)
         finals.append(float(curve[-1]) if len(curve) else float("nan"))
+        # a seed that never reached would have needed more than it was given
+        episodes_seen.append(hit if hit is not None else len(returns) + 1)
+        steps_seen.append(int(at[hit - 1]) if hit is not None else (int(at[-1]) + 1 if len(at) else 1))
     diverged = metrics_lr["diverged"][:, -1]
     reached = [e for e in episodes if e is not None]
     entropy = metrics_lr["entropy"][:, -1] if "entropy" in metrics_lr else None
@@ -177,6 +181,10 @@ def summarise(algorithm: str, env_id: str, lr: float, seqs: list[tuple], metrics
         "seeds_reached": len(reached),
         "median_episodes_to_threshold": _median(episodes),
         "median_steps_to_threshold": _median(steps),
+        # lower bounds of those medians, defined even when few seeds reached: a seed that never
+        # did counts as reaching just after its budget (right-censored)
+        "median_episodes_to_threshold_at_least": float(np.median(episodes_seen)),
+        "median_steps_to_threshold_at_least": float(np.median(steps_seen)),
         "final_return": finals,
         "mean_final_return": float(np.nanmean(finals)),
         "diverged": [bool(d) for d in diverged],
@@ -219,6 +227,44 @@ def _best(cells: list[dict], key: str) -> dict | None:
     return min(ok, key=lambda c: c[key]) if ok else None
 
 
+def _censored_verdict(ppo: dict | None, ref: dict | None, ppo_cells: list, ref_cells: list,
+                      key: str, claimed: float, ref_label: str) -> tuple[str, dict | None]:
+    """The ratio claim when one side never reached the threshold in more than half the seeds.
+
+    That side's median is right-censored: at every lr it is at least its `..._at_least` bound
+    (its seeds that never reached count as reaching just after their budget), so its best lr's
+    median is at least the smallest bound. That bounds the ratio PPO / REINFORCE from one side,
+    which decides the claim whenever the whole bounded range gets one verdict:
+    REINFORCE censored: ratio <= upper; upper <= 2 x claimed -> held (as strong as claimed or
+    stronger; below claimed / 2 -> stronger than claimed). PPO censored: ratio >= lower;
+    lower > 2 x claimed -> did not hold as claimed (>= 0.8: did not hold at all). Else undecided.
+    Returns (verdict, {"upper" or "lower": bound} or None).
+    """
+    def at_least(cells):
+        return min(c[key + "_at_least"] for c in cells)
+
+    censored = "PPO" if ppo is None else ref_label
+    why = (f"{censored} did not reach the threshold in more than half the seeds at any lr, so "
+           "its median is known only to exceed its budget")
+    if ppo is not None:
+        upper = ppo[key] / at_least(ref_cells)
+        if upper < claimed / 2:
+            return f"held in direction, stronger than claimed (ratio below {upper:.3g}; {why})", {"upper": upper}
+        if upper <= claimed * 2:
+            return f"held (ratio at most {upper:.3g}; {why})", {"upper": upper}
+        return f"undecided: the ratio is at most {upper:.3g}, which allows any verdict ({why})", {"upper": upper}
+    if ref is not None:
+        lower = at_least(ppo_cells) / ref[key]
+        if lower >= 0.8:
+            return f"did not hold (ratio at least {lower:.3g}; {why})", {"lower": lower}
+        if lower > claimed * 2:
+            return (f"did not hold as claimed: weaker than claimed, if at all (ratio at least "
+                    f"{lower:.3g}; {why})"), {"lower": lower}
+        return f"undecided: the ratio is at least {lower:.3g}, which allows any verdict ({why})", {"lower": lower}
+    return ("undecided: neither PPO nor " + ref_label + " reached the threshold in more than half "
+            "the seeds at any lr"), None
+
+
 def claims(summary: dict) -> list[dict]:
     """The notes' claims, each with the numbers behind it and whether it held here."""
     def cells(env_id, algorithm):
@@ -234,11 +280,11 @@ def claims(summary: dict) -> list[dict]:
             ref = _best(cells(env_id, algorithm), key)
             if not cells(env_id, "ppo") or not cells(env_id, algorithm):
                 continue
+            bound = None
             if ppo is None or ref is None:
-                verdict = "undecided: " + (
-                    "PPO" if ppo is None else LABELS[algorithm]
-                ) + (" did not reach the threshold in more than half the seeds at any lr "
-                     "(so its median over seeds is undefined)")
+                verdict, bound = _censored_verdict(
+                    ppo, ref, cells(env_id, "ppo"), cells(env_id, algorithm), key, claimed,
+                    LABELS[algorithm])
                 ratio = None
             else:
                 ratio = ppo[key] / ref[key]
@@ -255,6 +301,7 @@ def claims(summary: dict) -> list[dict]:
                 "env_id": env_id,
                 "claimed_ratio": claimed,
                 "measured_ratio": ratio,
+                "ratio_bound": bound,
                 "ppo_best": None if ppo is None else {"lr": ppo["learning_rate"], key: ppo[key]},
                 "reinforce_best": None if ref is None else {"lr": ref["learning_rate"], key: ref[key]},
                 "verdict": verdict,

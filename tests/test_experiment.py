@@ -64,9 +64,9 @@ def seed_sequence(reach_at, episodes=80):
     return returns, 10 * np.arange(1, len(returns) + 1)
 
 
-def cell(algorithm, reach_at, lr=0.01, env_id="CartPole-v1"):
+def cell(algorithm, reach_at, lr=0.01, env_id="CartPole-v1", episodes=80):
     """experiment.summarise of one (algorithm, env, lr) with a seed per entry of `reach_at`."""
-    seqs = [seed_sequence(e) for e in reach_at]
+    seqs = [seed_sequence(e, episodes) for e in reach_at]
     metrics_lr = {"diverged": np.zeros((len(reach_at), 3), bool)}
     return experiment.summarise(algorithm, env_id, lr, seqs, metrics_lr)
 
@@ -133,19 +133,46 @@ def test_ratio_claim_verdict_follows_the_measured_ratio(ppo_at, reinforce_at, ve
     assert claim["ppo_best"] == {"lr": 0.01, "median_episodes_to_threshold": float(ppo_at)}
 
 
-def test_ratio_claim_is_undecided_at_exactly_half_the_seeds_and_decided_just_over():
+def test_ratio_claim_at_exactly_half_the_seeds_is_bounded_by_the_budget_and_just_over_is_measured():
     ppo_at = [20] * 8
     half = ratio_verdicts(ppo_at, [120] * 4 + [NEVER] * 4)["reinforce"]
     assert half["measured_ratio"] is None and half["reinforce_best"] is None
-    assert half["verdict"] == (
-        "undecided: REINFORCE did not reach the threshold in more than half the seeds at any "
-        "lr (so its median over seeds is undefined)"
-    )
+    # the 4 censored seeds played 80 episodes: each needed at least 81, so REINFORCE's median
+    # is at least (81 + 120) / 2 and the ratio at most 20 / 100.5 = 0.199 <= 2 x 1/6
+    np.testing.assert_allclose(half["ratio_bound"]["upper"], 20 / 100.5)
+    assert half["verdict"].startswith("held (ratio at most 0.199; REINFORCE did not reach")
     over = ratio_verdicts(ppo_at, [120] * 5 + [NEVER] * 3)["reinforce"]
-    assert over["verdict"] == "held"
+    assert over["verdict"] == "held" and over["ratio_bound"] is None
     np.testing.assert_allclose(over["measured_ratio"], 20 / 120)
+    # PPO censored: its median is at least (20 + 81) / 2, the ratio at least 50.5 / 120 > 1/3
     ppo_half = ratio_verdicts([20] * 4 + [NEVER] * 4, [120] * 8)["reinforce"]
-    assert ppo_half["verdict"].startswith("undecided: PPO did not reach")
+    np.testing.assert_allclose(ppo_half["ratio_bound"]["lower"], 50.5 / 120)
+    assert ppo_half["verdict"].startswith("did not hold as claimed")
+
+
+@pytest.mark.parametrize(
+    "ppo_at, reinforce_at, reinforce_episodes, verdict, bound",
+    [
+        ([20] * 4, [NEVER] * 4, 300, "held in direction, stronger than claimed", {"upper": 20 / 301}),
+        ([20] * 4, [NEVER] * 4, 80, "held (ratio at most", {"upper": 20 / 81}),
+        ([60] * 4, [NEVER] * 4, 80, "undecided: the ratio is at most", {"upper": 60 / 81}),
+        ([NEVER] * 4, [90] * 4, 80, "did not hold (ratio at least", {"lower": 81 / 90}),
+        ([NEVER] * 4, [200] * 4, 80, "did not hold as claimed", {"lower": 81 / 200}),
+        ([NEVER] * 4, [300] * 4, 80, "undecided: the ratio is at least", {"lower": 81 / 300}),
+        ([NEVER] * 4, [NEVER] * 4, 80, "undecided: neither PPO nor REINFORCE", None),
+    ],
+)
+def test_ratio_claim_with_a_censored_side_decides_only_when_the_bound_does(
+        ppo_at, reinforce_at, reinforce_episodes, verdict, bound):
+    summary = {"CartPole-v1": [cell("ppo", ppo_at), cell("reinforce", reinforce_at, episodes=reinforce_episodes)]}
+    (claim,) = [c for c in experiment.claims(summary) if "claimed_ratio" in c]
+    assert claim["measured_ratio"] is None
+    assert claim["verdict"].startswith(verdict), claim["verdict"]
+    if bound is None:
+        assert claim["ratio_bound"] is None
+    else:
+        ((side, value),) = bound.items()
+        np.testing.assert_allclose(claim["ratio_bound"][side], value)
 
 
 def test_ratio_claim_takes_each_algorithms_best_lr():
