@@ -449,7 +449,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     done_iterations = 0 if resume is None else int(resume["iterations"])
     state = None if resume is None else resume["state"]
     all_metrics = [] if resume is None else [resume["metrics"]]
-    compile_total, run_total, start = 0.0, 0.0, time.perf_counter()
+    compile_total, run_total, checkpoint_total, start = 0.0, 0.0, 0.0, time.perf_counter()
     steps_before = 0 if resume is None else int(np.asarray(resume["metrics"]["env_steps"])[:, -1].sum())
     steps_per_iteration = config.steps_per_iteration
     bar = None
@@ -473,11 +473,13 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
                 run_total += run_s
                 all_metrics.append(jax.device_get(metrics))
                 done_iterations += size
+                saving = time.perf_counter()
                 merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
                 checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
                                 num_seeds=options.seeds, extra={"iterations": done_iterations},
                                 overwrite=True)
                 write_status(folder, done_iterations, config.num_iterations, complete=False)
+                checkpoint_total += time.perf_counter() - saving
                 if stop.signum is not None and done_iterations < config.num_iterations:
                     raise Interrupted(
                         f"interrupted ({signal.Signals(stop.signum).name}) after {done_iterations} "
@@ -510,6 +512,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "compile_s": compile_total,
         "env_steps_total": env_steps,
         "run_s": run_total,
+        "checkpoint_s": checkpoint_total,
         "env_steps_per_s": (env_steps - steps_before) / max(run_total, 1e-9),
         "machine": machine_info(),
     }
