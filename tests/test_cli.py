@@ -240,11 +240,12 @@ def test_sweep_on_the_command_line_writes_its_files(tmp_path, capsys):
     # the files hold what the library's sweep gives for the same arguments
     expected = sweep_lib.sweep(q_learning, jax.random.key(4), config, num_seeds=2,
                                grid={"learning_rate": rates}, num_eval_episodes=3)
-    for point in range(len(rates)):
+    for point, rate in enumerate(rates):
         written = cli.read_metrics_csv(out / f"metrics_{point}.csv")
+        assert set(written) == set(expected["metrics"])
         assert written["episode_return"].shape == (2, config.num_iterations)
-        np.testing.assert_array_equal(written["episode_return"],
-                                      expected["metrics"]["episode_return"][point].astype(float))
+        for name, values in expected["metrics"].items():
+            np.testing.assert_array_equal(written[name], values[point].astype(float), err_msg=name)
         assert summary["summary"][point]["mean"] == expected["summary"][point]["mean"]
     assert "| 0.5 |" in capsys.readouterr().out
 
