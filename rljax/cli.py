@@ -3,6 +3,10 @@
 Flags come from the dataclasses through tyro: every field of an algorithm's `Config` is a flag
 of `rljax train ALGO` (`--learning-rate 3e-4`, `--num-envs 8`, `--env` for `--env-id`). Bad input
 prints one line naming the problem and exits 2.
+
+`rljax train` checkpoints about every tenth of the run (`--chunks`); Ctrl-C or SIGTERM stops it
+after the running chunk's checkpoint (exit 130 or 143), `rljax resume FOLDER` continues it to
+the same numbers, and the folder's status.json says whether the run is complete.
 """
 
 from __future__ import annotations

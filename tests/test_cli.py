@@ -38,8 +38,11 @@ def run_folder(tmp_path_factory):
 
 
 def test_train_writes_the_run_folder(run_folder, capsys):
-    for name in ("config.json", "metrics.csv", "checkpoint.msgpack", "summary.json"):
+    for name in ("config.json", "metrics.csv", "checkpoint.msgpack", "summary.json", "status.json"):
         assert (run_folder / name).is_file(), name
+    status = json.loads((run_folder / "status.json").read_text())
+    num_iterations = tiny_config("ppo").num_iterations
+    assert status["complete"] is True and status["iterations_done"] == status["iterations_total"] == num_iterations
     info = json.loads((run_folder / "config.json").read_text())
     assert info["algo"] == "ppo" and info["seeds"] == 2 and info["config"]["num_envs"] == 2
     summary = json.loads((run_folder / "summary.json").read_text())
