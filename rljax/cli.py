@@ -21,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Annotated, Any, Callable, Optional
 
@@ -461,6 +462,23 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         bar = ProgressBar(config.num_iterations * steps_per_iteration, options.seeds,
                           start_steps=done_iterations * steps_per_iteration)
     programs: dict[int, Any] = {}
+    # A checkpoint is written while the next chunk runs (the compiled program releases the GIL),
+    # so periodic checkpoints cost only the waits for the previous write to finish.
+    writer = ThreadPoolExecutor(max_workers=1)
+    pending = None
+
+    def save(state: Any, metrics: dict, iterations: int) -> None:
+        checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, metrics,
+                        num_seeds=options.seeds, extra={"iterations": iterations}, overwrite=True)
+        write_status(folder, iterations, config.num_iterations, complete=False)
+
+    def wait_for_save() -> None:
+        nonlocal checkpoint_total
+        if pending is not None:
+            waiting = time.perf_counter()
+            pending.result()  # a failed write raises here
+            checkpoint_total += time.perf_counter() - waiting
+
     try:
         remaining = sizes
         consumed = 0
@@ -477,20 +495,19 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
                 run_total += run_s
                 all_metrics.append(jax.device_get(metrics))
                 done_iterations += size
-                saving = time.perf_counter()
                 merged = {k: np.concatenate([m[k] for m in all_metrics], axis=1) for k in all_metrics[0]}
-                checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
-                                num_seeds=options.seeds, extra={"iterations": done_iterations},
-                                overwrite=True)
-                write_status(folder, done_iterations, config.num_iterations, complete=False)
-                checkpoint_total += time.perf_counter() - saving
+                wait_for_save()
+                pending = writer.submit(save, state, merged, done_iterations)
                 if stop.signum is not None and done_iterations < config.num_iterations:
+                    wait_for_save()
                     raise Interrupted(
                         f"interrupted ({signal.Signals(stop.signum).name}) after {done_iterations} "
                         f"of {config.num_iterations} iterations; continue with: rljax resume {folder}",
                         stop.signum,
                     )
+            wait_for_save()  # the last checkpoint is on disk before the results are written
     finally:
+        writer.shutdown(wait=True)
         if bar is not None:
             bar.close()
     wall_s = time.perf_counter() - start
@@ -516,7 +533,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "compile_s": compile_total,
         "env_steps_total": env_steps,
         "run_s": run_total,
-        "checkpoint_s": checkpoint_total,
+        "checkpoint_s": checkpoint_total,  # the training loop's waits for checkpoint writes
         "env_steps_per_s": (env_steps - steps_before) / max(run_total, 1e-9),
         "machine": machine_info(),
     }

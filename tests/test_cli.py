@@ -318,9 +318,13 @@ def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_pa
 
     monkeypatch.setattr(checkpoint, "save", save_then_terminate)
     status, cut = train(tmp_path, name="cut", algo="q_learning")  # default chunks: 3 of 1 iteration
-    assert status == 128 + signal.SIGTERM and saves == [1]
-    assert "interrupted (SIGTERM) after 1 of 3 iterations" in capsys.readouterr().err
-    assert json.loads((cut / "status.json").read_text())["complete"] is False
+    # checkpoints are written beside the next chunk, so the signal lands after chunk 1 or 2
+    assert status == 128 + signal.SIGTERM and saves in ([1], [1, 2])
+    done = saves[-1]
+    assert f"interrupted (SIGTERM) after {done} of 3 iterations" in capsys.readouterr().err
+    status_file = json.loads((cut / "status.json").read_text())
+    assert status_file["complete"] is False and status_file["iterations_done"] == done
+    assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == done
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is gone again
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert cli.main(["resume", str(cut), "--no-progress"]) == 0
