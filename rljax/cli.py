@@ -3,6 +3,10 @@
 Flags come from the dataclasses through tyro: every field of an algorithm's `Config` is a flag
 of `rljax train ALGO` (`--learning-rate 3e-4`, `--num-envs 8`, `--env` for `--env-id`). Bad input
 prints one line naming the problem and exits 2.
+
+`rljax train` checkpoints about every tenth of the run (`--chunks`); Ctrl-C or SIGTERM stops it
+after the running chunk's checkpoint (exit 130 or 143), `rljax resume FOLDER` continues it to
+the same numbers, and the folder's status.json says whether the run is complete.
 """
 
 from __future__ import annotations
@@ -571,16 +575,19 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         if (stop.signum is not None and done < total) or (pending and done >= pending[0]):
             while pending and pending[0] <= done:
                 pending.pop(0)
+            saving = time.perf_counter()
             merged = {k: np.concatenate([m[k] for m in earlier + parts], axis=1) for k in parts[0]}
             checkpoint.save(folder / "checkpoint.msgpack", algo_name, config, state, merged,
                             num_seeds=options.seeds, extra={"iterations": done}, overwrite=True)
             write_status(folder, done, total, complete=False)
+            checkpoint_s[0] += time.perf_counter() - saving
         if stop.signum is not None and done < total:  # also a signal that came while saving
             raise Interrupted(
                 f"interrupted ({signal.Signals(stop.signum).name}) after {done} of {total} "
                 f"iterations; continue with: rljax resume {folder}", stop.signum)
 
     target_chunks = PROGRESS_CHUNKS if options.progress else len(pending)
+    checkpoint_s = [0.0]  # time spent writing checkpoints (summary.json)
     start = time.perf_counter()
     try:
         with _StopOnSignal() as stop:
@@ -615,6 +622,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "compile_s": compile_s,
         "env_steps_total": env_steps,
         "run_s": run_s,
+        "checkpoint_s": checkpoint_s[0],
         "env_steps_per_s": rate,
         "env_steps_per_s_counts": "all seeds together, running time only (compilation excluded)",
         "machine": machine_info(),

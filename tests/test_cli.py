@@ -38,8 +38,11 @@ def run_folder(tmp_path_factory):
 
 
 def test_train_writes_the_run_folder(run_folder, capsys):
-    for name in ("config.json", "metrics.csv", "checkpoint.msgpack", "summary.json"):
+    for name in ("config.json", "metrics.csv", "checkpoint.msgpack", "summary.json", "status.json"):
         assert (run_folder / name).is_file(), name
+    status = json.loads((run_folder / "status.json").read_text())
+    num_iterations = tiny_config("ppo").num_iterations
+    assert status["complete"] is True and status["iterations_done"] == status["iterations_total"] == num_iterations
     info = json.loads((run_folder / "config.json").read_text())
     assert info["algo"] == "ppo" and info["seeds"] == 2 and info["config"]["num_envs"] == 2
     summary = json.loads((run_folder / "summary.json").read_text())
@@ -264,11 +267,12 @@ def test_sweep_on_the_command_line_writes_its_files(tmp_path, capsys):
     # the files hold what the library's sweep gives for the same arguments
     expected = sweep_lib.sweep(q_learning, jax.random.key(4), config, num_seeds=2,
                                grid={"learning_rate": rates}, num_eval_episodes=3)
-    for point in range(len(rates)):
+    for point, rate in enumerate(rates):
         written = cli.read_metrics_csv(out / f"metrics_{point}.csv")
+        assert set(written) == set(expected["metrics"])
         assert written["episode_return"].shape == (2, config.num_iterations)
-        np.testing.assert_array_equal(written["episode_return"],
-                                      expected["metrics"]["episode_return"][point].astype(float))
+        for name, values in expected["metrics"].items():
+            np.testing.assert_array_equal(written[name], values[point].astype(float), err_msg=name)
         assert summary["summary"][point]["mean"] == expected["summary"][point]["mean"]
     assert "| 0.5 |" in capsys.readouterr().out
 
@@ -338,9 +342,13 @@ def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_pa
 
     monkeypatch.setattr(checkpoint, "save", save_then_terminate)
     status, cut = train(tmp_path, name="cut", algo="q_learning")  # default chunks: 3 of 1 iteration
-    assert status == 128 + signal.SIGTERM and saves == [1]
-    assert "interrupted (SIGTERM) after 1 of 3 iterations" in capsys.readouterr().err
-    assert json.loads((cut / "status.json").read_text())["complete"] is False
+    # checkpoints are written beside the next chunk, so the signal lands after chunk 1 or 2
+    assert status == 128 + signal.SIGTERM and saves in ([1], [1, 2])
+    done = saves[-1]
+    assert f"interrupted (SIGTERM) after {done} of 3 iterations" in capsys.readouterr().err
+    status_file = json.loads((cut / "status.json").read_text())
+    assert status_file["complete"] is False and status_file["iterations_done"] == done
+    assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == done
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is gone again
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert cli.main(["resume", str(cut), "--no-progress"]) == 0
