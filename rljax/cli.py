@@ -729,7 +729,8 @@ def command_render(args: list[str]) -> int:
             "out": (str, "episode.gif", "GIF to write (refuses to overwrite without --overwrite)"),
             "seed_index": (int, 0, "which trained seed of the run to show"),
             "seed": (int, 0, "random seed of the episode"),
-            "fps": (float, 0.0, "frames per second (default: 50 for CartPole, 15 for Acrobot)"),
+            "fps": (float, 0.0, "frames per second (default: Gymnasium's, 50 for CartPole, "
+                                "15 for Acrobot, 30 for Pendulum and MountainCar)"),
             "overwrite": (bool, False, "replace an existing file"),
         }),
         args, "rljax render",
@@ -741,21 +742,41 @@ def command_render(args: list[str]) -> int:
     num_seeds = jax.tree.leaves(ckpt.state)[0].shape[0]
     if not 0 <= values.seed_index < num_seeds:
         raise UsageError(f"rljax render: --seed-index must be in 0..{num_seeds - 1}")
+    if values.fps < 0:
+        raise UsageError("rljax render: --fps must be positive (0: the environment's default)")
     out = Path(values.out)
     if out.exists() and not values.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     algo = algos.get(ckpt.algo)
     state = jax.tree.map(lambda x: x[values.seed_index], ckpt.state)
     config = ckpt.config
+    # the algorithm's greedy act: int32[N] for a Discrete space, the clipped mean float[N, d] for a Box
     act = lambda s, obs, key: algo.act(config, s, obs, key)  # noqa: E731
     frames = render.rollout_frames(jax.random.key(values.seed), config.env_id, act, state)
-    fps = values.fps or (50.0 if config.env_id == "CartPole-v1" else 15.0)
+    fps = values.fps or render.default_fps(config.env_id)
     render.save_gif(frames, out, fps=fps)
     print(f"{out}: {len(frames)} frames ({len(frames) - 1} steps) of {ckpt.algo} on {config.env_id}")
     return 0
 
 
+def plotted_returns(metrics: dict[str, Any]) -> Any:
+    """The returns [seeds, iterations] a learning curve shows: `episode_return`, NaN (missing)
+    before a seed's first episode has ended and after it diverged."""
+    import numpy as np
+
+    returns = np.array(metrics["episode_return"], dtype=np.float64)
+    if "episode_length" in metrics:
+        # Until an episode ends the return metric is a placeholder 0 (its length too, and a real
+        # episode lasts at least a step); on Pendulum, 0 would read as the best possible score.
+        returns[np.asarray(metrics["episode_length"]) == 0] = np.nan
+    if "diverged" in metrics:
+        returns[np.asarray(metrics["diverged"]) > 0] = np.nan
+    return returns
+
+
 def command_plot(args: list[str]) -> int:
+    import numpy as np
+
     from rljax import plotting
 
     values = _parse(
@@ -778,9 +799,10 @@ def command_plot(args: list[str]) -> int:
             raise UsageError(f"{path} is not a finished rljax run folder (no metrics.csv)")
         info = json.loads((path / "config.json").read_text())
         metrics = read_metrics_csv(path / "metrics.csv")
-        returns = metrics["episode_return"].copy()
-        if "diverged" in metrics:
-            returns[metrics["diverged"] > 0] = float("nan")
+        returns = plotted_returns(metrics)
+        if not np.isfinite(returns).any():
+            raise UsageError(f"rljax plot: no episode of {path} ended during training "
+                             "(or every seed diverged); nothing to plot")
         runs.append((f"{info['algo']} ({path.name})", metrics["env_steps"], returns))
         envs.append(info["config"]["env_id"])
     title = values.title or ", ".join(sorted(set(envs)))

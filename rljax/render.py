@@ -19,7 +19,8 @@ from PIL import Image, ImageDraw
 
 from rljax._atomic import atomic_write
 
-# act(params, obs [N, *obs_shape], key) -> action [N], as in rljax.evaluate
+# act(params, obs [N, *obs_shape], key) -> action int32[N] (Discrete) or float[N, d] (Box),
+# as in rljax.evaluate
 Act = Callable[[Any, jax.Array, jax.Array], jax.Array]
 
 WHITE = (255, 255, 255)
@@ -232,9 +233,26 @@ _DRAWERS = {
 }
 
 
+# Frames per second of a GIF by default: Gymnasium's `metadata["render_fps"]` for each env.
+_FPS = {
+    "CartPole-v1": 50.0,
+    "Acrobot-v1": 15.0,
+    "Pendulum-v1": 30.0,
+    "MountainCar-v0": 30.0,
+    "MountainCarContinuous-v0": 30.0,
+}
+
+
 def renderable_ids() -> tuple[str, ...]:
     """The environment ids `render_frame` can draw."""
     return tuple(_DRAWERS)
+
+
+def default_fps(env_id: str) -> float:
+    """The GIF frame rate for `env_id`: Gymnasium's render_fps (CartPole 50, Acrobot 15,
+    Pendulum and both MountainCars 30)."""
+    _drawer(env_id)
+    return _FPS[env_id]
 
 
 def _drawer(env_id: str):
@@ -336,7 +354,8 @@ def rollout_frames(
     """uint8[T, H, W, 3]: one episode under `act` (at most `num_steps` steps, default the env's
     time limit), from the reset state to the final state, so T = episode length + 1.
 
-    `act(params, obs [N, ...], key) -> action [N]` is called with N = 1 (the signature
+    `act(params, obs [N, ...], key) -> action` (int32[N] for a Discrete action space, float[N, d]
+    for a Box, e.g. an algorithm's `act`) is called with N = 1 (the signature
     `rljax.evaluate.episode_returns` uses). The episode runs jitted; frames are drawn on host.
     """
     _drawer(env_id)
@@ -352,8 +371,29 @@ def rollout_frames(
     return render_frames(env_id, episode, env_params, supersample)
 
 
-def random_act(num_actions: int) -> Act:
-    """An `act` that picks uniformly among `num_actions` actions (for sample GIFs and tests)."""
+def random_act(space: Any) -> Act:
+    """An `act` of uniformly random actions (for sample GIFs and tests).
+
+    `space`: a number of actions n or a gymnax `Discrete(n)` (int32[N] actions in 0..n-1), or
+    a 1-D gymnax `Box` with finite bounds (float[N, d] actions uniform between them).
+    """
+    from gymnax.environments import spaces
+
+    if isinstance(space, spaces.Box):
+        if len(space.shape) != 1:
+            raise ValueError(f"random_act needs a 1-D Box, got shape {space.shape}")
+        low = np.broadcast_to(np.asarray(space.low, np.float64), space.shape)
+        high = np.broadcast_to(np.asarray(space.high, np.float64), space.shape)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise ValueError("random_act needs a Box with finite bounds")
+
+        def act_box(params: Any, obs: jax.Array, key: jax.Array) -> jax.Array:
+            dtype = jnp.result_type(float)
+            shape = (obs.shape[0], *space.shape)
+            return jax.random.uniform(key, shape, dtype, jnp.asarray(low, dtype), jnp.asarray(high, dtype))
+
+        return act_box
+    num_actions = int(space.n) if isinstance(space, spaces.Discrete) else int(space)
 
     def act(params: Any, obs: jax.Array, key: jax.Array) -> jax.Array:
         return jax.random.randint(key, (obs.shape[0],), 0, num_actions)
@@ -409,4 +449,5 @@ __all__ = [
     "save_gif",
     "save_frame",
     "renderable_ids",
+    "default_fps",
 ]
