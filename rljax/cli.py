@@ -759,24 +759,26 @@ def command_render(args: list[str]) -> int:
     return 0
 
 
-def plotted_returns(metrics: dict[str, Any]) -> Any:
-    """The returns [seeds, iterations] a learning curve shows: `episode_return`, NaN (missing)
-    before a seed's first episode has ended and after it diverged."""
+def learning_curve(metrics: dict[str, Any]) -> tuple[Any, Any]:
+    """(env_steps, returns), float[seeds, iterations'], of a run's metrics as a learning curve
+    shows them: from the first iteration by which every seed has finished an episode (before
+    that, `episode_return` is a placeholder 0, which on Pendulum would read as the best possible
+    score), with NaN after a seed diverged. iterations' is 0 if no such iteration exists."""
     import numpy as np
 
-    returns = np.array(metrics["episode_return"], dtype=np.float64)
-    if "episode_length" in metrics:
-        # Until an episode ends the return metric is a placeholder 0 (its length too, and a real
-        # episode lasts at least a step); on Pendulum, 0 would read as the best possible score.
-        returns[np.asarray(metrics["episode_length"]) == 0] = np.nan
+    returns = np.array(metrics["episode_return"], dtype=np.float64, ndmin=2)
+    steps = np.broadcast_to(np.asarray(metrics["env_steps"], dtype=np.float64), returns.shape)
     if "diverged" in metrics:
-        returns[np.asarray(metrics["diverged"]) > 0] = np.nan
-    return returns
+        returns[np.asarray(metrics["diverged"]).reshape(returns.shape) > 0] = np.nan
+    first = 0
+    if "episode_length" in metrics:
+        # a finished episode lasts at least one step, and the metric keeps its last value
+        started = np.all(np.asarray(metrics["episode_length"]).reshape(returns.shape) > 0, axis=0)
+        first = int(np.argmax(started)) if started.any() else returns.shape[1]
+    return steps[:, first:].copy(), returns[:, first:]
 
 
 def command_plot(args: list[str]) -> int:
-    import numpy as np
-
     from rljax import plotting
 
     values = _parse(
@@ -799,11 +801,11 @@ def command_plot(args: list[str]) -> int:
             raise UsageError(f"{path} is not a finished rljax run folder (no metrics.csv)")
         info = json.loads((path / "config.json").read_text())
         metrics = read_metrics_csv(path / "metrics.csv")
-        returns = plotted_returns(metrics)
-        if not np.isfinite(returns).any():
-            raise UsageError(f"rljax plot: no episode of {path} ended during training "
-                             "(or every seed diverged); nothing to plot")
-        runs.append((f"{info['algo']} ({path.name})", metrics["env_steps"], returns))
+        env_steps, returns = learning_curve(metrics)
+        if returns.shape[1] == 0:
+            raise UsageError(f"rljax plot: {path}: no episode ended in every seed during "
+                             "training; nothing to plot")
+        runs.append((f"{info['algo']} ({path.name})", env_steps, returns))
         envs.append(info["config"]["env_id"])
     title = values.title or ", ".join(sorted(set(envs)))
     plotting.learning_curves(runs, out, title=title)
@@ -919,10 +921,12 @@ def command_sweep(args: list[str]) -> int:
         label = ",".join(f"{k}={v}" for k, v in point.items()) or "default"
         metrics = {k: v[i] for k, v in result["metrics"].items()}
         write_metrics_csv(folder / f"metrics_{i}.csv", metrics)
-        returns = np.asarray(metrics["episode_return"], float).copy()
-        if "diverged" in metrics:
-            returns[np.asarray(metrics["diverged"]) > 0] = np.nan
-        runs.append((label, np.asarray(metrics["env_steps"], float), returns))
+        env_steps, returns = learning_curve(metrics)
+        if returns.shape[1] == 0:  # no finished episode in some seed: the raw metric, marked
+            env_steps = np.asarray(metrics["env_steps"], float)
+            returns = np.where(np.asarray(metrics["episode_length"]) > 0,
+                               np.asarray(metrics["episode_return"], float), np.nan)
+        runs.append((label, env_steps, returns))
     table = sweep_lib.format_summary(result)
     write_json(folder / "summary.json", {"summary": result["summary"], "timing": result["timing"],
                                          "machine": machine_info()})

@@ -126,15 +126,19 @@ def test_plot_shows_pendulum_curves_from_the_first_finished_episode(pendulum_run
     assert (np.abs(pixels - (31, 119, 180)).max(axis=-1) <= 10).sum() > 20  # the tab:blue line
 
 
-def test_plotted_returns_drop_the_placeholder_before_the_first_episode_ends():
+def test_learning_curve_starts_when_every_seed_has_finished_an_episode():
+    # Seed 1's first episode ends in iteration 2; until then its return is the placeholder 0.
     metrics = {
-        "episode_return": np.array([[0.0, -900.0, -800.0], [0.0, 0.0, -700.0]]),
-        "episode_length": np.array([[0.0, 200.0, 200.0], [0.0, 0.0, 200.0]]),
-        "diverged": np.array([[0, 0, 1], [0, 0, 0]]),
+        "env_steps": np.array([[100, 200, 300, 400], [100, 200, 300, 400]]),
+        "episode_return": np.array([[0.0, -900.0, -800.0, -600.0], [0.0, 0.0, -700.0, -500.0]]),
+        "episode_length": np.array([[0.0, 200.0, 200.0, 200.0], [0.0, 0.0, 200.0, 200.0]]),
+        "diverged": np.array([[0, 0, 0, 1], [0, 0, 0, 0]]),
     }
-    np.testing.assert_array_equal(
-        cli.plotted_returns(metrics), [[np.nan, -900.0, np.nan], [np.nan, np.nan, -700.0]]
-    )
+    env_steps, returns = cli.learning_curve(metrics)
+    np.testing.assert_array_equal(env_steps, [[300, 400], [300, 400]])
+    np.testing.assert_array_equal(returns, [[-800.0, np.nan], [-700.0, -500.0]])
+    unfinished = {**metrics, "episode_length": np.zeros((2, 4))}
+    assert cli.learning_curve(unfinished)[1].shape == (2, 0)
 
 
 def test_plot_refuses_a_run_in_which_no_episode_ended(pendulum_run, tmp_path, capsys):
@@ -145,7 +149,8 @@ def test_plot_refuses_a_run_in_which_no_episode_ended(pendulum_run, tmp_path, ca
     (run / "metrics.csv").write_text("\n".join(rows[:1] + [r for r in rows[1:] if r.split(",")[1] == "0"]))
     png = tmp_path / "curves.png"
     assert cli.main(["plot", str(run), "--out", str(png)]) == 2
-    assert "no episode" in capsys.readouterr().err and not png.exists()
+    err = capsys.readouterr().err
+    assert "no episode ended" in err and len(err.strip().splitlines()) == 1 and not png.exists()
 
 
 @pytest.mark.parametrize("env_id", sorted(render.renderable_ids()))
