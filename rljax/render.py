@@ -390,7 +390,8 @@ def random_act(space: Any) -> Act:
         def act_box(params: Any, obs: jax.Array, key: jax.Array) -> jax.Array:
             dtype = jnp.result_type(float)
             shape = (obs.shape[0], *space.shape)
-            return jax.random.uniform(key, shape, dtype, jnp.asarray(low, dtype), jnp.asarray(high, dtype))
+            low_, high_ = jnp.asarray(low, dtype), jnp.asarray(high, dtype)
+            return jax.random.uniform(key, shape, dtype, low_, high_)
 
         return act_box
     num_actions = int(space.n) if isinstance(space, spaces.Discrete) else int(space)
