@@ -728,7 +728,8 @@ def command_render(args: list[str]) -> int:
             "out": (str, "episode.gif", "GIF to write (refuses to overwrite without --overwrite)"),
             "seed_index": (int, 0, "which trained seed of the run to show"),
             "seed": (int, 0, "random seed of the episode"),
-            "fps": (float, 0.0, "frames per second (default: 50 for CartPole, 15 for Acrobot)"),
+            "fps": (float, 0.0, "frames per second (default: Gymnasium's, 50 for CartPole, "
+                                "15 for Acrobot, 30 for Pendulum and MountainCar)"),
             "overwrite": (bool, False, "replace an existing file"),
         }),
         args, "rljax render",
@@ -740,18 +741,40 @@ def command_render(args: list[str]) -> int:
     num_seeds = jax.tree.leaves(ckpt.state)[0].shape[0]
     if not 0 <= values.seed_index < num_seeds:
         raise UsageError(f"rljax render: --seed-index must be in 0..{num_seeds - 1}")
+    if values.fps < 0:
+        raise UsageError("rljax render: --fps must be positive (0: the environment's default)")
     out = Path(values.out)
     if out.exists() and not values.overwrite:
         raise UsageError(f"{out} exists; pass --overwrite to replace it")
     algo = algos.get(ckpt.algo)
     state = jax.tree.map(lambda x: x[values.seed_index], ckpt.state)
     config = ckpt.config
+    # the algorithm's greedy act: int32[N] for a Discrete space, the clipped mean float[N, d] for a Box
     act = lambda s, obs, key: algo.act(config, s, obs, key)  # noqa: E731
     frames = render.rollout_frames(jax.random.key(values.seed), config.env_id, act, state)
-    fps = values.fps or (50.0 if config.env_id == "CartPole-v1" else 15.0)
+    fps = values.fps or render.default_fps(config.env_id)
     render.save_gif(frames, out, fps=fps)
     print(f"{out}: {len(frames)} frames ({len(frames) - 1} steps) of {ckpt.algo} on {config.env_id}")
     return 0
+
+
+def learning_curve(metrics: dict[str, Any]) -> tuple[Any, Any]:
+    """(env_steps, returns), float[seeds, iterations'], of a run's metrics as a learning curve
+    shows them: from the first iteration by which every seed has finished an episode (before
+    that, `episode_return` is a placeholder 0, which on Pendulum would read as the best possible
+    score), with NaN after a seed diverged. iterations' is 0 if no such iteration exists."""
+    import numpy as np
+
+    returns = np.array(metrics["episode_return"], dtype=np.float64, ndmin=2)
+    steps = np.broadcast_to(np.asarray(metrics["env_steps"], dtype=np.float64), returns.shape)
+    if "diverged" in metrics:
+        returns[np.asarray(metrics["diverged"]).reshape(returns.shape) > 0] = np.nan
+    first = 0
+    if "episode_length" in metrics:
+        # a finished episode lasts at least one step, and the metric keeps its last value
+        started = np.all(np.asarray(metrics["episode_length"]).reshape(returns.shape) > 0, axis=0)
+        first = int(np.argmax(started)) if started.any() else returns.shape[1]
+    return steps[:, first:].copy(), returns[:, first:]
 
 
 def command_plot(args: list[str]) -> int:
@@ -777,10 +800,11 @@ def command_plot(args: list[str]) -> int:
             raise UsageError(f"{path} is not a finished rljax run folder (no metrics.csv)")
         info = json.loads((path / "config.json").read_text())
         metrics = read_metrics_csv(path / "metrics.csv")
-        returns = metrics["episode_return"].copy()
-        if "diverged" in metrics:
-            returns[metrics["diverged"] > 0] = float("nan")
-        runs.append((f"{info['algo']} ({path.name})", metrics["env_steps"], returns))
+        env_steps, returns = learning_curve(metrics)
+        if returns.shape[1] == 0:
+            raise UsageError(f"rljax plot: {path}: no episode ended in every seed during "
+                             "training; nothing to plot")
+        runs.append((f"{info['algo']} ({path.name})", env_steps, returns))
         envs.append(info["config"]["env_id"])
     title = values.title or ", ".join(sorted(set(envs)))
     plotting.learning_curves(runs, out, title=title)
@@ -896,10 +920,12 @@ def command_sweep(args: list[str]) -> int:
         label = ",".join(f"{k}={v}" for k, v in point.items()) or "default"
         metrics = {k: v[i] for k, v in result["metrics"].items()}
         write_metrics_csv(folder / f"metrics_{i}.csv", metrics)
-        returns = np.asarray(metrics["episode_return"], float).copy()
-        if "diverged" in metrics:
-            returns[np.asarray(metrics["diverged"]) > 0] = np.nan
-        runs.append((label, np.asarray(metrics["env_steps"], float), returns))
+        env_steps, returns = learning_curve(metrics)
+        if returns.shape[1] == 0:  # no finished episode in some seed: the raw metric, marked
+            env_steps = np.asarray(metrics["env_steps"], float)
+            returns = np.where(np.asarray(metrics["episode_length"]) > 0,
+                               np.asarray(metrics["episode_return"], float), np.nan)
+        runs.append((label, env_steps, returns))
     table = sweep_lib.format_summary(result)
     write_json(folder / "summary.json", {"summary": result["summary"], "timing": result["timing"],
                                          "machine": machine_info()})
