@@ -180,11 +180,12 @@ def test_stack_gives_leaves_a_leading_axis_and_keeps_statics():
 
 
 def test_stack_refuses_an_empty_list_and_differing_static_fields():
-    with pytest.raises(ValueError, match="at least one config"):
+    with pytest.raises(ValueError, match="^stack needs at least one config$"):
         config_lib.stack([])
-    with pytest.raises(ValueError) as error:
-        config_lib.stack([Toy(), Toy(learning_rate=0.1), Toy(steps=4)])
-    assert str(error.value).startswith(
-        "cannot stack configs that differ in static field 'steps' (3 vs 4): "
-    )
-    assert str(error.value).endswith("run one program per value")
+    for configs in ([Toy(), Toy(steps=4)], [Toy(), Toy(learning_rate=0.1), Toy(steps=4)]):
+        with pytest.raises(ValueError) as error:
+            config_lib.stack(configs)
+        assert str(error.value) == (
+            "cannot stack configs that differ in static field 'steps' (3 vs 4): "
+            "static fields fix the program; run one program per value"
+        )
