@@ -48,6 +48,14 @@ def test_static_and_leaf_fields_split_the_pytree():
     np.testing.assert_allclose(scaled, [1.5, 3.0])
     with pytest.raises(dataclasses.FrozenInstanceError):
         toy.steps = 4
+    # a field declared without static()/leaf() is a leaf
+    @config_dataclass
+    class Plain:
+        rate: float = 1.0
+        width: int = static(2)
+
+    assert (Plain.leaf_fields, Plain.static_fields) == (("rate",), ("width",))
+    assert jax.tree.leaves(Plain()) == [1.0]
     for make, is_static in [(static, True), (leaf, False)]:
         field = make(7)
         assert (field.default, dict(field.metadata)) == (7, {"rljax_static": is_static, "doc": ""})
