@@ -177,7 +177,12 @@ def test_metrics_have_one_entry_per_iteration_and_count_env_steps():
                  "diverged"):
         chex.assert_shape(metrics[name], (TINY.num_iterations,))
     np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 101))
-    assert float(metrics["episode_return"][-1]) > 0
+    # CartPole pays +1 per step: each iteration's mean return of the episodes that ended in it
+    # is their mean length, and episodes end (at least 8 steps long) once the first has
+    returns, lengths = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_length"])
+    np.testing.assert_allclose(returns, lengths, rtol=1e-6)
+    ended = lengths > 0
+    assert ended[-1] and (lengths[ended] >= 8).all() and len(np.unique(lengths[ended])) > 1
     assert np.all(np.asarray(metrics["q_loss"][:9]) == 0)  # no learning through 36 env steps
     assert np.all(np.asarray(metrics["q_loss"][10:]) > 0)
 
@@ -247,7 +252,20 @@ def test_vmapped_seeds_differ_and_a_member_ignores_its_neighbours():
         jax.random.split(jax.random.key(8), 2), state_a
     )
     chex.assert_shape(returns, (2, 3))
-    assert np.all(np.asarray(returns) >= 1)
+    keys = jax.random.split(jax.random.key(8), 2)
+    for i in range(2):
+        member = jax.tree.map(lambda x: x[i], state_a)
+        np.testing.assert_array_equal(returns[i], dqn.evaluate(keys[i], TINY, member, 3))
+    _assert_cartpole_episode_returns(returns)
+
+
+def _assert_cartpole_episode_returns(returns):
+    """Returns of complete CartPole episodes of a barely trained policy: +1 per step, so whole
+    numbers; at least 8 (a constant push drops the pole in 8 steps at the fastest, Gymnasium);
+    under the 500-step limit."""
+    returns = np.asarray(returns)
+    np.testing.assert_array_equal(returns, np.round(returns))
+    assert (returns >= 8).all() and (returns < 500).all(), returns
 
 
 @pytest.mark.timeout(180)
@@ -284,7 +302,7 @@ def test_greedy_evaluation_returns_complete_episode_returns():
     state, _ = TRAIN(jax.random.key(0), TINY)
     returns = jax.jit(lambda k: dqn.evaluate(k, TINY, state, num_episodes=4))(jax.random.key(1))
     chex.assert_shape(returns, (4,))
-    assert np.all((np.asarray(returns) >= 1) & (np.asarray(returns) <= 500))
+    _assert_cartpole_episode_returns(returns)
 
 
 # --- validation ---------------------------------------------------------------------------
@@ -334,3 +352,75 @@ def test_train_runs_without_jit():
     np.testing.assert_allclose(
         np.asarray(metrics["episode_return"][:5]), np.asarray(jitted_metrics["episode_return"][:5])
     )
+
+
+# --- Double DQN and Polyak averaging, through training --------------------------------------
+
+
+def _constant_q_params(config: dqn.Config, q_values) -> dict:
+    """Q-network parameters whose output is `q_values` for every observation: every kernel and
+    hidden bias zero, the output bias = q_values (so every gradient but the output bias's is 0)."""
+    network = dqn.make_network(config, 2)
+    params = network.init(jax.random.key(0), jnp.zeros((1,)))
+    params = jax.tree.map(jnp.zeros_like, params)
+    output = params["params"]["MLP_0"]["Dense_1"]
+    params["params"]["MLP_0"]["Dense_1"] = {**output, "bias": jnp.asarray(q_values, jnp.float32)}
+    return params
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+def test_double_dqn_changes_the_first_gradient_step_as_computed_by_hand(double_dqn):
+    """The truncated probe: s = s' = [1], reward 1, never terminated. Online Q = (2, 1) and
+    target Q = (0, 3) everywhere; epsilon 0, so every stored action is argmax online = 0.
+
+    vanilla: y = 1 + 0.5 * max(0, 3) = 2.5,  loss (2 - 2.5)^2 = 0.25, dL/dQ(s, 0) = -1
+    double:  y = 1 + 0.5 * Q_target(s', argmax online = 0) = 1,  loss (2 - 1)^2 = 1, dL/dQ = +2
+    Adam's first step moves Q(., 0) by -lr * sign(dL/dQ): to 2 + lr (vanilla), 2 - lr (double).
+    """
+    lr = 0.01
+    config = dqn.Config(
+        env_id="dqn-probe-truncated", total_timesteps=4, num_envs=1, train_frequency=1,
+        buffer_size=8, batch_size=4, learning_starts=3, target_update_interval=1000,
+        hidden_sizes=(4,), learning_rate=lr, gamma=0.5, epsilon_start=0.0, epsilon_end=0.0,
+        double_dqn=double_dqn,
+    )
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(
+        params=_constant_q_params(config, [2.0, 1.0]),
+        target_params=_constant_q_params(config, [0.0, 3.0]),
+    )
+    state, metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    np.testing.assert_array_equal(np.asarray(state.buffer.storage.action[:4]), 0)
+    np.testing.assert_array_equal(np.asarray(metrics["q_loss"][:3]), 0.0)  # before learning
+    np.testing.assert_allclose(float(metrics["q_loss"][3]), 1.0 if double_dqn else 0.25, rtol=1e-6)
+    np.testing.assert_allclose(float(metrics["q_mean"][3]), 2.0, rtol=1e-6)
+    q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
+    np.testing.assert_allclose(np.asarray(q), [2.0 - lr if double_dqn else 2.0 + lr, 1.0], rtol=1e-6)
+
+
+def test_polyak_target_is_the_running_average_of_the_online_params_by_hand():
+    """tau = 0.3, a target update every 2 env steps once learning has started (after 2 steps):
+    target_k = 0.3 * online_k + 0.7 * target_{k-1} at env steps 4, 6, ..., 12, computed in
+    numpy from the online parameters the run produced after each iteration."""
+    tau = 0.3
+    config = dqn.Config(
+        env_id="CartPole-v1", total_timesteps=12, num_envs=1, train_frequency=1,
+        buffer_size=16, batch_size=4, learning_starts=2, target_update_interval=2,
+        hidden_sizes=(8,), learning_rate=1e-2, tau=tau,
+    )
+    one_iteration = jax.jit(dqn.run, static_argnums=2)
+    state = dqn.init(jax.random.key(0), config)
+    expected = jax.tree.map(lambda x: np.asarray(x, np.float64), state.params)
+    updates = 0
+    for env_steps in range(1, config.num_iterations + 1):
+        state, _ = one_iteration(state, config, 1)
+        online = jax.tree.map(np.asarray, state.params)
+        if env_steps > 2 and env_steps % 2 == 0:
+            expected = jax.tree.map(lambda o, t: tau * o + (1 - tau) * t, online, expected)
+            updates += 1
+        chex.assert_trees_all_close(
+            jax.tree.map(np.asarray, state.target_params), expected, rtol=1e-5, atol=1e-7
+        )
+    assert updates == 5
+    # the average lags the online network (it is not a copy)
+    assert not _bitwise_equal(state.target_params, state.params)
