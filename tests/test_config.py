@@ -113,7 +113,8 @@ def test_check_env_id_accepts_rljax_and_gymnax_ids_only():
         config_lib.check_env_id(Toy(env_id="NoSuchEnv-v0"))
     message = str(error.value)
     assert message.startswith("Toy.env_id = 'NoSuchEnv-v0' is invalid: not a known environment id")
-    assert "'CartPole-v1', 'Acrobot-v1'" in message and message.endswith("gymnax's registry the rest")
+    assert "'CartPole-v1', 'Acrobot-v1'" in message
+    assert message.endswith("gymnax's registry the rest")
     with pytest.raises(ValueError, match="Toy.env_id = 3 is invalid"):
         config_lib.check_env_id(Toy(env_id=3))
 
