@@ -184,6 +184,24 @@ def test_loss_applies_the_textbook_discount_weighting():
     np.testing.assert_allclose(without, 6.0)
 
 
+def test_loss_averages_over_episodes_and_ignores_masked_steps_by_hand():
+    # Two episodes; episode 1 ended after one step, so its t = 1 entry is masked out.
+    log_probs = jnp.array([[-1.0, -2.0], [-3.0, -4.0]])
+    weights = jnp.array([[1.0, 2.0], [3.0, 4.0]])
+    mask = jnp.array([[True, True], [True, False]])
+    # L = -(1/2) [1·1·(-1) + 1·2·(-2) + 0.5·3·(-3)] = 4.75; without gamma^t: -(1/2)(-1 - 4 - 9) = 7
+    loss = reinforce.policy_gradient_loss(log_probs, weights, mask, 0.5, True)
+    np.testing.assert_allclose(loss, 4.75, rtol=1e-6)
+    plain = reinforce.policy_gradient_loss(log_probs, weights, mask, 0.5, False)
+    np.testing.assert_allclose(plain, 7.0, rtol=1e-6)
+    # dL/d log_probs = -(1/N) mask gamma^t w; the weights are held constant
+    grad_log_probs, grad_weights = jax.grad(reinforce.policy_gradient_loss, argnums=(0, 1))(
+        log_probs, weights, mask, 0.5, True
+    )
+    np.testing.assert_allclose(grad_log_probs, [[-0.5, -1.0], [-0.75, 0.0]], rtol=1e-6)
+    np.testing.assert_array_equal(grad_weights, np.zeros((2, 2)))
+
+
 def test_steps_after_termination_are_masked():
     config = tiny("probe/Countdown-v0", num_envs=64, gamma=0.9)
     env, env_params = rljax.make(config.env_id)
