@@ -95,6 +95,14 @@ def test_kl_penalty_beta_halves_below_and_doubles_above_the_target_band(kl, expe
     np.testing.assert_allclose(beta, expected_beta)
 
 
+def test_kl_penalty_beta_stays_put_exactly_on_the_edges_of_the_band():
+    # kl_target = 1.5 * 2^-7: both edges, target / 1.5 = 2^-7 and target * 1.5, are exact floats,
+    # and the rule's inequalities are strict, so a KL on an edge leaves beta unchanged.
+    target = 1.5 * 2.0**-7
+    for kl in (2.0**-7, target * 1.5):
+        assert float(ppo.kl_penalty_update(jnp.float32(1.0), jnp.float32(kl), target)) == 1.0
+
+
 def test_value_loss_takes_the_larger_of_clipped_and_unclipped_errors():
     values, old, targets = jnp.array([1.5, 0.0]), jnp.array([1.0, 0.0]), jnp.array([2.0, 0.1])
     # first: V moved 0.5 from V_old, clipped to 1.2: max(0.25, 0.64); second: max(0.01, 0.01)
