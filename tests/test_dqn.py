@@ -71,6 +71,30 @@ def test_double_dqn_target_evaluates_the_online_argmax_with_the_target_network()
     np.testing.assert_allclose(np.asarray(target), [0.5 + 0.5 * 3.0, 0.5 + 0.5 * 4.0], rtol=1e-6)
 
 
+def test_double_dqn_target_takes_each_rows_own_online_argmax():
+    # three rows, two actions: the online argmax is 0, 1, 1 row by row -> target values 3, 4, 6
+    target = dqn.td_target(
+        reward=jnp.array([0.5, 0.5, 0.5]),
+        terminated=jnp.array([False, False, False]),
+        next_q_target=jnp.array([[3.0, 5.0], [2.0, 4.0], [7.0, 6.0]]),
+        gamma=0.5,
+        next_q_online=jnp.array([[9.0, 0.0], [0.0, 1.0], [2.0, 3.0]]),
+    )
+    np.testing.assert_allclose(np.asarray(target), [2.0, 2.5, 3.5], rtol=1e-6)
+
+
+def test_td_target_keeps_the_q_values_dtype():
+    # float16 Q-values and rewards: 1 + 0.5 * 3 = 2.5 and 1 (terminated), exact in float16
+    target = dqn.td_target(
+        reward=jnp.array([1.0, 1.0], jnp.float16),
+        terminated=jnp.array([False, True]),
+        next_q_target=jnp.array([[3.0, 2.0], [8.0, 9.0]], jnp.float16),
+        gamma=0.5,
+    )
+    assert target.dtype == jnp.float16
+    np.testing.assert_array_equal(np.asarray(target, np.float32), [2.5, 1.0])
+
+
 def test_truncation_bootstraps_from_final_observation():
     env, env_params = rljax.make("CartPole-v1")
     runner = init_runner(jax.random.key(0), env, env_params, 1)
