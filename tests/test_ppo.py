@@ -112,6 +112,15 @@ def test_value_loss_takes_the_larger_of_clipped_and_unclipped_errors():
     np.testing.assert_allclose(unclipped, 0.5 * (0.25 + 0.01) / 2, rtol=1e-6)
 
 
+def test_value_loss_clips_a_move_down_and_leaves_a_move_inside_the_band():
+    values, old = jnp.array([0.2, 1.1, 3.0]), jnp.array([1.0, 1.0, 2.0])
+    targets = jnp.array([0.0, 1.0, 0.0])
+    # moved -0.8 -> V_clip 0.8: max(0.04, 0.64); moved 0.1 (inside): 0.01;
+    # moved +1.0 -> V_clip 2.2: max(9.0, 4.84)
+    loss = ppo.value_loss(values, old, targets, 0.2, clip=True)
+    np.testing.assert_allclose(loss, 0.5 * (0.64 + 0.01 + 9.0) / 3, rtol=1e-5)
+
+
 # ---------------------------------------------------------------------------------------------
 # Truncation, end to end through the rollout and GAE
 # ---------------------------------------------------------------------------------------------
