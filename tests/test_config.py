@@ -48,6 +48,14 @@ def test_static_and_leaf_fields_split_the_pytree():
     np.testing.assert_allclose(scaled, [1.5, 3.0])
     with pytest.raises(dataclasses.FrozenInstanceError):
         toy.steps = 4
+    # a field declared without static()/leaf() is a leaf
+    @config_dataclass
+    class Plain:
+        rate: float = 1.0
+        width: int = static(2)
+
+    assert (Plain.leaf_fields, Plain.static_fields) == (("rate",), ("width",))
+    assert jax.tree.leaves(Plain()) == [1.0]
     for make, is_static in [(static, True), (leaf, False)]:
         field = make(7)
         assert (field.default, dict(field.metadata)) == (7, {"rljax_static": is_static, "doc": ""})
@@ -105,7 +113,8 @@ def test_check_env_id_accepts_rljax_and_gymnax_ids_only():
         config_lib.check_env_id(Toy(env_id="NoSuchEnv-v0"))
     message = str(error.value)
     assert message.startswith("Toy.env_id = 'NoSuchEnv-v0' is invalid: not a known environment id")
-    assert "'CartPole-v1', 'Acrobot-v1'" in message and message.endswith("gymnax's registry the rest")
+    assert "'CartPole-v1', 'Acrobot-v1'" in message
+    assert message.endswith("gymnax's registry the rest")
     with pytest.raises(ValueError, match="Toy.env_id = 3 is invalid"):
         config_lib.check_env_id(Toy(env_id=3))
 
@@ -180,11 +189,12 @@ def test_stack_gives_leaves_a_leading_axis_and_keeps_statics():
 
 
 def test_stack_refuses_an_empty_list_and_differing_static_fields():
-    with pytest.raises(ValueError, match="at least one config"):
+    with pytest.raises(ValueError, match="^stack needs at least one config$"):
         config_lib.stack([])
-    with pytest.raises(ValueError) as error:
-        config_lib.stack([Toy(), Toy(learning_rate=0.1), Toy(steps=4)])
-    assert str(error.value).startswith(
-        "cannot stack configs that differ in static field 'steps' (3 vs 4): "
-    )
-    assert str(error.value).endswith("run one program per value")
+    for configs in ([Toy(), Toy(steps=4)], [Toy(), Toy(learning_rate=0.1), Toy(steps=4)]):
+        with pytest.raises(ValueError) as error:
+            config_lib.stack(configs)
+        assert str(error.value) == (
+            "cannot stack configs that differ in static field 'steps' (3 vs 4): "
+            "static fields fix the program; run one program per value"
+        )
