@@ -42,7 +42,6 @@ def test_frames_are_uint8_rgb_in_gymnasium_sizes():
     acrobot = render.render_frame("Acrobot-v1", acrobot_state())
     assert cartpole.shape == (400, 600, 3) and cartpole.dtype == np.uint8
     assert acrobot.shape == (500, 500, 3) and acrobot.dtype == np.uint8
-    assert "pygame" not in sys.modules
 
 
 def test_the_pole_leans_the_way_theta_says():
@@ -155,3 +154,26 @@ def test_frames_match_gymnasium_rgb_array_rendering_when_pygame_is_installed():
     env.close()
     differing = (np.abs(theirs.astype(int) - ours.astype(int)).max(axis=-1) > 96).mean()
     assert differing < 0.005
+
+
+def test_drawing_never_imports_pygame():
+    """In a fresh process (other tests import pygame for Gymnasium's pictures)."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    code = (
+        "import sys, jax\n"
+        "from rljax import render\n"
+        "import rljax\n"
+        "for env_id in ('CartPole-v1', 'Acrobot-v1', 'Pendulum-v1', 'MountainCar-v0', "
+        "'MountainCarContinuous-v0'):\n"
+        "    env, params = rljax.make(env_id)\n"
+        "    _, state = env.reset(jax.random.key(0), params)\n"
+        "    assert render.render_frame(env_id, state).ndim == 3\n"
+        "assert 'pygame' not in sys.modules, 'rljax.render imported pygame'\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr[-2000:]

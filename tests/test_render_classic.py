@@ -4,7 +4,6 @@ Gymnasium's geometry, and against Gymnasium's own pictures when pygame is instal
 from __future__ import annotations
 
 import math
-import sys
 
 import jax
 import numpy as np
@@ -38,7 +37,6 @@ def test_frames_are_uint8_rgb_in_gymnasium_sizes():
         frame = render.render_frame(env_id, cls(position=-0.5, velocity=0.0, time=0))
         assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     assert {"Pendulum-v1", "MountainCar-v0", "MountainCarContinuous-v0"} <= set(render.renderable_ids())
-    assert "pygame" not in sys.modules
 
 
 @pytest.mark.parametrize("theta", [0.0, math.pi / 2, 2.5, -1.0])
