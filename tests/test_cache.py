@@ -31,6 +31,9 @@ def _cli(args, cache_dir, tmp_path, name):
     """`python -m rljax ARGS` in a fresh process with RLJAX_CACHE_DIR=cache_dir; (stderr, run dir)."""
     out = tmp_path / name
     env = {**os.environ, "RLJAX_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+    # `import jax` in this (test) process set TF_CPP_MIN_LOG_LEVEL=1 for its children; a user's
+    # shell has no such value, and one the user sets is kept
+    env.pop("TF_CPP_MIN_LOG_LEVEL", None)
     done = subprocess.run([sys.executable, "-m", "rljax", *args, "--out", str(out)], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stderr[-2000:]
