@@ -1,0 +1,809 @@
+"""README.md's figures, each tied to the results/*.json values it shows: check them or rewrite them.
+
+    python benchmarks/readme_figures.py --check   # exit 1 listing every figure README gets wrong
+    python benchmarks/readme_figures.py --write   # rewrite every figure in README.md from results/
+
+A figure sits in README either in a table cell (`Cell`: the table whose header line starts with
+`table`, the row whose first cells are `row`, the column headed `column`) or in running text
+(`Phrase`: a `str.format` template whose fixed words find the sentence and whose `{}` fields hold
+the numbers). Its `keys` name JSON values as "file.json:path.to.value" (`list[key=value,...]`
+picks the one row of a list that matches, a value in double quotes where it holds a comma; a
+number picks by index). `--write` refuses, writing
+nothing, when any figure's place cannot be found exactly once, so it never corrupts README; it
+leaves alone the figures whose results file does not exist yet. Needs only the standard library.
+
+To re-point a figure after a benchmark's output changes, edit its entry in `figures()`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import string
+import sys
+from pathlib import Path
+from typing import Any, Callable, NamedTuple, Sequence
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+RESULTS = ROOT / "results"
+
+
+class MissingResult(LookupError):
+    """The results file a figure comes from does not exist (yet)."""
+
+
+class LocationError(ValueError):
+    """A figure's place in README cannot be found exactly once."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Where a figure sits, and what it shows
+# ---------------------------------------------------------------------------------------------
+
+
+class Cell(NamedTuple):
+    """A README table cell: the table whose header line starts with `table`, the row whose
+    first cells are `row`, the column headed `column`."""
+
+    table: str
+    row: tuple[str, ...]
+    column: str
+
+
+class Phrase(NamedTuple):
+    """Running text: `template` is README's words with a `{}` (format spec allowed) per figure.
+
+    Every field needs fixed text on both sides (that is how the writer finds where it ends), and
+    a field's value never spans a line break."""
+
+    template: str
+
+
+class Figure(NamedTuple):
+    """README shows, at `where`, the values of `keys` formatted by `format`.
+
+    For a Cell, `format` is a `str.format` string or a function of the values returning the cell's
+    text. For a Phrase, `format` is None (the values fill the template's fields in order) or a
+    function of the values returning the list of the template's field values."""
+
+    where: Cell | Phrase
+    keys: tuple[str, ...]
+    format: str | Callable[..., Any] | None = None
+
+    def values(self, results: Path = RESULTS) -> list[Any]:
+        return [value_at(key, results) for key in self.keys]
+
+    def fields(self, results: Path = RESULTS) -> list[str]:
+        """The text of each of a Phrase's fields, in order."""
+        assert isinstance(self.where, Phrase)
+        values = self.values(results)
+        args = values if self.format is None else list(self.format(*values))
+        specs = [spec for _, name, spec, _ in string.Formatter().parse(self.where.template)
+                 if name is not None]
+        if len(specs) != len(args):
+            raise ValueError(f"{len(args)} values for the {len(specs)} fields of "
+                             f"{self.where.template!r}")
+        return [format(arg, spec) for arg, spec in zip(args, specs)]
+
+    def text(self, results: Path = RESULTS) -> str:
+        """What README must show: the cell's text, or the whole phrase."""
+        if isinstance(self.where, Phrase):
+            fields = iter(self.fields(results))
+            return "".join(literal + (next(fields) if name is not None else "")
+                           for literal, name, _, _ in string.Formatter().parse(self.where.template))
+        values = self.values(results)
+        if callable(self.format):
+            return self.format(*values)
+        return self.format.format(*values)
+
+    def label(self) -> str:
+        """A short name: where the figure sits and the file it comes from."""
+        if isinstance(self.where, Phrase):
+            place = "phrase:" + " ".join(self.where.template.split()[:6])
+        else:
+            place = (f"{self.where.table.split('|')[1].strip()}|{'|'.join(self.where.row)}|"
+                     f"{self.where.column}")
+        return f"{place}<-{self.keys[0].split(':')[0]}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the results files
+# ---------------------------------------------------------------------------------------------
+
+
+def _segments(path: str) -> list[str]:
+    """Split "a.b[k=0.01].c" on the dots outside brackets."""
+    parts, depth, quoted, current = [], 0, False, ""
+    for char in path:
+        quoted ^= char == '"'
+        if not quoted:
+            depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "." and depth == 0 and not quoted:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return parts + [current]
+
+
+def _literal(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def load(name: str, results: Path = RESULTS) -> Any:
+    """The parsed results file `name` under `results`; MissingResult when it does not exist."""
+    file = Path(results) / name
+    if not file.is_file():
+        raise MissingResult(f"results/{name} does not exist yet (run its benchmark)")
+    return json.loads(file.read_text())
+
+
+def value_at(key: str, results: Path = RESULTS) -> Any:
+    """The value at "file.json:path" (see the module docstring); KeyError naming the key when
+    the path is not in the file."""
+    name, _, path = key.partition(":")
+    value = load(name, results)
+    for segment in _segments(path):
+        match = re.fullmatch(r"([^\[]*)\[(.*)\]", segment)
+        try:
+            if match:
+                value = value[match.group(1)] if match.group(1) else value
+                wanted = dict(re.findall(r'(\w+)=("(?:[^"\\]|\\.)*"|[^,]*)', match.group(2)))
+                rows = [r for r in value
+                        if all(r.get(k) == _literal(v) for k, v in wanted.items())]
+                if len(rows) != 1:
+                    raise KeyError(f"{len(rows)} rows match [{match.group(2)}] in {key}")
+                value = rows[0]
+            elif isinstance(value, list):
+                value = value[int(segment)]
+            else:
+                value = value[segment]
+        except (KeyError, IndexError, TypeError, ValueError) as error:
+            raise KeyError(f"{key}: no {segment!r} ({error})") from None
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading and rewriting README
+# ---------------------------------------------------------------------------------------------
+
+
+def split_cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.strip().strip("|").split("|")]
+
+
+def tables(text: str) -> list[tuple[str, list[str], list[tuple[int, list[str]]]]]:
+    """(header line, header cells, [(line number, cells) per row]) of every markdown table."""
+    found, lines = [], text.splitlines()
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("|") and i + 1 < len(lines) and lines[i + 1].startswith("|---"):
+            header, rows, i = lines[i], [], i + 2
+            while i < len(lines) and lines[i].startswith("|"):
+                rows.append((i, split_cells(lines[i])))
+                i += 1
+            found.append((header, split_cells(header), rows))
+        else:
+            i += 1
+    return found
+
+
+def locate_cell(text: str, cell: Cell) -> tuple[int, int]:
+    """(line number, column index) of a cell; LocationError unless table, row and column are
+    each found exactly once."""
+    matching = [t for t in tables(text) if t[0].startswith(cell.table)]
+    if len(matching) != 1:
+        raise LocationError(f"{len(matching)} README tables start with {cell.table!r}")
+    _, header, rows = matching[0]
+    if header.count(cell.column) != 1:
+        raise LocationError(f"column {cell.column!r} is not once in {header}")
+    lines = [number for number, cells in rows if tuple(cells[: len(cell.row)]) == cell.row]
+    if len(lines) != 1:
+        raise LocationError(f"{len(lines)} rows {cell.row} in the table {cell.table!r}")
+    return lines[0], header.index(cell.column)
+
+
+def read_cell(text: str, cell: Cell) -> str:
+    """The text of one table cell."""
+    line, column = locate_cell(text, cell)
+    return split_cells(text.splitlines()[line])[column]
+
+
+def _phrase_pattern(template: str) -> re.Pattern:
+    """A regex for the template: its fixed words literally (any run of whitespace matching any
+    other), each field as one group that does not cross a line."""
+    parts, previous_field = [], False
+    parsed = list(string.Formatter().parse(template))
+    for index, (literal, name, _, _) in enumerate(parsed):
+        if previous_field and not literal:
+            raise ValueError(f"two fields with no text between them in {template!r}")
+        parts.append("".join(r"\s+" if word.isspace() else re.escape(word)
+                             for word in re.split(r"(\s+)", literal) if word))
+        if name is not None:
+            if index == 0 and not literal:
+                raise ValueError(f"{template!r} starts with a field: give it fixed text first")
+            parts.append(r"([^\n]+?)")
+        previous_field = name is not None
+    if previous_field:
+        raise ValueError(f"{template!r} ends with a field: give it fixed text after")
+    return re.compile("".join(parts))
+
+
+def locate_phrase(text: str, phrase: Phrase) -> re.Match:
+    """The one place the phrase's fixed words occur; LocationError when none or several."""
+    matches = list(_phrase_pattern(phrase.template).finditer(text))
+    if len(matches) != 1:
+        raise LocationError(f"{len(matches)} places in README read {phrase.template!r}")
+    return matches[0]
+
+
+def _normalised(text: str) -> str:
+    return " ".join(text.split())
+
+
+def shows(text: str, figure: Figure, results: Path = RESULTS) -> bool:
+    """Whether README text shows the figure as its results file says (phrases compared with line
+    breaks as spaces)."""
+    if isinstance(figure.where, Phrase):
+        return _normalised(figure.text(results)) in _normalised(text)
+    return read_cell(text, figure.where) == figure.text(results)
+
+
+def set_figure(text: str, figure: Figure, results: Path = RESULTS) -> str:
+    """README text with this one figure rewritten from its results file."""
+    if isinstance(figure.where, Phrase):
+        match = locate_phrase(text, figure.where)
+        for group, field in reversed(list(enumerate(figure.fields(results), start=1))):
+            text = text[: match.start(group)] + field + text[match.end(group):]
+        return text
+    number, column = locate_cell(text, figure.where)
+    lines = text.split("\n")
+    cells = split_cells(lines[number])
+    new = figure.text(results)
+    if cells[column] != new:
+        if "|" in new or "\n" in new:
+            raise LocationError(f"{figure.label()}: {new!r} cannot sit in a table cell")
+        cells[column] = new
+        lines[number] = "| " + " | ".join(cells) + " |"
+    return "\n".join(lines)
+
+
+class Report(NamedTuple):
+    """What comparing README with the results found."""
+
+    wrong: list[str]  # figures README shows differently, with both texts
+    missing: list[str]  # figures whose results file does not exist
+    broken: list[str]  # figures whose place or JSON value cannot be found
+
+
+def check(text: str, figure_list: Sequence[Figure], results: Path = RESULTS) -> Report:
+    """Compare every figure in README text with its results file."""
+    report = Report([], [], [])
+    for figure in figure_list:
+        try:
+            if not shows(text, figure, results):
+                shown = "" if isinstance(figure.where, Phrase) else \
+                    f" shows {read_cell(text, figure.where)!r},"
+                report.wrong.append(f"{figure.label()}:{shown} results say "
+                                    f"{figure.text(results)!r}")
+        except MissingResult as error:
+            report.missing.append(f"{figure.label()}: {error}")
+        except (LocationError, KeyError, ValueError) as error:
+            report.broken.append(f"{figure.label()}: {error}")
+    return report
+
+
+def rewrite(text: str, figure_list: Sequence[Figure], results: Path = RESULTS) -> tuple[str, Report]:
+    """README text with every figure rewritten from its results file, and what was skipped.
+
+    Raises LocationError, changing nothing, when any figure's place or value cannot be found,
+    or when the rewritten text would still not show every figure."""
+    new, skipped, broken = text, [], []
+    for figure in figure_list:
+        try:
+            new = set_figure(new, figure, results)
+        except MissingResult as error:
+            skipped.append(f"{figure.label()}: {error}")
+        except (LocationError, KeyError, ValueError) as error:
+            broken.append(f"{figure.label()}: {error}")
+    if broken:
+        raise LocationError("README not written; these figures cannot be placed:\n  "
+                            + "\n  ".join(broken))
+    after = check(new, figure_list, results)
+    if after.wrong or after.broken:
+        raise LocationError("README not written; after rewriting, these figures still differ "
+                            "(overlapping places?):\n  " + "\n  ".join(after.wrong + after.broken))
+    return new, after
+
+
+# ---------------------------------------------------------------------------------------------
+# How README formats numbers
+# ---------------------------------------------------------------------------------------------
+
+
+def rate(value: float) -> str:
+    """Steps per second as README writes them: 57k, 770k, 1.38M, 11.8M."""
+    if value >= 1e7:
+        return f"{value / 1e6:.1f}M"
+    if value >= 1e6:
+        return f"{value / 1e6:.2f}M"
+    return f"{value / 1e3:.0f}k"
+
+
+def steps(value: int) -> str:
+    """A step budget: 500k, 1M, 3M."""
+    return f"{value // 10**6}M" if value % 10**6 == 0 else f"{value // 1000}k"
+
+
+def mean_ci(mean: float, low: float, high: float) -> str:
+    return f"{mean:.1f} [{low:.1f}, {high:.1f}]"
+
+
+def of_seeds(count: int, seeds: int) -> str:
+    return f"{count}/{seeds}"
+
+
+def median(value: float | None) -> str:
+    return "-" if value is None else f"{value:,.0f}"
+
+
+def mean(values: Sequence[float]) -> float:
+    return sum(values) / len(values)
+
+
+def mean_std(values: list[float]) -> str:
+    centre = mean(values)
+    std = (sum((v - centre) ** 2 for v in values) / len(values)) ** 0.5  # numpy's default ddof 0
+    return f"{centre:.3f} ± {std:.3f}"
+
+
+def count_at_least(values: list[float], threshold: float = 500.0) -> int:
+    return sum(v >= threshold for v in values)
+
+
+def holds(condition: bool, words: str, claim: str) -> str:
+    """`words` where the results still bear README's prose out; ValueError (so --write refuses
+    and --check lists it) when they no longer do and the sentence needs rewriting by hand."""
+    if not condition:
+        raise ValueError(f"the results no longer show that {claim}: rewrite the sentence")
+    return words
+
+
+def load_keys(name: str, results: Path = RESULTS) -> tuple[str, str]:
+    """Keys of the 1-minute load average before and after the work in results file `name`:
+    its provenance block, or the `machine` block of a file written before provenance existed.
+    (Once every file carries provenance the second branch can go.)"""
+    try:
+        data = load(name, results)
+    except MissingResult:
+        data = {"provenance": None}
+    if "provenance" in data:
+        return (f"{name}:provenance.load_average_before.0",
+                f"{name}:provenance.load_average_after.0")
+    return f"{name}:machine.load_average_1_5_15min.0", f"{name}:machine.load_average_at_end.0"
+
+
+def _has_provenance(name: str, results: Path) -> bool:
+    try:
+        return "provenance" in load(name, results)
+    except MissingResult:
+        return True
+
+
+# ---------------------------------------------------------------------------------------------
+# The figures README quotes
+# ---------------------------------------------------------------------------------------------
+
+PARITY = "| precision | env | policy | transitions | terminated | truncated | max abs obs error"
+PARITY_BOX = "| precision | env | policy | transitions | terminated | truncated | max relative obs"
+THROUGHPUT = "| env | N | rljax | gymnax |"
+ALGORITHMS = "| algorithm | module | measured"
+PPO = "| env | mean | min | max | IQM [95% CI] | rljax steps/s"
+REINFORCE = "| env | variant | mean |"
+EXPERIMENT = "| env | algorithm | lr |"
+DQN = "| env | mean | min | max | IQM [95% CI] | PureJaxRL mean |"
+DQN_SPEED = "| CartPole-v1 env steps/s |"
+Q_LEARNING = "| map (slippery) |"
+SWEEP = "| algorithm | seeds | 1 device |"
+
+# The policies benchmarks/env_parity.py compares each env under (its rows' "policy").
+PARITY_POLICIES = {"CartPole-v1": ("random", "balancing"), "Acrobot-v1": ("random", "swinging")}
+PARITY_BOX_POLICIES = {"Pendulum-v1": ("random[-3, 3]", "pumping"),
+                       "MountainCar-v0": ("random", "following"),
+                       "MountainCarContinuous-v0": ("random[-1.5, 1.5]", "following")}
+
+
+def parity_figures(results: Path) -> list[Figure]:
+    figures = []
+    for table, policies, columns in (
+        (PARITY, PARITY_POLICIES, (("max abs obs error", "max_obs_abs_error"),
+                                   ("max relative state error", "max_state_rel_error"))),
+        (PARITY_BOX, PARITY_BOX_POLICIES, (("max relative obs error", "max_obs_rel_error"),
+                                           ("max relative state error", "max_state_rel_error"),
+                                           ("max relative reward error", "max_reward_rel_error"))),
+    ):
+        for precision in ("float32", "float64"):
+            for env_id, names in policies.items():
+                for policy in names:
+                    row = (f"env_parity.json:rows[precision={precision},env_id={env_id},"
+                           f"policy={json.dumps(policy)}]")
+                    for column, field, fmt in (
+                        ("transitions", "transitions", "{}"), ("terminated", "terminated", "{}"),
+                        ("truncated", "truncated", "{}"),
+                        *((column, field, "{:.2g}") for column, field in columns),
+                    ):
+                        figures.append(Figure(Cell(table, (precision, env_id, policy), column),
+                                              (f"{row}.{field}",), fmt))
+    figures.append(Figure(Phrase("both stepped with the same action, {:,} transitions per policy;"),
+                          ("env_parity.json:rows.0.transitions",)))
+    return figures
+
+
+def throughput_figures(results: Path) -> list[Figure]:
+    columns = {"rljax": "rljax", "gymnax": "gymnax", "Gymnasium SyncVectorEnv": "gymnasium-sync",
+               "Gymnasium CartPoleVectorEnv": "gymnasium-vector"}
+    ratios = {"rljax / gymnax": ("gymnax", lambda a, b: f"{a / b:.2f}x"),
+              "rljax / Sync": ("gymnasium-sync", lambda a, b: f"{a / b:.0f}x"),
+              "rljax / VectorEnv": ("gymnasium-vector", lambda a, b: f"{a / b:.2g}x")}
+    figures = []
+    for env_id in ("CartPole-v1", "Acrobot-v1"):
+        for n in (1, 64, 1024, 4096):
+            def at(impl):
+                return (f"env_throughput.json:results[env_id={env_id},impl={impl},num_envs={n}]"
+                        ".steps_per_second")
+
+            row = (env_id, str(n))
+            for column, impl in columns.items():
+                if impl != "gymnasium-vector" or env_id == "CartPole-v1":  # no numpy Acrobot
+                    figures.append(Figure(Cell(THROUGHPUT, row, column), (at(impl),), rate))
+            for column, (impl, fmt) in ratios.items():
+                if impl != "gymnasium-vector" or env_id == "CartPole-v1":
+                    figures.append(Figure(Cell(THROUGHPUT, row, column),
+                                          (at("rljax"), at(impl)), fmt))
+    block = "provenance" if _has_provenance("env_throughput.json", results) else "machine"
+    figures.append(Figure(Phrase("compile timed apart; {}-core Intel Xeon, jax {}, 1-minute load "
+                                 "average {:.1f} at the start, {:.1f} at the end;"),
+                          (f"env_throughput.json:{block}.cores",
+                           f"env_throughput.json:{block}.versions.jax",
+                           *load_keys("env_throughput.json", results))))
+    return figures
+
+
+def algorithm_figures(results: Path) -> list[Figure]:
+    measured = "measured (8 seeds, greedy evaluation, 100 episodes per seed)"
+    return [
+        Figure(Cell(ALGORITHMS, ("PPO (clip, KL penalty, none)",), measured),
+               ("ppo_CartPole-v1.json:greedy_eval.mean",
+                "ppo_CartPole-v1.json:greedy_eval.num_seeds_at_500",
+                "ppo_Acrobot-v1.json:greedy_eval.mean",
+                "ppo_CartPole-v1.json:config.total_timesteps"),
+               lambda c, n, a, t: f"CartPole-v1 {c:.1f} ({n}/8 seeds 500), Acrobot-v1 {a:.1f}, "
+                                  f"{t // 1000}k steps"),
+        Figure(Cell(ALGORITHMS, ("REINFORCE (+ learned baseline)",), measured),
+               ("reinforce_CartPole-v1.json:runs.value.mean",
+                "reinforce_Acrobot-v1.json:runs.value.mean",
+                "reinforce_CartPole-v1.json:runs.none.mean",
+                "reinforce_Acrobot-v1.json:runs.none.mean",
+                "reinforce_CartPole-v1.json:runs.value.config.total_timesteps"),
+               lambda c, a, pc, pa, t: f"with baseline: CartPole-v1 {c:.1f}, Acrobot-v1 {a:.1f} "
+                                       f"(plain: {pc:.1f}, {pa:.1f}), {t // 10**6}M step slots"),
+        Figure(Cell(ALGORITHMS, ("DQN (double, Huber options)",), measured),
+               ("dqn_CartPole-v1.json:rljax.eval_returns_per_seed_mean.mean",
+                "dqn_CartPole-v1.json:rljax.eval_returns_per_seed_mean.per_run",
+                "dqn_Acrobot-v1.json:rljax.eval_returns_per_seed_mean.mean",
+                "dqn_CartPole-v1.json:config.total_timesteps"),
+               lambda c, runs, a, t: f"CartPole-v1 {c:.1f} ({count_at_least(runs)}/{len(runs)} "
+                                     f"seeds 500), Acrobot-v1 {a:.1f}, {t // 1000}k steps"),
+        Figure(Cell(ALGORITHMS, ("tabular Q-learning",), measured),
+               ("q_learning.json:results.4x4.learned_success_exact",
+                "q_learning.json:results.4x4.optimal_policy_success_exact",
+                "q_learning.json:results.4x4.learned_policy_optimal"),
+               lambda learned, star, optimal: "FrozenLake-v1 4x4 slippery: greedy P(goal) "
+               f"{mean(learned):.3f} (Q*'s policy: {star:.3f}), "
+               f"{sum(optimal)}/{len(optimal)} seeds optimal"),
+    ]
+
+
+def ppo_figures(results: Path) -> list[Figure]:
+    figures = []
+    for env_id in ("CartPole-v1", "Acrobot-v1"):
+        f = f"ppo_{env_id}.json:"
+        g, t = f + "greedy_eval.", f + "timing."
+        for column, field in (("mean", "mean"), ("min", "min"), ("max", "max")):
+            figures.append(Figure(Cell(PPO, (env_id,), column), (g + field,), "{:.1f}"))
+        figures += [
+            Figure(Cell(PPO, (env_id,), "IQM [95% CI]"),
+                   (g + "iqm", g + "iqm_ci95.0", g + "iqm_ci95.1"), mean_ci),
+            Figure(Cell(PPO, (env_id,), "rljax steps/s 1 seed / 8 seeds"),
+                   (t + "rljax_1_seed.env_steps_per_s", t + "rljax_8_seeds.env_steps_per_s"),
+                   lambda a, b: f"{rate(a)} / {rate(b)}"),
+            Figure(Cell(PPO, (env_id,), "PureJaxRL 1 / 8"),
+                   (t + "purejaxrl_1_seed.env_steps_per_s", t + "purejaxrl_8_seeds.env_steps_per_s"),
+                   lambda a, b: f"{rate(a)} / {rate(b)}"),
+            Figure(Cell(PPO, (env_id,), "compile (1 / 8 seeds)"),
+                   (t + "rljax_1_seed.compile_s", t + "rljax_8_seeds.compile_s"),
+                   "{:.1f} s / {:.1f} s"),
+        ]
+    c = "ppo_CartPole-v1.json:"
+    figures.append(Figure(
+        Phrase("`python benchmarks/ppo.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps;"),
+        (c + "timing.rljax_8_seeds.num_seeds", c + "config.total_timesteps"),
+        lambda seeds, total: [seeds, steps(total)]))
+    figures.append(Figure(
+        Phrase("that is why {} 500 where PureJaxRL's"),
+        (c + "greedy_eval.num_seeds_at_500", c + "greedy_eval.per_run"),
+        lambda at_500, runs: ["every seed reaches" if at_500 == len(runs)
+                              else f"{at_500} of {len(runs)} seeds reach"]))
+    rates = tuple(f"ppo_{e}.json:timing.rljax_{n}.env_steps_per_s"
+                  for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds"))
+    figures.append(Figure(
+        Phrase("On two cores, 8 seeds in one program are {} in aggregate than one;"), rates,
+        lambda c1, c8, a1, a8: [holds(c8 < 1.1 * c1 and a8 < 1.1 * a1, "no faster",
+                                      "8 seeds in one program are no faster than one")]))
+    ratio = "timing.speed_ratio_rljax_over_purejaxrl_"
+    figures.append(Figure(
+        Phrase("rljax is {:.2f}x / {:.2f}x PureJaxRL's speed on CartPole and {:.2f}x / {:.2f}x on "
+               "Acrobot (1 / 8 seeds),"),
+        tuple(f"ppo_{e}.json:{ratio}{n}" for e in ("CartPole-v1", "Acrobot-v1")
+              for n in ("1_seed", "8_seeds"))))
+    figures.append(Figure(
+        Phrase("2-core Xeon, 1-minute load average {:.1f} at the start and {:.1f} at the end on "
+               "CartPole, {:.1f} and {:.1f} on Acrobot;"),
+        (*load_keys("ppo_CartPole-v1.json", results), *load_keys("ppo_Acrobot-v1.json", results))))
+    return figures
+
+
+def reinforce_figures(results: Path) -> list[Figure]:
+    figures = []
+    for env_id in ("CartPole-v1", "Acrobot-v1"):
+        for variant, baseline in (("REINFORCE + baseline", "value"), ("REINFORCE", "none")):
+            r = f"reinforce_{env_id}.json:runs.{baseline}."
+            for column in ("mean", "min", "max"):
+                figures.append(Figure(Cell(REINFORCE, (env_id, variant), column), (r + column,),
+                                      "{:.1f}"))
+            figures.append(Figure(Cell(REINFORCE, (env_id, variant), "IQM [95% CI]"),
+                                  (r + "iqm", r + "iqm_ci95.0", r + "iqm_ci95.1"), mean_ci))
+            figures.append(Figure(Cell(REINFORCE, (env_id, variant), "real env steps/s (8 seeds)"),
+                                  (r + "real_env_steps_per_s",), rate))
+    v = "reinforce_CartPole-v1.json:runs.value."
+    figures.append(Figure(
+        Phrase("`python benchmarks/reinforce.py --env <env>` ({} seeds, {} step slots,"),
+        (v + "num_seeds", v + "config.total_timesteps"),
+        lambda seeds, total: [seeds, steps(total)]))
+    figures.append(Figure(
+        Phrase("The {} slots held a mean of {} (with the baseline) and {} (plain) real steps per "
+               "seed on CartPole, {} and {} on Acrobot"),
+        (v + "config.total_timesteps",
+         *(f"reinforce_{e}.json:runs.{b}.real_env_steps_per_seed"
+           for e in ("CartPole-v1", "Acrobot-v1") for b in ("value", "none"))),
+        lambda total, *per_seed: [steps(total), *(rate(mean(values)) for values in per_seed)]))
+    return figures
+
+
+EXPERIMENT_LABELS = {"reinforce": "REINFORCE", "reinforce_baseline": "REINFORCE + baseline",
+                     "ppo": "PPO"}
+
+
+def _fixed(text: str) -> str:
+    """Text from a results file used as a Phrase's fixed words."""
+    return text.replace("{", "{{").replace("}", "}}")
+
+
+def experiment_figures(results: Path) -> list[Figure]:
+    try:
+        experiment = load("seed_experiment.json", results)
+    except MissingResult:
+        return []
+    figures = []
+    for env_id, cells in experiment["summary"].items():
+        for index, cell in enumerate(cells):
+            c = f"seed_experiment.json:summary.{env_id}.{index}."
+            row = (env_id, EXPERIMENT_LABELS[cell["algorithm"]], f"{cell['learning_rate']:g}")
+            figures += [
+                Figure(Cell(EXPERIMENT, row, "reached"),
+                       (c + "seeds_reached", "seed_experiment.json:num_seeds"), of_seeds),
+                Figure(Cell(EXPERIMENT, row, "median episodes to threshold"),
+                       (c + "median_episodes_to_threshold",), median),
+                Figure(Cell(EXPERIMENT, row, "median env steps to threshold"),
+                       (c + "median_steps_to_threshold",), median),
+                Figure(Cell(EXPERIMENT, row, "final return (prev. 20, mean over seeds)"),
+                       (c + "mean_final_return",), "{:.1f}"),
+                Figure(Cell(EXPERIMENT, row, "diverged"),
+                       (c + "num_diverged", "seed_experiment.json:num_seeds"), of_seeds),
+            ]
+    # a claim's text (fixed by rljax/experiment.py) finds its line; its numbers and verdict move
+    for index, claim in enumerate(experiment["claims"]):
+        c = f"seed_experiment.json:claims.{index}."
+        if claim.get("measured_ratio") is not None:
+            figures.append(Figure(
+                Phrase(f"- {_fixed(claim['claim'])}: measured ratio {{:.3f}} (claimed {{:.3f}}); "
+                       "**{}**"),
+                (c + "measured_ratio", c + "claimed_ratio", c + "verdict")))
+        else:
+            figures.append(Figure(Phrase(f"- {_fixed(claim['claim'])}: **{{}}**"),
+                                  (c + "verdict",)))
+    figures.append(Figure(
+        Phrase("PPO}} x learning rates {{{}}} x {} seeds on CartPole-v1"),
+        ("seed_experiment.json:learning_rates", "seed_experiment.json:num_seeds"),
+        lambda rates, seeds: [", ".join(f"{r:.2f}" if r < 0.1 else f"{r:.1f}" for r in rates),
+                              seeds]))
+    b = "seed_experiment.json:budgets."
+    figures.append(Figure(
+        Phrase("(budgets per run: REINFORCE {}k / {}k step slots on CartPole / Acrobot, PPO {}k "
+               "steps;"),
+        (b + "CartPole-v1/reinforce", b + "Acrobot-v1/reinforce", b + "CartPole-v1/ppo"),
+        lambda c, a, p: [c // 1000, a // 1000, p // 1000]))
+    timing = ("seed_experiment.json:grid_s", "seed_experiment.json:compile_s",
+              "seed_experiment.json:run_s")
+    if "provenance" in experiment:
+        figures.append(Figure(
+            Phrase("6 programs) took {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
+                   "running; 1-minute load average {:.1f} at the start, {:.1f} at the end)."),
+            (*timing, *load_keys("seed_experiment.json", results))))
+    else:  # written before provenance: no load recorded
+        figures.append(Figure(
+            Phrase("6 programs) took {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
+                   "running;"), timing))
+    return figures
+
+
+def dqn_figures(results: Path) -> list[Figure]:
+    figures = []
+    for env_id in ("CartPole-v1", "Acrobot-v1"):
+        s = f"dqn_{env_id}.json:rljax.eval_returns_per_seed_mean."
+        for column in ("mean", "min", "max"):
+            figures.append(Figure(Cell(DQN, (env_id,), column), (s + column,), "{:.1f}"))
+        figures.append(Figure(Cell(DQN, (env_id,), "IQM [95% CI]"),
+                              (s + "iqm", s + "iqm_ci95.0", s + "iqm_ci95.1"), mean_ci))
+        figures.append(Figure(Cell(DQN, (env_id,), "PureJaxRL mean"),
+                              (f"dqn_{env_id}.json:purejaxrl.eval_returns_per_seed_mean.mean",),
+                              "{:.1f}"))
+    d = "dqn_CartPole-v1.json:"
+    figures.append(Figure(
+        Phrase("`python benchmarks/dqn.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps, "
+               "{} greedy episodes per seed;"),
+        (d + "num_seeds", d + "config.total_timesteps", d + "eval_episodes"),
+        lambda seeds, total, episodes: [seeds, steps(total), episodes]))
+    speed = "dqn_speed_CartPole-v1.json"
+    figures.append(Figure(
+        Phrase("(interleaved, best of {}, {}-core Xeon, 1-minute load average {:.1f} before and "
+               "{:.1f} after; `results/dqn_speed_CartPole-v1.json`)"),
+        (f"{speed}:repeats", f"{speed}:provenance.cores", *load_keys(speed, results))))
+    for name, label in (("rljax", "rljax"), ("purejaxrl", "PureJaxRL")):
+        p = f"dqn_speed_CartPole-v1.json:programs.{name}_"
+        figures.append(Figure(Cell(DQN_SPEED, (label,), "1 seed"),
+                              (p + "1_seed.env_steps_per_s",), lambda v: f"{v / 1e3:.1f}k"))
+        figures.append(Figure(Cell(DQN_SPEED, (label,), "8 seeds (one program)"),
+                              (p + "8_seeds.env_steps_per_s",), lambda v: f"{v / 1e3:.1f}k"))
+    m = "dqn_CartPole-v1.json:rljax."
+    figures.append(Figure(
+        Phrase("Peak memory of the 8-seed run: {:.0f} MiB of output buffers (8 replay buffers and "
+               "networks) and {:.1f} MiB of XLA scratch in the compiled program; {:.1f} GiB "
+               "resident"),
+        (m + "compiled_memory_8_seeds.output_size_mib", m + "compiled_memory_8_seeds.temp_size_mib",
+         m + "peak_rss_mib_after_8_seed_run"),
+        lambda out, temp, rss: [out, temp, rss / 1024]))
+    return figures
+
+
+def q_learning_figures(results: Path) -> list[Figure]:
+    figures = []
+    for name in ("4x4", "8x8"):
+        r = f"q_learning.json:results.{name}."
+        figures += [
+            Figure(Cell(Q_LEARNING, (name,), "env steps per seed"), (r + "env_steps_per_seed",),
+                   steps),
+            Figure(Cell(Q_LEARNING, (name,), "learned greedy P(goal)"),
+                   (r + "learned_success_exact",), mean_std),
+            Figure(Cell(Q_LEARNING, (name,), "empirical (1000 episodes)"),
+                   (r + "learned_success_empirical",), mean_std),
+            Figure(Cell(Q_LEARNING, (name,), "Q*-greedy P(goal)"),
+                   (r + "optimal_policy_success_exact",), "{:.3f}"),
+            Figure(Cell(Q_LEARNING, (name,), "best possible within the limit"),
+                   (r + "finite_horizon_optimum",), "{:.3f}"),
+        ]
+    q = "q_learning.json:results."
+    figures.append(Figure(Phrase("`python benchmarks/q_learning.py` ({} seeds, gamma {:g};"),
+                          (q + "4x4.num_seeds", q + "4x4.config.gamma")))
+    figures.append(Figure(
+        Phrase("On 8x8 the learned policies reach the goal {} than Q*'s own greedy policy:"),
+        (q + "8x8.learned_success_exact", q + "8x8.optimal_policy_success_exact"),
+        lambda learned, star: [holds(mean(learned) > star, "slightly more often",
+                                     "the learned 8x8 policies beat Q*'s greedy policy")]))
+    figures.append(Figure(Cell(Q_LEARNING, ("4x4",), "seeds optimal in every state"),
+                          ("q_learning.json:results.4x4.learned_policy_optimal",),
+                          lambda optimal: f"{sum(optimal)}/{len(optimal)}"))
+    figures.append(Figure(Cell(Q_LEARNING, ("8x8",), "seeds optimal in every state"),
+                          ("q_learning.json:results.8x8.learned_policy_optimal",
+                           "q_learning.json:results.8x8.learned_optimal_action_fraction"),
+                          lambda optimal, fraction: f"{sum(optimal)}/{len(optimal)} "
+                          f"({min(fraction) * 100:.0f}-{max(fraction):.0%} of states)"))
+    return figures
+
+
+def sweep_figures(results: Path) -> list[Figure]:
+    figures = []
+    for algo, label in (("ppo", "PPO"), ("dqn", "DQN")):
+        for seeds in (8, 32):
+            def at(devices, field):
+                return f"sweep_scaling.json:scaling[algo={algo},seeds={seeds},devices={devices}]" \
+                       f".{field}"
+            row = (label, str(seeds))
+            figures += [
+                Figure(Cell(SWEEP, row, "1 device"), (at(1, "env_steps_per_s"),), rate),
+                Figure(Cell(SWEEP, row, "2 devices"), (at(2, "env_steps_per_s"),), rate),
+                Figure(Cell(SWEEP, row, "speed-up"), (at(2, "speedup_vs_1_device"),), "{:.2f}x"),
+            ]
+    figures.append(Figure(
+        Phrase("(`python benchmarks/sweep_scaling.py`: defaults, {} env steps per seed,"),
+        ("sweep_scaling.json:scaling.0.steps_per_seed",), lambda n: [steps(n)]))
+    m = "sweep_scaling.json:memory"
+    figures.append(Figure(
+        Phrase("PPO {:.1f} MiB scratch + {:.1f} MiB outputs; DQN {:.1f} MiB scratch + {:.1f} MiB "
+               "outputs"),
+        tuple(f"{m}[algo={a}].{f}" for a in ("ppo", "dqn") for f in ("temp_bytes", "output_bytes")),
+        lambda *sizes: [size / 2**20 for size in sizes]))
+    return figures
+
+
+def figures(results: Path = RESULTS) -> list[Figure]:
+    """Every figure README quotes from a results file (some depend on what the files hold)."""
+    results = Path(results)
+    return [
+        *parity_figures(results), *throughput_figures(results), *algorithm_figures(results),
+        *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
+        *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
+    ]
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    action = parser.add_mutually_exclusive_group(required=True)
+    action.add_argument("--check", action="store_true",
+                        help="list the figures README gets wrong or cannot place, exit 1 if any "
+                             "(figures whose results file does not exist yet are listed only)")
+    action.add_argument("--write", action="store_true",
+                        help="rewrite every figure in README from the results files")
+    parser.add_argument("--readme", type=Path, default=README)
+    parser.add_argument("--results", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    text = args.readme.read_text()
+    figure_list = figures(args.results)
+    if args.write:
+        try:
+            new, report = rewrite(text, figure_list, args.results)
+        except LocationError as error:
+            print(error, file=sys.stderr)
+            return 1
+        if new != text:
+            args.readme.write_text(new)
+        changed = sum(a != b for a, b in zip(text.splitlines(), new.splitlines()))
+        print(f"{args.readme}: {changed} lines changed, {len(figure_list) - len(report.missing)} "
+              f"figures from {args.results}")
+        for line in report.missing:
+            print("  left as it was:", line)
+        return 0
+    report = check(text, figure_list, args.results)
+    for kind, lines in (("wrong", report.wrong), ("missing", report.missing),
+                        ("broken", report.broken)):
+        for line in lines:
+            print(f"{kind}: {line}")
+    bad = len(report.wrong) + len(report.broken)
+    print(f"{len(figure_list) - bad - len(report.missing)} of {len(figure_list)} figures match "
+          f"{args.results}; {bad} differ or cannot be found; {len(report.missing)} have no "
+          "results file yet")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
