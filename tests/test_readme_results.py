@@ -147,9 +147,18 @@ def test_write_refuses_and_writes_nothing_when_a_figure_s_place_is_gone(readme_c
         readme.write_text(damaged)
         refused = run_figures("--write", *paths)
         assert refused.returncode == 1
-        assert "not written" in refused.stderr
+        assert "not written; these figures cannot be placed" in refused.stderr
         assert ("8x8" if "8x8" in old else "slots held a mean") in refused.stderr
         assert readme.read_text() == damaged  # the 4x4 change was not written either
+
+
+def test_write_refuses_when_the_results_no_longer_bear_out_a_sentence(readme_copy):
+    # README: "On 8x8 the learned policies reach the goal slightly more often than Q*'s own"
+    readme, results = readme_copy
+    perturb(results, "q_learning.json",
+            lambda data: data["results"]["8x8"].update(optimal_policy_success_exact=0.99))
+    with pytest.raises(readme_figures.LocationError, match="rewrite the sentence"):
+        readme_figures.rewrite(readme.read_text(), readme_figures.figures(results), results)
 
 
 def test_a_phrase_found_twice_is_refused():
