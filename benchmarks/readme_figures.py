@@ -340,6 +340,12 @@ def steps(value: int) -> str:
     return f"{value // 10**6}M" if value % 10**6 == 0 else f"{value // 1000}k"
 
 
+def sci(value: float) -> str:
+    """A rate in README's short scientific form: 3e-3, 2.5e-4."""
+    mantissa, exponent = f"{value:e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
 def mean_ci(mean: float, low: float, high: float) -> str:
     return f"{mean:.1f} [{low:.1f}, {high:.1f}]"
 
@@ -530,6 +536,17 @@ def ppo_figures(results: Path) -> list[Figure]:
                    "{:.1f} s / {:.1f} s"),
         ]
     c = "ppo_CartPole-v1.json:"
+    k = c + "config."
+    figures.append(Figure(
+        Phrase("CartPole defaults ({} envs x {} steps, {} epochs x {} minibatches, lr {} annealed to "
+               "0, GAE({:g}, {:g}), clip {:g}, entropy {:g}, value clipping, grad-norm {:g})."),
+        tuple(k + f for f in ("num_envs", "num_steps", "update_epochs", "num_minibatches",
+                              "learning_rate", "anneal_lr", "clip_value_loss", "gamma",
+                              "gae_lambda", "clip_eps", "ent_coef", "max_grad_norm")),
+        lambda envs, n, epochs, minibatches, lr, anneal, clip_value, *rest: [
+            envs, n, epochs, minibatches,
+            holds(anneal and clip_value, sci(lr), "PPO anneals lr and clips the value loss"),
+            *rest]))
     figures.append(Figure(
         Phrase("`python benchmarks/ppo.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps;"),
         (c + "timing.rljax_8_seeds.num_seeds", c + "config.total_timesteps"),
@@ -571,6 +588,21 @@ def reinforce_figures(results: Path) -> list[Figure]:
             figures.append(Figure(Cell(REINFORCE, (env_id, variant), "real env steps/s (8 seeds)"),
                                   (r + "real_env_steps_per_s",), rate))
     v = "reinforce_CartPole-v1.json:runs.value."
+    figures.append(Figure(
+        Phrase("Defaults: {} episodes per update, Adam lr {} for the policy and the baseline, "
+               "gamma {:g},"),
+        (v + "config.num_envs", v + "config.optimizer", v + "config.learning_rate",
+         v + "config.value_learning_rate", v + "config.gamma"),
+        lambda envs, optimizer, lr, value_lr, gamma: [
+            envs, holds(optimizer == "adam" and lr == value_lr, sci(lr),
+                        "the policy and the baseline share one Adam learning rate"), gamma]))
+    figures.append(Figure(
+        Phrase("weights, the baseline {} at the end;"),
+        tuple(f"reinforce_{e}.json:runs.{b}.mean" for e in ("CartPole-v1", "Acrobot-v1")
+              for b in ("value", "none")),
+        lambda cv, cn, av, an: [holds(abs(cv - cn) <= 0.05 * abs(cn) and abs(av - an) <= 0.05 * abs(an),
+                                      "changes little", "the baseline changes the final "
+                                      "returns by at most 5%")]))
     figures.append(Figure(
         Phrase("`python benchmarks/reinforce.py --env <env>` ({} seeds, {} step slots,"),
         (v + "num_seeds", v + "config.total_timesteps"),
@@ -632,6 +664,21 @@ def experiment_figures(results: Path) -> list[Figure]:
         ("seed_experiment.json:learning_rates", "seed_experiment.json:num_seeds"),
         lambda rates, seeds: [", ".join(f"{r:.2f}" if r < 0.1 else f"{r:.1f}" for r in rates),
                               seeds]))
+    s = "seed_experiment.json:summary."
+    figures.append(Figure(
+        Phrase("(PPO with clip epsilon {:g} on CartPole and {:g} on Acrobot, as the notes)"),
+        tuple(f"{s}{e}[algorithm=ppo,learning_rate=0.01].config.clip_eps"
+              for e in ("CartPole-v1", "Acrobot-v1"))))
+    figures.append(Figure(
+        Phrase("mean reward of the previous {} episodes against episodes"),
+        ("seed_experiment.json:window",)))
+    figures.append(Figure(
+        Phrase("thresholds are CartPole {:g} and Acrobot {:g}."),
+        tuple(f"{s}{e}.0.threshold" for e in ("CartPole-v1", "Acrobot-v1"))))
+    figures.append(Figure(
+        Phrase("far above PPO's usual {} (its gentlest cell is {:.0f}x that)"),
+        ("ppo_CartPole-v1.json:config.learning_rate", "seed_experiment.json:learning_rates"),
+        lambda usual, rates: [sci(usual), min(rates) / usual]))
     b = "seed_experiment.json:budgets."
     figures.append(Figure(
         Phrase("(budgets per run: REINFORCE {}k / {}k step slots on CartPole / Acrobot, PPO {}k "
@@ -664,6 +711,18 @@ def dqn_figures(results: Path) -> list[Figure]:
                               (f"dqn_{env_id}.json:purejaxrl.eval_returns_per_seed_mean.mean",),
                               "{:.1f}"))
     d = "dqn_CartPole-v1.json:"
+    k = d + "config."
+    figures.append(Figure(
+        Phrase("CartPole setting ({} envs, buffer {}, batch {}, lr {}, epsilon {:g} -> {:g} over {} "
+               "steps, learning from {} steps, one gradient step per {} env steps, a target copy "
+               "every {} env steps, Q-network {} ReLU;"),
+        tuple(k + f for f in ("num_envs", "buffer_size", "batch_size", "learning_rate",
+                              "epsilon_start", "epsilon_end", "epsilon_decay_steps",
+                              "learning_starts", "train_frequency", "target_update_interval",
+                              "hidden_sizes")),
+        lambda envs, buffer, batch, lr, start, end, decay, starts, every, target, hidden: [
+            envs, steps(buffer), batch, sci(lr), start, end, steps(decay), steps(starts), every,
+            target, "-".join(map(str, hidden))]))
     figures.append(Figure(
         Phrase("`python benchmarks/dqn.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps, "
                "{} greedy episodes per seed;"),
@@ -745,9 +804,13 @@ def sweep_figures(results: Path) -> list[Figure]:
     m = "sweep_scaling.json:memory"
     figures.append(Figure(
         Phrase("PPO {:.1f} MiB scratch + {:.1f} MiB outputs; DQN {:.1f} MiB scratch + {:.1f} MiB "
-               "outputs"),
-        tuple(f"{m}[algo={a}].{f}" for a in ("ppo", "dqn") for f in ("temp_bytes", "output_bytes")),
-        lambda *sizes: [size / 2**20 for size in sizes]))
+               "outputs ({} replay buffers)"),
+        tuple(f"{m}[algo={a}].{f}" for a in ("ppo", "dqn") for f in ("temp_bytes", "output_bytes"))
+        + (f"{m}[algo=dqn].seeds",),
+        lambda *sizes_and_seeds: [size / 2**20 for size in sizes_and_seeds[:4]]
+        + [sizes_and_seeds[4]]))
+    figures.append(Figure(Phrase("Memory of a {}-seed sweep at the defaults"),
+                          (f"{m}[algo=ppo].seeds",)))
     return figures
 
 
