@@ -596,6 +596,13 @@ def reinforce_figures(results: Path) -> list[Figure]:
         lambda envs, optimizer, lr, value_lr, gamma: [
             envs, holds(optimizer == "adam" and lr == value_lr, sci(lr),
                         "the policy and the baseline share one Adam learning rate"), gamma]))
+    names = [f"reinforce_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
+    if all(_has_provenance(name, results) for name in names):  # files written before had no load
+        figures.append(Figure(
+            Phrase("greedy episodes per seed; 1-minute load average {:.1f} / {:.1f} at the start and "
+                   "{:.1f} / {:.1f} at the end on CartPole / Acrobot;"),
+            tuple(key for i in (0, 1) for key in (load_keys(names[0], results)[i],
+                                                   load_keys(names[1], results)[i]))))
     figures.append(Figure(
         Phrase("weights, the baseline {} at the end;"),
         tuple(f"reinforce_{e}.json:runs.{b}.mean" for e in ("CartPole-v1", "Acrobot-v1")
@@ -728,6 +735,14 @@ def dqn_figures(results: Path) -> list[Figure]:
                "{} greedy episodes per seed;"),
         (d + "num_seeds", d + "config.total_timesteps", d + "eval_episodes"),
         lambda seeds, total, episodes: [seeds, steps(total), episodes]))
+    names = [f"dqn_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
+    if all(_has_provenance(name, results) for name in names):  # files written before: other keys
+        figures.append(Figure(
+            Phrase("PureJaxRL's DQN beside it on the same environments; 1-minute load average "
+                   "{:.1f} / {:.1f} at the start and {:.1f} / {:.1f} at the end on CartPole / "
+                   "Acrobot;"),
+            tuple(key for i in (0, 1) for key in (load_keys(names[0], results)[i],
+                                                   load_keys(names[1], results)[i]))))
     speed = "dqn_speed_CartPole-v1.json"
     figures.append(Figure(
         Phrase("(interleaved, best of {}, {}-core Xeon, 1-minute load average {:.1f} before and "
@@ -801,6 +816,10 @@ def sweep_figures(results: Path) -> list[Figure]:
     figures.append(Figure(
         Phrase("(`python benchmarks/sweep_scaling.py`: defaults, {} env steps per seed,"),
         ("sweep_scaling.json:scaling.0.steps_per_seed",), lambda n: [steps(n)]))
+    if _has_provenance("sweep_scaling.json", results):  # files written before had no end load
+        figures.append(Figure(
+            Phrase("aggregate env steps/s; 1-minute load average {:.1f} at the start, {:.1f} at the "
+                   "end;"), load_keys("sweep_scaling.json", results)))
     m = "sweep_scaling.json:memory"
     figures.append(Figure(
         Phrase("PPO {:.1f} MiB scratch + {:.1f} MiB outputs; DQN {:.1f} MiB scratch + {:.1f} MiB "
