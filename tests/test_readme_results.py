@@ -95,7 +95,9 @@ def perturb(results: Path, name: str, change) -> None:
 def test_write_puts_a_changed_result_into_its_cell_and_phrase_and_check_then_passes(readme_copy):
     readme, results = readme_copy
     paths = ("--readme", str(readme), "--results", str(results))
-    assert run_figures("--write", *paths).returncode == 0  # figures of files not yet regenerated
+    original = readme.read_text()
+    assert run_figures("--write", *paths).returncode == 0
+    assert readme.read_text() == original  # README matches its results: nothing to rewrite
 
     def change(data):
         data["timing"]["rljax_8_seeds"]["compile_s"] = 123.44  # a cell
@@ -109,9 +111,10 @@ def test_write_puts_a_changed_result_into_its_cell_and_phrase_and_check_then_pas
     written = run_figures("--write", *paths)
     assert written.returncode == 0, written.stderr
     text = readme.read_text()
-    row = next(line for line in text.splitlines() if line.startswith("| CartPole-v1 | 500")
-               or line.startswith("| CartPole-v1 |") and " s / " in line)
-    assert row.split("|")[8].strip().endswith("/ 123.4 s")
+    # the PPO table's CartPole row: its eighth column is "compile (1 / 8 seeds)"
+    row = next(line for line in text.splitlines()
+               if line.startswith("| CartPole-v1 |") and " s / " in line)
+    assert row.split("|")[8].strip().endswith("s / 123.4 s")
     assert "rljax is 7.89x / " in text
     # nothing else moved: exactly the two figures' lines differ
     changed = [(a, b) for a, b in zip(before.splitlines(), text.splitlines()) if a != b]
