@@ -556,18 +556,34 @@ def ppo_figures(results: Path) -> list[Figure]:
         (c + "greedy_eval.num_seeds_at_500", c + "greedy_eval.per_run"),
         lambda at_500, runs: ["every seed reaches" if at_500 == len(runs)
                               else f"{at_500} of {len(runs)} seeds reach"]))
-    rates = tuple(f"ppo_{e}.json:timing.rljax_{n}.env_steps_per_s"
-                  for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds"))
     figures.append(Figure(
-        Phrase("On two cores, 8 seeds in one program are {} in aggregate than one;"), rates,
-        lambda c1, c8, a1, a8: [holds(c8 < 1.1 * c1 and a8 < 1.1 * a1, "no faster",
-                                      "8 seeds in one program are no faster than one")]))
+        Phrase("On two cores, one program of 8 seeds makes {:.2f}x / {:.2f}x the env steps per CPU "
+               "second of one seed (CartPole / Acrobot); sharding the seeds over two CPU devices is "
+               "{} (see"),
+        (*(f"ppo_{e}.json:timing.rljax_{n}.env_steps_per_cpu_s"
+           for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds")),
+         "sweep_scaling.json:scaling[algo=ppo,seeds=8,devices=2].speedup_vs_1_device"),
+        lambda c1, c8, a1, a8, sharded: [c8 / c1, a8 / a1, holds(sharded > 1, "faster",
+                                                                 "two devices beat one")]))
+    ppo_files = [f"ppo_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
+    blocks = ["provenance" if _has_provenance(name, results) else "machine" for name in ppo_files]
+    figures.append(Figure(
+        Phrase("The wall-clock columns were measured on a {} machine (the load averages above, "
+               "against {} cores):"),
+        (*load_keys(ppo_files[0], results), *load_keys(ppo_files[1], results),
+         f"{ppo_files[0]}:{blocks[0]}.cores"),
+        lambda *loads_and_cores: [holds(max(loads_and_cores[:4]) > loads_and_cores[4], "busy",
+                                        "the load average exceeded the cores"),
+                                  loads_and_cores[4]]))
     ratio = "timing.speed_ratio_rljax_over_purejaxrl_"
+    cpu_ratio = "timing.cpu_time_ratio_purejaxrl_over_rljax_"
     figures.append(Figure(
         Phrase("rljax is {:.2f}x / {:.2f}x PureJaxRL's speed on CartPole and {:.2f}x / {:.2f}x on "
-               "Acrobot (1 / 8 seeds),"),
-        tuple(f"ppo_{e}.json:{ratio}{n}" for e in ("CartPole-v1", "Acrobot-v1")
-              for n in ("1_seed", "8_seeds"))))
+               "Acrobot (1 / 8 seeds) in wall-clock time, and {:.2f}x / {:.2f}x and {:.2f}x / "
+               "{:.2f}x per second of process CPU time, {} the 1.5x aimed for."),
+        tuple(f"ppo_{e}.json:{r}{n}" for r in (ratio, cpu_ratio)
+              for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds")),
+        lambda *ratios: [*ratios, holds(max(ratios) < 1.5, "not", "rljax is below 1.5x")]))
     figures.append(Figure(
         Phrase("2-core Xeon, 1-minute load average {:.1f} at the start and {:.1f} at the end on "
                "CartPole, {:.1f} and {:.1f} on Acrobot;"),
