@@ -471,6 +471,13 @@ def throughput_figures(results: Path) -> list[Figure]:
                 if impl != "gymnasium-vector" or env_id == "CartPole-v1":
                     figures.append(Figure(Cell(THROUGHPUT, row, column),
                                           (at("rljax"), at(impl)), fmt))
+    vector = [f"env_throughput.json:results[env_id=CartPole-v1,impl={impl},num_envs={n}]"
+              ".steps_per_second" for n in (64, 1024, 4096) for impl in ("rljax", "gymnasium-vector")]
+    figures.append(Figure(
+        Phrase("numbers only on a reset, is {} from 1024 envs up."), tuple(vector),
+        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v1k > r1k and v4k > r4k, "faster",
+                                                    "numpy's CartPoleVectorEnv overtakes rljax "
+                                                    "from 1024 envs up")]))
     block = "provenance" if _has_provenance("env_throughput.json", results) else "machine"
     figures.append(Figure(Phrase("compile timed apart; {}-core Intel Xeon, jax {}, 1-minute load "
                                  "average {:.1f} at the start, {:.1f} at the end;"),
