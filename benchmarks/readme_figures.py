@@ -715,17 +715,22 @@ def experiment_figures(results: Path) -> list[Figure]:
                "steps;"),
         (b + "CartPole-v1/reinforce", b + "Acrobot-v1/reinforce", b + "CartPole-v1/ppo"),
         lambda c, a, p: [c // 1000, a // 1000, p // 1000]))
-    timing = ("seed_experiment.json:grid_s", "seed_experiment.json:compile_s",
-              "seed_experiment.json:run_s")
+    # a grid reused from rljax's cache would time an earlier run, not this one
+    timing = ("seed_experiment.json:reused", "seed_experiment.json:grid_s",
+              "seed_experiment.json:compile_s", "seed_experiment.json:run_s")
+
+    def timed(reused, *seconds):
+        return [holds(not reused, "took", "every grid ran afresh (none reused from the cache)"),
+                *seconds]
     if "provenance" in experiment:
         figures.append(Figure(
-            Phrase("6 programs) took {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
+            Phrase("6 programs) {} {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
                    "running; 1-minute load average {:.1f} at the start, {:.1f} at the end)."),
-            (*timing, *load_keys("seed_experiment.json", results))))
+            (*timing, *load_keys("seed_experiment.json", results)), timed))
     else:  # written before provenance: no load recorded
         figures.append(Figure(
-            Phrase("6 programs) took {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
-                   "running;"), timing))
+            Phrase("6 programs) {} {:.0f} s on the 2-core Xeon ({:.0f} s compiling, {:.0f} s "
+                   "running;"), timing, timed))
     return figures
 
 
