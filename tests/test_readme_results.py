@@ -302,7 +302,7 @@ def test_every_benchmark_that_writes_results_records_provenance():
 # (each benchmark now writes provenance); the set is empty when results/ is all regenerated.
 PREDATES_PROVENANCE = {
     "dqn_Acrobot-v1.json", "dqn_CartPole-v1.json", "env_throughput.json",
-    "env_throughput_run1.json", "env_throughput_run2.json", "ppo_Acrobot-v1.json",
+    "env_throughput_run1.json", "env_throughput_run2.json",
     "reinforce_Acrobot-v1.json",
     "reinforce_CartPole-v1.json", "seed_experiment.json", "sweep_scaling.json",
 }
