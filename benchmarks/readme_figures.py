@@ -493,10 +493,11 @@ def algorithm_figures(results: Path) -> list[Figure]:
         Figure(Cell(ALGORITHMS, ("PPO (clip, KL penalty, none)",), measured),
                ("ppo_CartPole-v1.json:greedy_eval.mean",
                 "ppo_CartPole-v1.json:greedy_eval.num_seeds_at_500",
+                "ppo_CartPole-v1.json:greedy_eval.per_run",
                 "ppo_Acrobot-v1.json:greedy_eval.mean",
                 "ppo_CartPole-v1.json:config.total_timesteps"),
-               lambda c, n, a, t: f"CartPole-v1 {c:.1f} ({n}/8 seeds 500), Acrobot-v1 {a:.1f}, "
-                                  f"{t // 1000}k steps"),
+               lambda c, n, runs, a, t: f"CartPole-v1 {c:.1f} ({n}/{len(runs)} seeds 500), "
+                                        f"Acrobot-v1 {a:.1f}, {t // 1000}k steps"),
         Figure(Cell(ALGORITHMS, ("REINFORCE (+ learned baseline)",), measured),
                ("reinforce_CartPole-v1.json:runs.value.mean",
                 "reinforce_Acrobot-v1.json:runs.value.mean",
