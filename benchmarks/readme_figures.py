@@ -8,9 +8,10 @@ A figure sits in README either in a table cell (`Cell`: the table whose header l
 (`Phrase`: a `str.format` template whose fixed words find the sentence and whose `{}` fields hold
 the numbers). Its `keys` name JSON values as "file.json:path.to.value" (`list[key=value,...]`
 picks the one row of a list that matches, a value in double quotes where it holds a comma; a
-number picks by index). `--write` refuses, writing
-nothing, when any figure's place cannot be found exactly once, so it never corrupts README; it
-leaves alone the figures whose results file does not exist yet. Needs only the standard library.
+number picks by index). `--write` refuses, writing nothing, when any figure's place cannot be
+found exactly once, or when the results no longer bear out a sentence around a figure (`holds`),
+so it never corrupts README; it leaves alone the figures whose results file does not exist yet.
+Needs only the standard library.
 
 To re-point a figure after a benchmark's output changes, edit its entry in `figures()`.
 """
@@ -299,16 +300,17 @@ def check(text: str, figure_list: Sequence[Figure], results: Path = RESULTS) -> 
 
 
 def rewrite(text: str, figure_list: Sequence[Figure], results: Path = RESULTS) -> tuple[str, Report]:
-    """README text with every figure rewritten from its results file, and what was skipped.
+    """README text with every figure rewritten from its results file, and the check of it
+    (whose `missing` lists the figures left alone for want of their results file).
 
     Raises LocationError, changing nothing, when any figure's place or value cannot be found,
     or when the rewritten text would still not show every figure."""
-    new, skipped, broken = text, [], []
+    new, broken = text, []
     for figure in figure_list:
         try:
             new = set_figure(new, figure, results)
-        except MissingResult as error:
-            skipped.append(f"{figure.label()}: {error}")
+        except MissingResult:
+            continue
         except (LocationError, KeyError, ValueError) as error:
             broken.append(f"{figure.label()}: {error}")
     if broken:
