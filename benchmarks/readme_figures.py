@@ -622,13 +622,26 @@ def reinforce_figures(results: Path) -> list[Figure]:
         lambda envs, optimizer, lr, value_lr, gamma: [
             envs, holds(optimizer == "adam" and lr == value_lr, sci(lr),
                         "the policy and the baseline share one Adam learning rate"), gamma]))
-    names = [f"reinforce_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
-    if all(_has_provenance(name, results) for name in names):  # files written before had no load
+    # files written before provenance recorded no load: a phrase per regenerated file
+    cartpole, acrobot = (f"reinforce_{e}.json" for e in ("CartPole-v1", "Acrobot-v1"))
+    loads = []
+    if _has_provenance(cartpole, results):
+        loads += load_keys(cartpole, results)
         figures.append(Figure(
-            Phrase("greedy episodes per seed; 1-minute load average {:.1f} / {:.1f} at the start and "
-                   "{:.1f} / {:.1f} at the end on CartPole / Acrobot;"),
-            tuple(key for i in (0, 1) for key in (load_keys(names[0], results)[i],
-                                                   load_keys(names[1], results)[i]))))
+            Phrase("greedy episodes per seed; 1-minute load average {:.1f} at the start and {:.1f} at "
+                   "the end on CartPole"), load_keys(cartpole, results)))
+    if _has_provenance(acrobot, results):
+        loads += load_keys(acrobot, results)
+        figures.append(Figure(Phrase("at the end on CartPole, {:.1f} and {:.1f} on Acrobot;"),
+                              load_keys(acrobot, results)))
+    if loads:
+        figures.append(Figure(
+            Phrase("The steps/s column is wall-clock time on a {} machine (those load averages "
+                   "against {} cores),"),
+            (*loads, f"{cartpole}:provenance.cores"),
+            lambda *loads_and_cores: [holds(max(loads_and_cores[:-1]) > loads_and_cores[-1],
+                                            "busy", "the load average exceeded the cores"),
+                                      loads_and_cores[-1]]))
     figures.append(Figure(
         Phrase("weights, the baseline {} at the end;"),
         tuple(f"reinforce_{e}.json:runs.{b}.mean" for e in ("CartPole-v1", "Acrobot-v1")

@@ -304,7 +304,7 @@ PREDATES_PROVENANCE = {
     "dqn_Acrobot-v1.json", "dqn_CartPole-v1.json", "env_throughput.json",
     "env_throughput_run1.json", "env_throughput_run2.json",
     "reinforce_Acrobot-v1.json",
-    "reinforce_CartPole-v1.json", "sweep_scaling.json",
+    "sweep_scaling.json",
 }
 
 
