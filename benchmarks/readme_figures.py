@@ -632,7 +632,8 @@ def reinforce_figures(results: Path) -> list[Figure]:
                    "the end on CartPole"), load_keys(cartpole, results)))
     if _has_provenance(acrobot, results):
         loads += load_keys(acrobot, results)
-        figures.append(Figure(Phrase("at the end on CartPole, {:.1f} and {:.1f} on Acrobot;"),
+        figures.append(Figure(Phrase("at the end on CartPole, {:.1f} and {:.1f} on Acrobot; "
+                                     "`results/reinforce_*.json`"),
                               load_keys(acrobot, results)))
     if loads:
         figures.append(Figure(

@@ -303,7 +303,6 @@ def test_every_benchmark_that_writes_results_records_provenance():
 PREDATES_PROVENANCE = {
     "dqn_Acrobot-v1.json", "dqn_CartPole-v1.json", "env_throughput.json",
     "env_throughput_run1.json", "env_throughput_run2.json",
-    "reinforce_Acrobot-v1.json",
     "sweep_scaling.json",
 }
 
