@@ -780,14 +780,16 @@ def dqn_figures(results: Path) -> list[Figure]:
                "{} greedy episodes per seed;"),
         (d + "num_seeds", d + "config.total_timesteps", d + "eval_episodes"),
         lambda seeds, total, episodes: [seeds, steps(total), episodes]))
-    names = [f"dqn_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
-    if all(_has_provenance(name, results) for name in names):  # files written before: other keys
+    # files written before provenance kept the load under other keys: a phrase per regenerated file
+    cartpole, acrobot = (f"dqn_{e}.json" for e in ("CartPole-v1", "Acrobot-v1"))
+    if _has_provenance(cartpole, results):
         figures.append(Figure(
             Phrase("PureJaxRL's DQN beside it on the same environments; 1-minute load average "
-                   "{:.1f} / {:.1f} at the start and {:.1f} / {:.1f} at the end on CartPole / "
-                   "Acrobot;"),
-            tuple(key for i in (0, 1) for key in (load_keys(names[0], results)[i],
-                                                   load_keys(names[1], results)[i]))))
+                   "{:.1f} at the start and {:.1f} at the end on CartPole"),
+            load_keys(cartpole, results)))
+    if _has_provenance(acrobot, results):
+        figures.append(Figure(Phrase("at the end on CartPole, {:.1f} and {:.1f} on Acrobot; "
+                                     "`results/dqn_*.json`"), load_keys(acrobot, results)))
     speed = "dqn_speed_CartPole-v1.json"
     figures.append(Figure(
         Phrase("(interleaved, best of {}, {}-core Xeon, 1-minute load average {:.1f} before and "
