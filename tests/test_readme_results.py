@@ -301,7 +301,7 @@ def test_every_benchmark_that_writes_results_records_provenance():
 # Results written before the provenance block existed. Drop a name once its file is regenerated
 # (each benchmark now writes provenance); the set is empty when results/ is all regenerated.
 PREDATES_PROVENANCE = {
-    "dqn_Acrobot-v1.json", "env_throughput.json",
+    "env_throughput.json",
     "env_throughput_run1.json", "env_throughput_run2.json",
     "sweep_scaling.json",
 }
