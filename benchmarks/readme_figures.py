@@ -594,6 +594,12 @@ def ppo_figures(results: Path) -> list[Figure]:
         tuple(f"ppo_{e}.json:{r}{n}" for r in (ratio, cpu_ratio)
               for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds")),
         lambda *ratios: [*ratios, holds(max(ratios) < 1.5, "not", "rljax is below 1.5x")]))
+    for objective in ("kl_penalty", "none"):
+        g = f"ppo_CartPole-v1_{objective}.json:greedy_eval."
+        figures.append(Figure(
+            Phrase(objective + " {:.1f} (lowest seed {:.1f}, {}/{} seeds 500)"),
+            (g + "mean", g + "min", g + "num_seeds_at_500", g + "per_run"),
+            lambda mean, low, n, runs: [mean, low, n, len(runs)]))
     figures.append(Figure(
         Phrase("2-core Xeon, 1-minute load average {:.1f} at the start and {:.1f} at the end on "
                "CartPole, {:.1f} and {:.1f} on Acrobot;"),
