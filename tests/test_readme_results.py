@@ -302,7 +302,6 @@ def test_every_benchmark_that_writes_results_records_provenance():
 # (each benchmark now writes provenance); the set is empty when results/ is all regenerated.
 PREDATES_PROVENANCE = {
     "env_throughput.json",
-    "sweep_scaling.json",
 }
 
 
