@@ -476,10 +476,10 @@ def throughput_figures(results: Path) -> list[Figure]:
     vector = [f"env_throughput.json:results[env_id=CartPole-v1,impl={impl},num_envs={n}]"
               ".steps_per_second" for n in (64, 1024, 4096) for impl in ("rljax", "gymnasium-vector")]
     figures.append(Figure(
-        Phrase("numbers only on a reset, is {} from 1024 envs up."), tuple(vector),
-        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v1k > r1k and v4k > r4k, "faster",
+        Phrase("numbers only on a reset, is {} at 4096 envs and slower at 1024 and below."), tuple(vector),
+        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v1k < r1k and v4k > r4k, "faster",
                                                     "numpy's CartPoleVectorEnv overtakes rljax "
-                                                    "from 1024 envs up")]))
+                                                    "at 4096 envs only")]))
     block = "provenance" if _has_provenance("env_throughput.json", results) else "machine"
     figures.append(Figure(Phrase("compile timed apart; {}-core Intel Xeon, jax {}, 1-minute load "
                                  "average {:.1f} at the start, {:.1f} at the end;"),

@@ -300,9 +300,7 @@ def test_every_benchmark_that_writes_results_records_provenance():
 
 # Results written before the provenance block existed. Drop a name once its file is regenerated
 # (each benchmark now writes provenance); the set is empty when results/ is all regenerated.
-PREDATES_PROVENANCE = {
-    "env_throughput.json",
-}
+PREDATES_PROVENANCE: set[str] = set()
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in RESULTS.glob("*.json")))
