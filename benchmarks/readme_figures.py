@@ -886,6 +886,25 @@ def sweep_figures(results: Path) -> list[Figure]:
     return figures
 
 
+def compile_time_figures(results: Path) -> list[Figure]:
+    c = "compile_time.json:"
+    ppo = lambda seeds: f"{c}compile[program=ppo,seeds={seeds}].median_total_s"  # noqa: E731
+    ratio = lambda seeds: f"{c}ppo_compile_over_purejaxrl.{seeds}"  # noqa: E731
+    return [
+        Figure(Phrase("compile_time: 1-minute load average {:.1f} at the start, {:.1f} at the end;"),
+               load_keys("compile_time.json", results)),
+        Figure(Phrase("--total-timesteps 40960` {:.1f} s cold, {:.1f} s warm;"),
+               (c + "cli.0.cold_wall_s", c + "cli.0.warm_wall_s")),
+        Figure(Phrase("`rljax reproduce --quick` {:.1f} s cold, {:.1f} s warm. The two"),
+               (c + "cli.1.cold_wall_s", c + "cli.1.warm_wall_s")),
+        Figure(Phrase("train runs wrote {}\nmetrics.csv files."), (c + "cli.0.identical_metrics_csv",),
+               lambda same: [holds(same, "byte-identical", "the cold and warm runs' metrics.csv match")]),
+        Figure(Phrase("takes {:.1f} s for 1 seed"), (ppo(1),)),
+        Figure(Phrase("and {:.1f} s for 8 vmapped seeds here, {:.2f}x and {:.2f}x PureJaxRL's"),
+               (ppo(8), ratio(1), ratio(8))),
+    ]
+
+
 def figures(results: Path = RESULTS) -> list[Figure]:
     """Every figure README quotes from a results file (some depend on what the files hold)."""
     results = Path(results)
@@ -893,6 +912,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
         *parity_figures(results), *throughput_figures(results), *algorithm_figures(results),
         *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
+        *compile_time_figures(results),
     ]
 
 
