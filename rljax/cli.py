@@ -301,8 +301,6 @@ class Progress:
 
     def compiling(self, compile_call: Callable[[], Any]) -> tuple[Any, float, bool]:
         """Run `compile_call()` showing its elapsed time; returns (result, seconds, cached)."""
-        import threading
-
         import jax
 
         hits = []
@@ -366,9 +364,8 @@ class Progress:
 # commands
 
 
-# Host calls per run when a progress bar is shown, and checkpoints per run by default.
+# Host calls per run when a progress bar is shown (checkpoints per run: DEFAULT_CHUNKS).
 PROGRESS_CHUNKS = 50
-DEFAULT_CHECKPOINTS = 10
 
 
 def _seed_program(algo: Any, num_iterations: int) -> Any:
