@@ -8,6 +8,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 import dqn_probe_envs  # noqa: F401  (registers the probe environments)
@@ -448,3 +449,83 @@ def test_polyak_target_is_the_running_average_of_the_online_params_by_hand():
     assert updates == 5
     # the average lags the online network (it is not a copy)
     assert not _bitwise_equal(state.target_params, state.params)
+
+
+# --- several gradient steps per iteration, gradient-norm clipping -------------------------
+
+
+def _adam_on_output_bias(q0: float, target: float, lr: float, steps: int,
+                         max_grad_norm: float = 0.0) -> tuple[float, list[float]]:
+    """Adam (b1 0.9, b2 0.999, eps 1e-8; Kingma and Ba's bias correction) on one scalar
+    Q(s, 0) with loss (Q - target)^2, its gradient first clipped to `max_grad_norm` (0: never),
+    in float64. Returns (Q after `steps` updates, the loss at each update)."""
+    q, m, v, losses = q0, 0.0, 0.0, []
+    for t in range(1, steps + 1):
+        losses.append((q - target) ** 2)
+        grad = 2.0 * (q - target)
+        if max_grad_norm > 0 and abs(grad) > max_grad_norm:
+            grad *= max_grad_norm / abs(grad)
+        m = 0.9 * m + 0.1 * grad
+        v = 0.999 * v + 0.001 * grad**2
+        q -= lr * (m / (1 - 0.9**t)) / (np.sqrt(v / (1 - 0.999**t)) + 1e-8)
+    return q, losses
+
+
+def _probe_config(**fields) -> dqn.Config:
+    """The truncated probe with learning only in the 4th (last) iteration; no target update."""
+    return dqn.Config(
+        env_id="dqn-probe-truncated", total_timesteps=4, num_envs=1, train_frequency=1,
+        buffer_size=8, batch_size=4, learning_starts=3, target_update_interval=1000,
+        hidden_sizes=(4,), gamma=0.5, epsilon_start=0.0, epsilon_end=0.0, **fields,
+    )
+
+
+@pytest.mark.parametrize("gradient_steps", [1, 3])
+def test_gradient_steps_are_that_many_adam_updates_against_one_fixed_target(gradient_steps):
+    """Online Q = (2, 1), target Q = (0, 3): y = 1 + 0.5 * 3 = 2.5 at every step, since the
+    target network stays fixed through the iteration's steps. Only Q(., 0)'s output bias has a
+    gradient, so the run must equal `gradient_steps` scalar Adam updates computed by hand."""
+    lr = 0.2
+    config = _probe_config(learning_rate=lr, gradient_steps=gradient_steps)
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
+                          target_params=_constant_q_params(config, [0.0, 3.0]))
+    state, metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    expected_q, losses = _adam_on_output_bias(2.0, 2.5, lr, gradient_steps)
+    q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
+    np.testing.assert_allclose(np.asarray(q), [expected_q, 1.0], rtol=1e-5)
+    np.testing.assert_allclose(float(metrics["q_loss"][3]), np.mean(losses), rtol=1e-5)
+    np.testing.assert_array_equal(np.asarray(metrics["q_loss"][:3]), 0.0)
+    assert int(state.gradient_steps) == gradient_steps
+    assert int(optax.tree_utils.tree_get(state.opt_state, "count")) == gradient_steps
+    chex.assert_trees_all_equal(state.target_params, _constant_q_params(config, [0.0, 3.0]))
+
+
+def test_gradient_steps_are_counted_over_a_whole_run():
+    """TINY learns in the iterations after env step 40 (every 4 env steps): 90 iterations."""
+    config = dataclasses.replace(TINY, gradient_steps=5)
+    state, _ = jax.jit(dqn.train)(jax.random.key(0), config)
+    assert int(state.gradient_steps) == 5 * (400 - 40) // 4
+
+
+def test_max_grad_norm_clips_each_gradient_before_adam():
+    """Gradients -1.0 then -0.6 (lr 0.2 moves Q from 2 to 2.2): clipped to norm 0.5 both are
+    -0.5, so the second Adam step is a full lr; unclipped it is 0.957 lr (by hand)."""
+    expected_clipped, _ = _adam_on_output_bias(2.0, 2.5, 0.2, 2, max_grad_norm=0.5)
+    expected_plain, _ = _adam_on_output_bias(2.0, 2.5, 0.2, 2)
+    assert abs(expected_clipped - expected_plain) > 5e-3  # the probe tells them apart
+    for max_grad_norm, expected in ((0.5, expected_clipped), (0.0, expected_plain)):
+        config = _probe_config(learning_rate=0.2, gradient_steps=2, max_grad_norm=max_grad_norm)
+        state = dqn.init(jax.random.key(0), config)
+        state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
+                              target_params=_constant_q_params(config, [0.0, 3.0]))
+        state, _ = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+        q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
+        np.testing.assert_allclose(float(q[0]), expected, rtol=1e-5)
+
+
+@pytest.mark.parametrize("field, value", [("gradient_steps", 0), ("gradient_steps", 1.5),
+                                          ("max_grad_norm", -1.0), ("max_grad_norm", "10")])
+def test_new_dqn_fields_refuse_bad_values_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        dqn.Config(**{field: value})

@@ -76,10 +76,16 @@ class Config:
     target_update_interval: int = static(
         500, "env steps between target updates; a multiple of train_frequency"
     )
+    gradient_steps: int = static(
+        1, "gradient steps per iteration (every train_frequency env steps), each on a fresh batch"
+    )
     hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)")
     double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation")
     loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
     learning_rate: float = leaf(2.5e-4, "Adam step size")
+    max_grad_norm: float = static(
+        0.0, "clip each gradient to this global norm (SB3 uses 10); 0 leaves it unclipped"
+    )
     gamma: float = leaf(0.99, "discount factor in [0, 1]")
     tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging")
     epsilon_start: float = leaf(1.0, "exploration epsilon at step 0, in [0, 1]")
@@ -98,6 +104,7 @@ class Config:
             "batch_size",
             "train_frequency",
             "target_update_interval",
+            "gradient_steps",
         )
         if (
             isinstance(self.learning_starts, bool)
@@ -138,6 +145,13 @@ class Config:
             raise ValueError(f"Config.double_dqn = {self.double_dqn!r} is invalid: must be a bool")
         check_choice(self, "loss", LOSSES)
         check(self, "learning_rate", lambda v: v > 0, "must be > 0")
+        if isinstance(self.max_grad_norm, bool) or not (
+            isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm >= 0
+        ):
+            raise ValueError(
+                f"Config.max_grad_norm = {self.max_grad_norm!r} is invalid: must be a number >= 0 "
+                "(0: no clipping)"
+            )
         check(self, "gamma", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
         check(self, "tau", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
         check(self, "epsilon_start", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
@@ -191,8 +205,11 @@ def _network_for(config: Config, env: Any, env_params: Any) -> QNetwork:
 
 
 def make_optimizer(config: Config) -> optax.GradientTransformation:
-    """Adam with the (possibly traced) learning rate."""
-    return optax.adam(config.learning_rate)
+    """Adam with the (possibly traced) learning rate, after the global-norm clip if one is set."""
+    adam = optax.adam(config.learning_rate)
+    if config.max_grad_norm > 0:
+        return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
+    return adam
 
 
 def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
@@ -321,9 +338,9 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
     optimizer = make_optimizer(config)
     dtype = jnp.result_type(float)
 
-    def gradient_step(operand):
-        params, opt_state, diverged = operand
-        batch = replay.sample(buffer, sample_key, config.batch_size)
+    def one_gradient_step(carry, batch_key):
+        params, opt_state, diverged = carry
+        batch = replay.sample(buffer, batch_key, config.batch_size)
         (loss, q_mean), grads = jax.value_and_grad(td_loss, has_aux=True)(
             params, state.target_params, batch, network, config
         )
@@ -336,7 +353,16 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
         (params, opt_state), diverged = guarded_update(
             diverged, finite, (new_params, new_opt_state), (params, opt_state)
         )
-        return params, opt_state, diverged, loss.astype(dtype), q_mean.astype(dtype)
+        return (params, opt_state, diverged), (loss.astype(dtype), q_mean.astype(dtype))
+
+    def gradient_step(operand):
+        if config.gradient_steps == 1:  # the one-step program stays as it was, key included
+            carry, (loss, q_mean) = one_gradient_step(operand, sample_key)
+        else:  # several steps on fresh batches, all against this iteration's target network
+            batch_keys = jax.random.split(sample_key, config.gradient_steps)
+            carry, (losses, q_means) = jax.lax.scan(one_gradient_step, operand, batch_keys)
+            loss, q_mean = losses.mean(), q_means.mean()
+        return (*carry, loss, q_mean)
 
     def no_step(operand):
         params, opt_state, diverged = operand
@@ -364,7 +390,7 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
         buffer=buffer,
         rng=rng,
         iteration=state.iteration + 1,
-        gradient_steps=state.gradient_steps + learn.astype(jnp.int32),
+        gradient_steps=state.gradient_steps + learn.astype(jnp.int32) * config.gradient_steps,
         diverged=diverged,
         episode_return=episode_return,
         episode_length=episode_length,
@@ -389,7 +415,8 @@ def run(
 ) -> tuple[TrainState, dict[str, jax.Array]]:
     """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations].
 
-    q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts).
+    q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts); with
+    `gradient_steps` > 1 they are the means over the iteration's gradient steps.
     """
     env, env_params = rljax.make(config.env_id)
     network = _network_for(config, env, env_params)
