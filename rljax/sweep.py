@@ -286,15 +286,22 @@ def _assemble(config, static_grid, leaf_grid, groups, num_seeds) -> dict[str, An
     points = [p for g in groups for p in g["points"]]
     grid_values = {f: [getattr(p, f) for p in points] for f in fields}
     metric_names = groups[0]["metrics"].keys()
-    longest = max(g["metrics"]["env_steps"].shape[2] for g in groups)
 
-    def pad_iterations(x):
-        if x.shape[2] == longest:
+    def pad_to(x, shape):
+        """NaN-pad a metric [points, seeds, iterations, ...] to `shape` (static grid points may
+        differ in iterations and in per-iteration shapes such as num_envs)."""
+        if x.shape[2:] == shape:
             return x
-        padding = np.full((*x.shape[:2], longest - x.shape[2], *x.shape[3:]), np.nan)
-        return np.concatenate([x.astype(float), padding], axis=2)
+        padded = np.full((*x.shape[:2], *shape), np.nan)
+        padded[tuple(slice(0, n) for n in x.shape)] = x
+        return padded
 
-    metrics = {k: np.concatenate([pad_iterations(g["metrics"][k]) for g in groups]) for k in metric_names}
+    def merged(name):
+        parts = [g["metrics"][name] for g in groups]
+        shape = tuple(np.max([p.shape[2:] for p in parts], axis=0))
+        return np.concatenate([pad_to(p, shape) for p in parts])
+
+    metrics = {k: merged(k) for k in metric_names}
     eval_returns = np.concatenate([g["eval_returns"] for g in groups])
     summary = []
     for i, point in enumerate(points):

@@ -50,6 +50,21 @@ def test_static_grid_runs_one_program_per_value():
     assert np.isnan(steps[1, 0, 2:]).all() and steps[1, 0, 1] == 4 * 16 * 2
 
 
+@pytest.mark.timeout(120)
+def test_static_grid_pads_per_env_metrics_to_the_widest_point():
+    """REINFORCE's episode_returns is [iterations, num_envs]: a num_envs grid [2, 3] gives
+    [2, seeds, iterations, 3] with the 2-env point's third column NaN."""
+    from rljax.algos import reinforce
+
+    config = tiny_config("reinforce")
+    result = sweep.sweep(reinforce, jax.random.key(0), config, num_seeds=1,
+                         grid={"num_envs": [2, 3]}, num_eval_episodes=1)
+    returns = result["metrics"]["episode_returns"]
+    assert returns.shape[0] == 2 and returns.shape[-1] == 3
+    assert np.isnan(returns[0, :, :, 2]).all() and np.isfinite(returns[0, :, :config.num_iterations // 2, :2]).all()
+    assert np.isfinite(returns[1, 0, : returns.shape[2] // 2]).all()
+
+
 def test_unknown_grid_field_and_bad_values_are_rejected():
     with pytest.raises(ValueError, match="'learning_rat' is not a Config field"):
         sweep.sweep(ppo, jax.random.key(0), tiny_config("ppo"), grid={"learning_rat": [1.0]})
