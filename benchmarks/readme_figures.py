@@ -418,6 +418,15 @@ DQN = "| env | mean | min | max | IQM [95% CI] | PureJaxRL mean |"
 DQN_SPEED = "| CartPole-v1 env steps/s |"
 Q_LEARNING = "| map (slippery) |"
 SWEEP = "| algorithm | seeds | 1 device |"
+ROBUSTNESS = "| algorithm | env (32 seeds) | mean |"
+PRESETS = "| preset | env | budget |"
+TIME_TO_SOLVE = "| CartPole-v1, 8 seeds | env steps per seed |"
+
+ROBUSTNESS_ROWS = {
+    "ppo": "PPO", "reinforce": "REINFORCE", "reinforce_baseline": "REINFORCE + baseline",
+    "dqn": "DQN",
+}
+PRESET_ROWS = {"ppo": "PPO", "dqn": "DQN", "reinforce": "REINFORCE + baseline"}
 
 # The policies benchmarks/env_parity.py compares each env under (its rows' "policy").
 PARITY_POLICIES = {"CartPole-v1": ("random", "balancing"), "Acrobot-v1": ("random", "swinging")}
@@ -905,6 +914,86 @@ def compile_time_figures(results: Path) -> list[Figure]:
     ]
 
 
+def target_text(target: float | None, floor: float | None) -> str:
+    """A cell: the issue's target for a row ("mean >= 490, every seed >= 450"), or "reported"."""
+    if target is None:
+        return "reported"
+    return f"mean >= {target:g}" + ("" if floor is None else f", every seed >= {floor:g}")
+
+
+def met_text(meets: bool | None) -> str:
+    return "-" if meets is None else ("yes" if meets else "**no**")
+
+
+def robustness_figures(results: Path) -> list[Figure]:
+    if not (results / "robustness.json").exists():
+        return []
+    cells = json.loads((results / "robustness.json").read_text())["cells"]
+    figures = []
+    for name in cells:
+        algo, env = name.split("/")
+        row = (ROBUSTNESS_ROWS[algo], env)
+        r = f"robustness.json:cells.{name}."
+        figures += [
+            Figure(Cell(ROBUSTNESS, row, "mean"), (r + "mean",), "{:.1f}"),
+            Figure(Cell(ROBUSTNESS, row, "IQM [95% CI]"), (r + "iqm", r + "iqm_ci95"),
+                   lambda v, ci: f"{v:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"),
+            Figure(Cell(ROBUSTNESS, row, "worst seed"), (r + "min",), "{:.1f}"),
+            Figure(Cell(ROBUSTNESS, row, "target"), (r + "target_mean", r + "target_floor"),
+                   target_text),
+            Figure(Cell(ROBUSTNESS, row, "met"), (r + "meets_target",), met_text),
+        ]
+    figures += [Figure(Phrase("(`python benchmarks/robustness.py`; 1-minute load average {:.1f} at "
+                              "the start, {:.1f} at the end;"), load_keys("robustness.json", results))]
+    return figures
+
+
+def preset_figures(results: Path) -> list[Figure]:
+    if not (results / "presets.json").exists():
+        return []
+    data = json.loads((results / "presets.json").read_text())
+    figures = []
+    for name in data["cells"]:
+        algo, env = name.split("/")
+        row = (PRESET_ROWS[algo], env)
+        r = f"presets.json:cells.{name}."
+        figures += [
+            Figure(Cell(PRESETS, row, "budget"), (r + "env_steps_budget",), steps),
+            Figure(Cell(PRESETS, row, "mean"), (r + "mean",), "{:.1f}"),
+            Figure(Cell(PRESETS, row, "IQM [95% CI]"), (r + "iqm", r + "iqm_ci95"),
+                   lambda v, ci: f"{v:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"),
+            Figure(Cell(PRESETS, row, "lowest seed"), (r + "min",), "{:.1f}"),
+            Figure(Cell(PRESETS, row, "target"), (r + "target_mean", r + "target_floor"),
+                   target_text),
+            Figure(Cell(PRESETS, row, "met"), (r + "meets_target",), met_text),
+        ]
+        if env == "CartPole-v1":
+            tts = (f"rljax {PRESET_ROWS[algo]} (tuned)",)
+            figures += [
+                Figure(Cell(TIME_TO_SOLVE, tts, "env steps per seed"), (r + "env_steps_budget",), steps),
+                Figure(Cell(TIME_TO_SOLVE, tts, "mean"), (r + "mean",), "{:.1f}"),
+                Figure(Cell(TIME_TO_SOLVE, tts, "lowest seed"), (r + "min",), "{:.1f}"),
+                Figure(Cell(TIME_TO_SOLVE, tts, "wall-clock s, compile included"), (r + "wall_s",
+                       r + "solved_every_seed"),
+                       lambda wall, solved: f"{wall:.0f}" if solved else f"{wall:.0f} (not solved)"),
+            ]
+    for algo in data.get("stable_baselines3", {}).get("algorithms", {}):
+        tts = (f"SB3 {algo.upper()} (zoo)",)
+        r = f"presets.json:stable_baselines3.algorithms.{algo}."
+        figures += [
+            Figure(Cell(TIME_TO_SOLVE, tts, "env steps per seed"), (r + "timesteps",), steps),
+            Figure(Cell(TIME_TO_SOLVE, tts, "mean"), (r + "mean",), "{:.1f}"),
+            Figure(Cell(TIME_TO_SOLVE, tts, "lowest seed"), (r + "min",), "{:.1f}"),
+            Figure(Cell(TIME_TO_SOLVE, tts, "wall-clock s, compile included"),
+                   (r + "wall_s", r + "solved_every_seed"),
+                   lambda wall, solved: f"{wall:.0f}" if solved else f"{wall:.0f} (not solved)"),
+        ]
+    figures += [Figure(Phrase("(`python benchmarks/presets.py --sb3-python <venv>`; 1-minute load "
+                              "average {:.1f} at the start, {:.1f} at the end;"),
+                       load_keys("presets.json", results))]
+    return figures
+
+
 def figures(results: Path = RESULTS) -> list[Figure]:
     """Every figure README quotes from a results file (some depend on what the files hold)."""
     results = Path(results)
@@ -912,7 +1001,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
         *parity_figures(results), *throughput_figures(results), *algorithm_figures(results),
         *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
-        *compile_time_figures(results),
+        *compile_time_figures(results), *robustness_figures(results), *preset_figures(results),
     ]
 
 

@@ -74,6 +74,9 @@ class RunOptions:
     (Ctrl-C, SIGTERM) continues with `rljax resume`"""
     progress: bool = True
     """show the compiling phase and a progress bar (updated between chunks of iterations)"""
+    tuned: bool = False
+    """start from the algorithm's tuned preset for --env (rljax.ALGO.tuned: its budget
+    included); the other Config flags given override the preset's fields"""
 
 
 def _flag_type(default: Any) -> Any:
@@ -107,16 +110,40 @@ def options_class(algo_name: str, config_cls: type) -> type:
     return cls
 
 
-def _split_options(values: Any, config_cls: type) -> tuple[RunOptions, Any]:
+def _split_options(values: Any, algo: Any, args: list[str]) -> tuple[RunOptions, Any]:
+    """(RunOptions, Config) from parsed flags; with --tuned the Config starts from the preset,
+    and only the Config flags present in `args` override its fields."""
     run_names = {f.name for f in dataclasses.fields(RunOptions)}
     as_dict = dataclasses.asdict(values)
     options = RunOptions(**{k: as_dict[k] for k in run_names})
     config_values = {k: v for k, v in as_dict.items() if k not in run_names}
     try:
-        config = config_cls(**config_values)
+        if options.tuned and not hasattr(algo, "tuned"):
+            raise UsageError(f"--tuned: {algo.Config.ALGORITHM} has no tuned presets")
+        if options.tuned:
+            given = _given_fields(args, config_values)
+            overrides = {k: config_values[k] for k in given if k != "env_id"}
+            config = algo.tuned(config_values["env_id"], **overrides)
+        else:
+            config = algo.Config(**config_values)
     except (ValueError, TypeError) as error:
         raise UsageError(str(error)) from None
     return options, config
+
+
+def _given_fields(args: list[str], names: Any) -> set[str]:
+    """The Config fields among `names` that `args` sets (--field, --no-field, --env)."""
+    given = set()
+    for arg in _normalise_flags(args):
+        if not arg.startswith("--"):
+            continue
+        flag = arg[2:].split("=", 1)[0]
+        field = "env_id" if flag == "env" else flag.replace("-", "_")
+        if field not in names and field.startswith("no_"):
+            field = field[3:]
+        if field in names:
+            given.add(field)
+    return given
 
 
 def _normalise_flags(args: list[str]) -> list[str]:
@@ -466,7 +493,7 @@ def command_train(args: list[str]) -> int:
     except ValueError as error:
         raise UsageError(f"rljax train: {error}") from None
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax train {algo_name}")
-    options, config = _split_options(values, algo.Config)
+    options, config = _split_options(values, algo, rest)
     for name in ("seeds", "eval_episodes", "chunks"):
         value = getattr(options, name)
         if value is not None and value < 1:
@@ -551,6 +578,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "seed": options.seed,
         "eval_episodes": options.eval_episodes,
         "chunks": options.chunks,
+        "tuned": options.tuned,
     }
     total = config.num_iterations
     if resume is None:
@@ -673,7 +701,7 @@ def command_resume(args: list[str]) -> int:
     iterations = int(ckpt.extra.get("iterations", 0))
     options = RunOptions(seeds=info["seeds"], seed=info["seed"], out=str(path),
                          eval_episodes=info["eval_episodes"], chunks=info["chunks"],
-                         progress=values.progress)
+                         progress=values.progress, tuned=info.get("tuned", False))
     resume = {"iterations": iterations, "state": ckpt.state, "metrics": ckpt.metrics}
     return _train_into(path, info["algo"], algos.get(info["algo"]), ckpt.config, options, resume)
 
@@ -881,7 +909,7 @@ def command_sweep(args: list[str]) -> int:
         raise UsageError(f"rljax sweep: {error}") from None
     grid_args, rest = _take_grid(rest)
     values = _parse(options_class(algo_name, algo.Config), rest, f"rljax sweep {algo_name}")
-    options, config = _split_options(values, algo.Config)
+    options, config = _split_options(values, algo, rest)
     for name in ("seeds", "eval_episodes"):
         if getattr(options, name) < 1:
             raise UsageError(f"rljax sweep: --{name.replace('_', '-')} must be a positive integer")
@@ -909,7 +937,8 @@ def command_sweep(args: list[str]) -> int:
 
     write_json(folder / "config.json", {"algo": algo_name, "config": to_dict(config), "grid": grid,
                                         "seeds": options.seeds, "seed": options.seed,
-                                        "eval_episodes": options.eval_episodes})
+                                        "eval_episodes": options.eval_episodes,
+                                        "tuned": options.tuned})
     # per-member metrics: one csv per grid point, a row per iteration per seed
     runs = []
     for i, _ in enumerate(result["summary"]):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import numbers
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, NamedTuple
 
 import jax
 import numpy as np
@@ -228,3 +228,34 @@ def stack(configs: list[Any]) -> Any:
                     "static fields fix the program; run one program per value"
                 )
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *configs)
+
+
+class Preset(NamedTuple):
+    """A tuned Config for one environment: its fields (beyond env_id) and where they came from."""
+
+    fields: dict[str, Any]
+    source: str
+
+
+def tuned_config(config_cls: type, presets: dict[str, Preset], env_id: str, overrides: dict) -> Any:
+    """`config_cls(env_id=env_id, **presets[env_id].fields, **overrides)`, validated.
+
+    ValueError if `env_id` has no preset (listing the ids that have one); TypeError naming an
+    override that is not a field of `config_cls` (listing the fields).
+    """
+    algorithm = getattr(config_cls, "ALGORITHM", config_cls.__name__)
+    if env_id not in presets:
+        raise ValueError(
+            f"env_id = {env_id!r} has no tuned {algorithm} preset; presets exist for: "
+            + ", ".join(repr(i) for i in presets)
+        )
+    names = [f.name for f in dataclasses.fields(config_cls)]
+    unknown = sorted(set(overrides) - set(names))
+    if unknown or "env_id" in overrides:
+        bad = unknown or ["env_id"]
+        raise TypeError(
+            f"tuned({env_id!r}) got override(s) {', '.join(bad)} that "
+            + ("set the env twice (it is the first argument)" if not unknown else
+               f"are not {algorithm} Config fields; fields: {', '.join(n for n in names if n != 'env_id')}")
+        )
+    return config_cls(env_id=env_id, **{**presets[env_id].fields, **overrides})

@@ -121,6 +121,26 @@ def test_value_loss_clips_a_move_down_and_leaves_a_move_inside_the_band():
     np.testing.assert_allclose(loss, 0.5 * (0.64 + 0.01 + 9.0) / 3, rtol=1e-5)
 
 
+def test_reward_scale_scales_the_rewards_gae_sees_and_nothing_else():
+    """Probe-ConstantReward-v0 pays 1 and terminates: every target is the scaled reward (no
+    bootstrap), 0.1 with reward_scale 0.1; the transitions keep the env's reward of 1."""
+    config = ppo.Config(
+        env_id="Probe-ConstantReward-v0", num_envs=2, num_steps=4, num_minibatches=1,
+        total_timesteps=8, reward_scale=0.1,
+    )
+    state = ppo.init(jax.random.key(0), config)
+    parts = ppo.make_parts(config)
+    _, transitions, _, advantages, targets = ppo.collect(state.rng, state.params, state.runner,
+                                                         config, parts)
+    np.testing.assert_allclose(targets, 0.1, rtol=1e-6)
+    np.testing.assert_allclose(advantages, 0.1 - np.asarray(transitions.extras["value"]), rtol=1e-5,
+                               atol=1e-7)
+    np.testing.assert_array_equal(np.asarray(transitions.reward), 1.0)
+    for bad in (0.0, -1.0, True, "2"):
+        with pytest.raises(ValueError, match="reward_scale"):
+            dataclasses.replace(config, reward_scale=bad)
+
+
 # ---------------------------------------------------------------------------------------------
 # Truncation, end to end through the rollout and GAE
 # ---------------------------------------------------------------------------------------------

@@ -402,3 +402,31 @@ def test_defaults_are_valid_and_derived_counts_follow():
     config = reinforce.Config()
     assert config.steps_per_iteration == config.num_envs * 500
     assert config.num_iterations == config.total_timesteps // config.steps_per_iteration
+
+
+def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_the_gradient():
+    """grad(with ent_coef c) = grad(c = 0) - c * grad[(1/N) sum_tn mask_tn H_tn], H computed
+    here from the softmax by hand (-sum p log p), never by the head under test."""
+    config = tiny("CartPole-v1", num_envs=3, baseline="value")
+    env, env_params = rljax.make(config.env_id)
+    state = reinforce.init(jax.random.key(0), config)
+    batch = reinforce.collect_episodes(jax.random.key(1), config, state.params["policy"], env, env_params)
+    coef = 0.37
+    plain = reinforce.loss_gradients(state.params, batch, config, env, env_params)
+    bonus = reinforce.loss_gradients(state.params, batch, dataclasses.replace(config, ent_coef=coef),
+                                     env, env_params)
+    net = PolicyNetwork(env.num_actions, config.policy_hidden)
+
+    def entropy_per_episode(params):
+        logits = net.apply(params, batch.obs)
+        p = jax.nn.softmax(logits.astype(jnp.float64) if logits.dtype == jnp.float64 else logits)
+        entropy = -jnp.sum(p * jnp.log(p), axis=-1)
+        return jnp.sum(jnp.where(batch.mask, entropy, 0.0)) / config.num_envs
+
+    entropy_grads = jax.grad(entropy_per_episode)(state.params["policy"])
+    expected = jax.tree.map(lambda g, h: g - coef * h, plain.policy_grads, entropy_grads)
+    chex.assert_trees_all_close(bonus.policy_grads, expected, rtol=1e-4, atol=1e-6)
+    assert float(bonus.policy_loss) == pytest.approx(float(plain.policy_loss))  # L reported alone
+    chex.assert_trees_all_equal(bonus.value_grads, plain.value_grads)
+    with pytest.raises(ValueError, match="ent_coef"):
+        dataclasses.replace(config, ent_coef=-0.1)

@@ -31,6 +31,8 @@ import optax
 import rljax
 from rljax import replay
 from rljax.config import (
+    Preset,
+    tuned_config,
     check_env_id,
     check,
     check_choice,
@@ -172,6 +174,45 @@ class Config:
     def num_iterations(self) -> int:
         """Iterations in a full run: total_timesteps // train_frequency."""
         return self.total_timesteps // self.train_frequency
+
+
+ZOO_DQN = "rl-baselines3-zoo hyperparams/dqn.yml"
+
+PRESETS: dict[str, Preset] = {
+    "CartPole-v1": Preset(
+        dict(total_timesteps=50_000, num_envs=4, learning_rate=2.3e-3, batch_size=64,
+             buffer_size=100_000, learning_starts=1_000, gamma=0.99, train_frequency=256,
+             gradient_steps=128, target_update_interval=256, epsilon_decay_steps=8_000,
+             epsilon_end=0.04, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
+        f"{ZOO_DQN} CartPole-v1 (its target sync every 10 steps is, between training phases, "
+        "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults)",
+    ),
+    "Acrobot-v1": Preset(
+        dict(total_timesteps=100_000, num_envs=4, learning_rate=6.3e-4, batch_size=128,
+             buffer_size=50_000, learning_starts=0, gamma=0.99, train_frequency=4,
+             gradient_steps=4, target_update_interval=248, epsilon_decay_steps=12_000,
+             epsilon_end=0.1, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
+        f"{ZOO_DQN} Acrobot-v1 (target interval 248, the multiple of train_frequency nearest "
+        "its 250)",
+    ),
+    "MountainCar-v0": Preset(
+        dict(total_timesteps=120_000, num_envs=4, learning_rate=4e-3, batch_size=128,
+             buffer_size=10_000, learning_starts=1_000, gamma=0.98, train_frequency=16,
+             gradient_steps=8, target_update_interval=608, epsilon_decay_steps=24_000,
+             epsilon_end=0.07, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
+        f"{ZOO_DQN} MountainCar-v0 (target interval 608, the multiple of train_frequency "
+        "nearest its 600)",
+    ),
+}
+"""Tuned Configs per environment (`tuned`); each says where its values come from."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return tuned_config(Config, PRESETS, env_id, overrides)
 
 
 @flax.struct.dataclass

@@ -20,6 +20,8 @@ import jax.numpy as jnp
 import optax
 
 from rljax.config import (
+    Preset,
+    tuned_config,
     check_env_id,
     check,
     check_choice,
@@ -72,6 +74,10 @@ class Config:
     actor_hidden: tuple = static((64, 64), "actor torso layer sizes")
     critic_hidden: tuple = static((64, 64), "critic torso layer sizes")
     activation: str = static("tanh", "torso activation: 'tanh' or 'relu'")
+    reward_scale: float = static(
+        1.0, "rewards are multiplied by this for learning (Brax's reward_scaling; metrics and "
+        "evaluation see the env's rewards), > 0"
+    )
     learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
     gamma: float = leaf(0.99, "discount, in (0, 1]")
     gae_lambda: float = leaf(0.95, "GAE lambda, in [0, 1]")
@@ -104,6 +110,12 @@ class Config:
             check_choice(self, flag, (True, False))
         check_hidden_sizes(self, "actor_hidden")
         check_hidden_sizes(self, "critic_hidden")
+        if isinstance(self.reward_scale, bool) or not (
+            isinstance(self.reward_scale, (int, float)) and self.reward_scale > 0
+        ):
+            raise ValueError(
+                f"Config.reward_scale = {self.reward_scale!r} is invalid: must be a number > 0"
+            )
         check(self, "learning_rate", lambda v: v > 0, "must be > 0")
         check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
         check(self, "gae_lambda", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
@@ -139,6 +151,52 @@ class Config:
 # ---------------------------------------------------------------------------------------------
 # Pure loss pieces (each tested against hand-computed numbers)
 # ---------------------------------------------------------------------------------------------
+
+
+ZOO_PPO = "rl-baselines3-zoo hyperparams/ppo.yml"
+
+PRESETS: dict[str, Preset] = {
+    "CartPole-v1": Preset(
+        dict(total_timesteps=100_000, num_envs=8, num_steps=32, update_epochs=20,
+             num_minibatches=1, gamma=0.98, gae_lambda=0.8, ent_coef=0.0, learning_rate=1e-3,
+             clip_value_loss=False),
+        f"{ZOO_PPO} CartPole-v1 (lr annealed as the zoo's lin_1e-3; its clip range is not annealed)",
+    ),
+    "Acrobot-v1": Preset(
+        dict(total_timesteps=1_000_000, num_envs=16, num_steps=256, update_epochs=4,
+             num_minibatches=64, gamma=0.99, gae_lambda=0.94, ent_coef=0.0, learning_rate=3e-4,
+             anneal_lr=False, clip_value_loss=False),
+        f"{ZOO_PPO} Acrobot-v1 (without its VecNormalize)",
+    ),
+    "MountainCar-v0": Preset(
+        dict(total_timesteps=1_000_000, num_envs=16, num_steps=16, update_epochs=4,
+             num_minibatches=4, gamma=0.99, gae_lambda=0.98, ent_coef=0.0, learning_rate=3e-4,
+             anneal_lr=False, clip_value_loss=False),
+        f"{ZOO_PPO} MountainCar-v0 (without its VecNormalize)",
+    ),
+    "Pendulum-v1": Preset(
+        dict(total_timesteps=500_000, num_envs=4, num_steps=1024, update_epochs=10,
+             num_minibatches=64, gamma=0.9, gae_lambda=0.95, ent_coef=0.0, learning_rate=1e-3,
+             anneal_lr=False, clip_value_loss=False),
+        f"{ZOO_PPO} Pendulum-v1 (without gSDE)",
+    ),
+    "MountainCarContinuous-v0": Preset(
+        dict(total_timesteps=500_000, num_envs=4, num_steps=256, update_epochs=10,
+             num_minibatches=4, gamma=0.9999, gae_lambda=0.9, ent_coef=0.00429,
+             learning_rate=7.77e-5, clip_eps=0.1, max_grad_norm=5.0, vf_coef=0.19,
+             anneal_lr=False, clip_value_loss=False),
+        f"{ZOO_PPO} MountainCarContinuous-v0 (without gSDE and VecNormalize)",
+    ),
+}
+"""Tuned Configs per environment (`tuned`); each says where its values come from."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return tuned_config(Config, PRESETS, env_id, overrides)
 
 
 def clipped_surrogate(ratio: jax.Array, advantages: jax.Array, clip_eps: float | jax.Array) -> jax.Array:
@@ -319,8 +377,11 @@ def collect(
         key, runner, policy, params, parts.env, parts.env_params, config.num_steps, head.to_env
     )
     next_values = network.apply(params, transitions.next_obs, method=ActorCritic.value)
+    rewards = transitions.reward
+    if config.reward_scale != 1.0:  # static: the default program has no extra multiply
+        rewards = rewards * jnp.asarray(config.reward_scale, rewards.dtype)
     advantages, targets = gae(
-        transitions.reward,
+        rewards,
         transitions.extras["value"],
         next_values,
         transitions.terminated,

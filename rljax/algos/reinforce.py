@@ -11,7 +11,9 @@ with G_t = sum_{k>=t} gamma^(k-t) R_{k+1} the exact return-to-go of the episode
 (`rljax.returns.discounted_returns`, never bootstrapped). The gamma^t factor is the textbook's
 (`discount_weighting=True`); most implementations drop it, which `discount_weighting=False` does.
 With `normalize_returns` the weights w_t are shifted and scaled to zero mean and unit standard
-deviation over the real steps of the batch before they multiply the gradient.
+deviation over the real steps of the batch before they multiply the gradient. `ent_coef` adds
+an entropy bonus per real step, in the surrogate's units (its per-step weights are of order one
+once standardised, as PPO's advantages are).
 
 Fixed shapes: an episode is at most `max_steps_in_episode` (500) steps, so an update is a
 `lax.scan` of 500 steps of N environments; once an env's episode has ended, its later steps
@@ -43,6 +45,8 @@ import optax
 
 import rljax.envs
 from rljax.config import (
+    Preset,
+    tuned_config,
     check_env_id,
     check,
     check_choice,
@@ -95,6 +99,9 @@ class Config:
         3e-3, "baseline step size (always Adam, so a policy step-size sweep leaves V sane)"
     )
     gamma: float = leaf(0.99, "discount factor in (0, 1]")
+    ent_coef: float = leaf(
+        0.0, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0"
+    )
 
     def __post_init__(self) -> None:
         check_env_id(self)
@@ -117,6 +124,7 @@ class Config:
         check(self, "learning_rate", lambda v: v > 0, "must be > 0")
         check(self, "value_learning_rate", lambda v: v > 0, "must be > 0")
         check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
+        check(self, "ent_coef", lambda v: v >= 0, "must be >= 0")
 
     @property
     def max_steps_in_episode(self) -> int:
@@ -132,6 +140,31 @@ class Config:
     def num_iterations(self) -> int:
         """Updates in a full run: one complete episode per env each."""
         return self.total_timesteps // self.steps_per_iteration
+
+
+PRESETS: dict[str, Preset] = {
+    "CartPole-v1": Preset(
+        dict(total_timesteps=500_000, baseline="value"),
+        "rljax's defaults at a budget from benchmarks/budget_curve.py (provisional)",
+    ),
+    "Acrobot-v1": Preset(
+        dict(total_timesteps=800_000, baseline="value"),
+        "rljax's defaults at a budget from benchmarks/budget_curve.py (provisional)",
+    ),
+    "Pendulum-v1": Preset(
+        dict(total_timesteps=1_000_000, baseline="value", gamma=0.9),
+        "rljax's defaults with the zoo's PPO discount for Pendulum-v1",
+    ),
+}
+"""Tuned Configs per environment (`tuned`); each says where its values come from."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return tuned_config(Config, PRESETS, env_id, overrides)
 
 
 @flax.struct.dataclass
@@ -305,7 +338,8 @@ def loss_gradients(
 
     The weights are w_t = G_t - V(S_t) with baseline="value" (V from `params["value"]`,
     before its own update), w_t = G_t otherwise; standardised over the real steps with
-    `normalize_returns`.
+    `normalize_returns`. The policy gradient is that of L - ent_coef * (1/N) sum_n sum_t
+    mask_tn H(pi(.|S_tn)): the entropy bonus per real step, summed per episode as L is.
     """
     head, policy_net, value_net = _networks(config, env, env_params)
     mask, returns = batch.mask, batch.returns
@@ -331,10 +365,11 @@ def loss_gradients(
         loss = policy_gradient_loss(
             log_probs, weights, mask, config.gamma, config.discount_weighting
         )
-        entropy = jnp.sum(jnp.where(mask, head.entropy(dist), 0.0)) / count
-        return loss, entropy
+        entropy_sum = jnp.sum(jnp.where(mask, head.entropy(dist), 0.0))
+        bonus = config.ent_coef * entropy_sum / mask.shape[1]  # per episode, like the surrogate
+        return loss - bonus, (loss, entropy_sum / count)
 
-    (policy_loss, entropy), policy_grads = jax.value_and_grad(policy_loss_fn, has_aux=True)(
+    (_, (policy_loss, entropy)), policy_grads = jax.value_and_grad(policy_loss_fn, has_aux=True)(
         params["policy"]
     )
     return Gradients(policy_loss, entropy, value_loss, policy_grads, value_grads)
