@@ -306,7 +306,10 @@ def _assemble(config, static_grid, leaf_grid, groups, num_seeds) -> dict[str, An
     summary = []
     for i, point in enumerate(points):
         per_seed = eval_returns[i].mean(axis=-1)
-        diverged = metrics["diverged"][i, :, -1].astype(bool) if "diverged" in metrics else np.zeros(num_seeds, bool)
+        # diverged is sticky, so its maximum over iterations is its last value; nanmax skips the
+        # NaN padding of a static grid point that ran fewer iterations
+        diverged = (np.nanmax(metrics["diverged"][i].astype(float), axis=-1) > 0
+                    if "diverged" in metrics else np.zeros(num_seeds, bool))
         score, low, high = stats.iqm_ci(per_seed, seed=i)
         summary.append(
             {

@@ -63,6 +63,8 @@ def test_static_grid_pads_per_env_metrics_to_the_widest_point():
     assert returns.shape[0] == 2 and returns.shape[-1] == 3
     assert np.isnan(returns[0, :, :, 2]).all() and np.isfinite(returns[0, :, :config.num_iterations // 2, :2]).all()
     assert np.isfinite(returns[1, 0, : returns.shape[2] // 2]).all()
+    # the shorter point's NaN-padded iterations are not counted as diverged
+    assert [row["diverged"] for row in result["summary"]] == [0, 0]
 
 
 def test_unknown_grid_field_and_bad_values_are_rejected():
