@@ -227,3 +227,44 @@ def test_cartpole_aggressive_claim_holds_when_at_least_half_the_runs_reach(
     claim = next(c for c in experiment.claims(summary) if "still finds" in c["claim"])
     assert (claim["reached"], claim["runs"]) == (4 - cartpole_reach.count(NEVER), 4)
     assert claim["verdict"] == verdict
+
+
+# --- censored verdicts: every branch's whole sentence, and each boundary ----------------------
+
+WHY = ("{} did not reach the threshold in more than half the seeds at any lr, so its median is "
+       "known only to exceed its budget")
+
+
+def censored_claim(ppo_at, reinforce_at, ppo_episodes=80, reinforce_episodes=80):
+    summary = {"CartPole-v1": [cell("ppo", ppo_at, episodes=ppo_episodes),
+                               cell("reinforce", reinforce_at, episodes=reinforce_episodes)]}
+    (claim,) = [c for c in experiment.claims(summary) if "claimed_ratio" in c]
+    return claim
+
+
+@pytest.mark.parametrize(
+    "ppo_at, reinforce_at, ppo_episodes, reinforce_episodes, expected",
+    [
+        # REINFORCE censored at 239 episodes: its median is at least 240. CartPole's claim is 1/6.
+        ([20] * 4, [NEVER] * 4, 80, 239, "held (ratio at most 0.0833; " + WHY.format("REINFORCE") + ")"),
+        ([20] * 4, [NEVER] * 4, 80, 259, "held in direction, stronger than claimed (ratio below "
+         "0.0769; " + WHY.format("REINFORCE") + ")"),
+        ([80] * 4, [NEVER] * 4, 80, 239, "held (ratio at most 0.333; " + WHY.format("REINFORCE") + ")"),
+        ([100] * 4, [NEVER] * 4, 80, 239, "undecided: the ratio is at most 0.417, which allows any "
+         "verdict (" + WHY.format("REINFORCE") + ")"),
+        # PPO censored: its median is at least episodes + 1.
+        ([NEVER] * 4, [100] * 4, 79, 80, "did not hold (ratio at least 0.8; " + WHY.format("PPO") + ")"),
+        ([NEVER] * 4, [100] * 4, 78, 80, "did not hold as claimed: weaker than claimed, if at all "
+         "(ratio at least 0.79; " + WHY.format("PPO") + ")"),
+        ([NEVER] * 4, [120] * 4, 39, 80, "undecided: the ratio is at least 0.333, which allows any "
+         "verdict (" + WHY.format("PPO") + ")"),
+        ([NEVER] * 4, [NEVER] * 4, 80, 80, "undecided: neither PPO nor REINFORCE reached the "
+         "threshold in more than half the seeds at any lr"),
+    ],
+)
+def test_censored_verdicts_are_these_sentences_with_their_boundaries(
+        ppo_at, reinforce_at, ppo_episodes, reinforce_episodes, expected):
+    """Boundaries by hand: 20/240 = 1/12 = claimed/2 is not 'stronger'; 80/240 = 1/3 = 2 x
+    claimed still held; 80/100 = 0.8 is 'did not hold'; 40/120 = 2 x claimed is undecided."""
+    claim = censored_claim(ppo_at, reinforce_at, ppo_episodes, reinforce_episodes)
+    assert claim["verdict"] == expected
