@@ -268,3 +268,15 @@ def test_censored_verdicts_are_these_sentences_with_their_boundaries(
     claimed still held; 80/100 = 0.8 is 'did not hold'; 40/120 = 2 x claimed is undecided."""
     claim = censored_claim(ppo_at, reinforce_at, ppo_episodes, reinforce_episodes)
     assert claim["verdict"] == expected
+
+
+def test_ratio_claims_compare_ppo_with_each_reinforce_variant_that_ran():
+    both = ratio_verdicts([20] * 4, [120] * 4, baseline_reach=[40] * 4)
+    np.testing.assert_allclose(both["reinforce"]["measured_ratio"], 20 / 120)
+    np.testing.assert_allclose(both["baseline"]["measured_ratio"], 20 / 40)
+    assert "REINFORCE + baseline" in both["baseline"]["claim"]
+    # without plain REINFORCE's cells the baseline variant is still compared
+    summary = {"CartPole-v1": [cell("ppo", [20] * 4), cell("reinforce_baseline", [40] * 4)]}
+    (claim,) = [c for c in experiment.claims(summary) if "claimed_ratio" in c]
+    assert "REINFORCE + baseline" in claim["claim"]
+    np.testing.assert_allclose(claim["measured_ratio"], 0.5)
