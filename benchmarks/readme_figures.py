@@ -945,6 +945,14 @@ def robustness_figures(results: Path) -> list[Figure]:
         ]
     figures += [Figure(Phrase("(`python benchmarks/robustness.py`; 1-minute load average {:.1f} at "
                               "the start, {:.1f} at the end;"), load_keys("robustness.json", results))]
+    if (results / "reinforce_noise_drift.json").exists():
+        n = "reinforce_noise_drift.json:"
+        figures += [
+            Figure(Phrase("reaches the goal in about {:.1%} of 500-step episodes"),
+                   (n + "uniform_policy_success_rate",)),
+            Figure(Phrase("the policy\n  still random-walks away from uniform ({} of {} seeds below half the uniform entropy)"),
+                   (n + "seeds_below_half_uniform", n + "num_seeds")),
+        ]
     return figures
 
 

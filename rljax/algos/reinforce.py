@@ -144,12 +144,15 @@ class Config:
 
 PRESETS: dict[str, Preset] = {
     "CartPole-v1": Preset(
-        dict(total_timesteps=500_000, baseline="value"),
-        "rljax's defaults at a budget from benchmarks/budget_curve.py (provisional)",
+        dict(total_timesteps=200_000, baseline="value"),
+        "rljax's defaults at 200k step slots: on 8 other seeds (results/budget_reinforce_"
+        "CartPole-v1.json) the mean first reaches 475 at 160k and holds through 320k",
     ),
     "Acrobot-v1": Preset(
-        dict(total_timesteps=800_000, baseline="value"),
-        "rljax's defaults at a budget from benchmarks/budget_curve.py (provisional)",
+        dict(total_timesteps=1_000_000, baseline="value", learning_rate=0.01),
+        "rljax's defaults with lr 0.01, which gets there sooner (results/budget_reinforce_"
+        "Acrobot-v1.json); no budget up to 1M reaches -100 over 8 seeds: some seeds never leave "
+        "-500 (README, Robustness)",
     ),
     "Pendulum-v1": Preset(
         dict(total_timesteps=1_000_000, baseline="value", gamma=0.9),
