@@ -124,6 +124,8 @@ def ratio_verdicts(ppo_reach, reinforce_reach, baseline_reach=(20, 20, 20, 20)):
         (60, 120, "held in direction, weaker than claimed"),  # 0.5
         (90, 100, "did not hold"),  # 0.9
         (100, 100, "did not hold"),
+        (20, 240, "held"),  # exactly claimed / 2 = 1/12: still "about"
+        (80, 100, "did not hold"),  # exactly 0.8: no longer "in direction"
     ],
 )
 def test_ratio_claim_verdict_follows_the_measured_ratio(ppo_at, reinforce_at, verdict):
@@ -279,4 +281,5 @@ def test_ratio_claims_compare_ppo_with_each_reinforce_variant_that_ran():
     summary = {"CartPole-v1": [cell("ppo", [20] * 4), cell("reinforce_baseline", [40] * 4)]}
     (claim,) = [c for c in experiment.claims(summary) if "claimed_ratio" in c]
     assert "REINFORCE + baseline" in claim["claim"]
+    assert claim["env_id"] == "CartPole-v1" and claim["claimed_ratio"] == 1 / 6
     np.testing.assert_allclose(claim["measured_ratio"], 0.5)
