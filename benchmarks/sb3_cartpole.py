@@ -23,14 +23,14 @@ import stable_baselines3
 import torch
 from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.utils import get_linear_fn
+from stable_baselines3.common.utils import LinearSchedule
 
 ENV_ID = "CartPole-v1"
 
 
 def linear(initial: float):
     """The zoo's lin_<x>: the value falls linearly from x to 0 over training."""
-    return get_linear_fn(initial, 0.0, 1.0)
+    return LinearSchedule(initial, 0.0, 1.0)
 
 
 # rl-baselines3-zoo hyperparams/ppo.yml and dqn.yml, CartPole-v1.

@@ -191,17 +191,19 @@ PRESETS: dict[str, Preset] = {
         dict(total_timesteps=100_000, num_envs=4, learning_rate=6.3e-4, batch_size=128,
              buffer_size=50_000, learning_starts=0, gamma=0.99, train_frequency=4,
              gradient_steps=4, target_update_interval=248, epsilon_decay_steps=12_000,
-             epsilon_end=0.1, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
-        f"{ZOO_DQN} Acrobot-v1 (target interval 248, the multiple of train_frequency nearest "
-        "its 250)",
+             epsilon_end=0.1, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0),
+        f"{ZOO_DQN} Acrobot-v1 with a 128-128 Q-network instead of 256-256, a quarter of the "
+        "compute (8 other seeds: -76.8; 64-64: -81.7), and target interval 248, the multiple of "
+        "train_frequency nearest its 250",
     ),
     "MountainCar-v0": Preset(
         dict(total_timesteps=120_000, num_envs=4, learning_rate=4e-3, batch_size=128,
              buffer_size=10_000, learning_starts=1_000, gamma=0.98, train_frequency=16,
              gradient_steps=8, target_update_interval=608, epsilon_decay_steps=24_000,
-             epsilon_end=0.07, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
-        f"{ZOO_DQN} MountainCar-v0 (target interval 608, the multiple of train_frequency "
-        "nearest its 600)",
+             epsilon_end=0.07, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0),
+        f"{ZOO_DQN} MountainCar-v0 with a 128-128 Q-network instead of 256-256 (8 other seeds: "
+        "-115.9; 64-64: -137.4), and target interval 608, the multiple of train_frequency "
+        "nearest its 600",
     ),
 }
 """Tuned Configs per environment (`tuned`); each says where its values come from."""
