@@ -283,3 +283,70 @@ def test_ratio_claims_compare_ppo_with_each_reinforce_variant_that_ran():
     assert "REINFORCE + baseline" in claim["claim"]
     assert claim["env_id"] == "CartPole-v1" and claim["claimed_ratio"] == 1 / 6
     np.testing.assert_allclose(claim["measured_ratio"], 0.5)
+
+
+def acrobot_reaching_at(episode):
+    """An Acrobot seed whose previous-20 mean first reaches -100 at `episode` (1-based): e - 18
+    episodes of -500, then -50s. The window at episode e holds max(0, (e - 18) - (e - 20)) = 2
+    returns of -500 and 18 of -50: mean -95 >= -100; one episode earlier it holds 3: -120."""
+    returns = np.concatenate([np.full(episode - 18, -500.0), np.full(40, -50.0)])
+    return returns, 10 * np.arange(1, len(returns) + 1)
+
+
+def test_acrobot_seed_reaches_where_it_says():
+    returns, _ = acrobot_reaching_at(30)
+    assert experiment.first_crossing(experiment.running_mean(returns, 20), -100.0) == 30
+
+
+def test_the_two_ratio_claims_are_the_notes_sentences_with_their_ratios():
+    def acrobot(algorithm, episode):
+        seqs = [acrobot_reaching_at(episode) for _ in range(4)]
+        return experiment.summarise(algorithm, "Acrobot-v1", 0.01, seqs,
+                                    {"diverged": np.zeros((4, 1), bool)})
+
+    summary = {"CartPole-v1": [cell("ppo", [20] * 4), cell("reinforce", [120] * 4)],
+               "Acrobot-v1": [acrobot("ppo", 30), acrobot("reinforce", 360)]}
+    ratio_claims = {c["env_id"]: c for c in experiment.claims(summary) if "claimed_ratio" in c}
+    cartpole, acro = ratio_claims["CartPole-v1"], ratio_claims["Acrobot-v1"]
+    assert cartpole["claim"] == ("CartPole: PPO reaches 475 in about 1/6 of REINFORCE's episodes "
+                                 "(vs REINFORCE)")
+    assert acro["claim"] == ("Acrobot: PPO (eps 0.03) reaches -100 in about 1/12 of REINFORCE's "
+                             "env steps (vs REINFORCE)")
+    assert acro["claimed_ratio"] == 1 / 12
+    # env steps, not episodes: 300 / 3600 = 1/12 exactly
+    assert acro["ppo_best"] == {"lr": 0.01, "median_steps_to_threshold": 300.0}
+    np.testing.assert_allclose(acro["measured_ratio"], 1 / 12)
+    assert acro["verdict"] == "held"
+
+
+def aggressive_claim(cells):
+    claims = experiment.claims({"Acrobot-v1": cells})
+    return next(c for c in claims if c["claim"].startswith("Aggressive"))
+
+
+def acrobot_lr1_cell(algorithm, failed, seeds, diverged=0):
+    seqs = [acrobot_seed(i >= failed) for i in range(seeds)]
+    flags = np.zeros((seeds, 1), bool)
+    flags[:diverged] = True
+    return experiment.summarise(algorithm, "Acrobot-v1", 1.0, seqs, {"diverged": flags})
+
+
+def test_aggressive_claim_is_these_sentences_and_counts_only_reinforce_runs():
+    ppo_fails = acrobot_lr1_cell("ppo", failed=4, seeds=4)  # PPO at lr 1.0 is not REINFORCE
+    claim = aggressive_claim([acrobot_lr1_cell("reinforce", failed=2, seeds=4), ppo_fails])
+    assert claim["claim"] == "Aggressive REINFORCE (lr 1.0) fails; in the notes it overflowed on Acrobot"
+    assert (claim["runs"], claim["nonfinite"], claim["failed_to_reach_threshold"]) == (4, 0, 2)
+    assert claim["verdict"] == (
+        "failure held on Acrobot (2/4 runs never reached -100); numerical divergence (non-finite) "
+        "in 0/4 REINFORCE runs at lr 1.0 (the notes' overflow did not occur: log-softmax is "
+        "stable, so the policy saturates instead)")
+    diverged = aggressive_claim([acrobot_lr1_cell("reinforce_baseline", failed=3, seeds=4, diverged=1)])
+    assert diverged["nonfinite"] == 1
+    assert diverged["verdict"] == (
+        "failure held on Acrobot (3/4 runs never reached -100); numerical divergence (non-finite) "
+        "in 1/4 REINFORCE runs at lr 1.0, each flagged and isolated")
+
+
+def test_aggressive_failure_needs_half_the_runs_not_a_third():
+    verdict = aggressive_claim([acrobot_lr1_cell("reinforce", failed=1, seeds=3)])["verdict"]
+    assert verdict.startswith("did not hold on Acrobot (1/3 runs failed)")
