@@ -350,3 +350,23 @@ def test_aggressive_claim_is_these_sentences_and_counts_only_reinforce_runs():
 def test_aggressive_failure_needs_half_the_runs_not_a_third():
     verdict = aggressive_claim([acrobot_lr1_cell("reinforce", failed=1, seeds=3)])["verdict"]
     assert verdict.startswith("did not hold on Acrobot (1/3 runs failed)")
+
+
+def test_summarise_final_return_is_the_last_running_mean_and_an_empty_seed_is_nan():
+    """Seed 0: five 0s then five 500s, so its last previous-20 mean is 2500 / 10 = 250 (the one
+    before it 2000 / 9). Seed 1 finished no episode: final NaN, left out of the mean; it would
+    have needed at least one step and one episode more than it had (1 and 1)."""
+    returns = np.concatenate([np.zeros(5), np.full(5, 500.0)])
+    seqs = [(returns, 10 * np.arange(1, 11)), (np.zeros(0), np.zeros(0, int))]
+    metrics = {"diverged": np.zeros((2, 3), bool), "entropy": np.array([[0.9, 0.5], [0.7, 0.25]])}
+    c = experiment.summarise("reinforce", "CartPole-v1", 0.1, seqs, metrics)
+    assert c["final_return"][0] == 250.0 and np.isnan(c["final_return"][1])
+    assert c["mean_final_return"] == 250.0
+    assert c["total_episodes"] == [10, 0]
+    assert c["final_entropy"] == [0.5, 0.25]
+    assert (c["algorithm"], c["env_id"], c["learning_rate"], c["threshold"]) == (
+        "reinforce", "CartPole-v1", 0.1, 475.0)
+    # neither reached: each counts as reaching just after its budget, 11 and 1 episodes, at
+    # env steps 101 and 1
+    assert c["median_episodes_to_threshold_at_least"] == 6.0
+    assert c["median_steps_to_threshold_at_least"] == 51.0
