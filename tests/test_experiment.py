@@ -358,7 +358,8 @@ def test_summarise_final_return_is_the_last_running_mean_and_an_empty_seed_is_na
     have needed at least one step and one episode more than it had (1 and 1)."""
     returns = np.concatenate([np.zeros(5), np.full(5, 500.0)])
     seqs = [(returns, 10 * np.arange(1, 11)), (np.zeros(0), np.zeros(0, int))]
-    metrics = {"diverged": np.zeros((2, 3), bool), "entropy": np.array([[0.9, 0.5], [0.7, 0.25]])}
+    metrics = {"diverged": np.zeros((2, 3), bool),
+               "entropy": np.array([[0.9, 0.6, 0.5], [0.7, 0.4, 0.25]])}
     c = experiment.summarise("reinforce", "CartPole-v1", 0.1, seqs, metrics)
     assert c["final_return"][0] == 250.0 and np.isnan(c["final_return"][1])
     assert c["mean_final_return"] == 250.0
@@ -370,3 +371,14 @@ def test_summarise_final_return_is_the_last_running_mean_and_an_empty_seed_is_na
     # env steps 101 and 1
     assert c["median_episodes_to_threshold_at_least"] == 6.0
     assert c["median_steps_to_threshold_at_least"] == 51.0
+
+
+def test_summarise_censored_bounds_use_a_reaching_seeds_own_step():
+    """Two seeds reach at episode 37 (env step 370, the 37th entry of `at`), one never does in
+    80 episodes (at least 81 episodes, 801 steps): the bounds are the medians 37 and 370."""
+    seqs = [seed_sequence(37), seed_sequence(37), seed_sequence(NEVER)]
+    c = experiment.summarise("ppo", "CartPole-v1", 0.01, seqs, {"diverged": np.zeros((3, 1), bool)})
+    assert c["steps_to_threshold"] == [370, 370, None]
+    assert c["median_episodes_to_threshold_at_least"] == 37.0
+    assert c["median_steps_to_threshold_at_least"] == 370.0
+    assert c["final_entropy"] is None
