@@ -2,8 +2,9 @@
 hyperparameters: N seeds one after another, each evaluated greedily (deterministic=True).
 
 Run by benchmarks/presets.py with `--sb3-python`, under a separate Python that has
-stable-baselines3 and torch (never dependencies of rljax); it does not import rljax. Prints one
-JSON line: per algorithm the per-seed mean evaluation return, mean, min and the wall seconds of
+stable-baselines3 and torch (never dependencies of rljax); it does not import rljax, and
+presets.py records its output in results/presets.json under a provenance block of its own (the
+machine, the load). Prints one JSON line: per algorithm the per-seed mean evaluation return, mean, min and the wall seconds of
 all seeds (construction, training and evaluation; the time to a solved CartPole when every
 seed reaches 475), and the versions used.
 
