@@ -382,3 +382,22 @@ def test_summarise_censored_bounds_use_a_reaching_seeds_own_step():
     assert c["median_episodes_to_threshold_at_least"] == 37.0
     assert c["median_steps_to_threshold_at_least"] == 370.0
     assert c["final_entropy"] is None
+
+
+def test_cartpole_aggressive_claim_is_its_sentence_and_needs_half_the_runs_not_a_third():
+    summary = {"CartPole-v1": [cell("reinforce", [30, NEVER, NEVER], lr=1.0)]}
+    claim = next(c for c in experiment.claims(summary) if "still finds" in c["claim"])
+    assert claim["claim"] == ("CartPole: plain REINFORCE with an aggressive lr (0.1, 1.0) still "
+                              "finds the optimum")
+    assert claim["verdict"] == "did not hold (1/3 runs reached 475)"
+
+
+def test_summarise_reports_each_seeds_divergence_flag_and_the_curve_band():
+    seqs = [seed_sequence(30), seed_sequence(40)]
+    flags = np.array([[False, True], [False, False]])  # seed 0 diverged in the last iteration
+    c = experiment.summarise("reinforce", "CartPole-v1", 0.01, seqs, {"diverged": flags})
+    assert c["diverged"] == [True, False] and c["num_diverged"] == 1
+    # both seeds' curves on episodes 1..91 (the shorter seed played 30 - 19 + 80 = 91): 0 at
+    # the first episode, 500 at the last (each window of 20 is all 500s by then)
+    assert c["curve"]["episodes"] == list(range(1, 92))
+    assert c["curve"]["mean"][0] == 0.0 and c["curve"]["mean"][-1] == 500.0
