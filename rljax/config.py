@@ -240,10 +240,12 @@ class Preset(NamedTuple):
 def tuned_config(config_cls: type, presets: dict[str, Preset], env_id: str, overrides: dict) -> Any:
     """`config_cls(env_id=env_id, **presets[env_id].fields, **overrides)`, validated.
 
+    `config_cls` is an algorithm's Config (its `ALGORITHM` names it in the messages).
+
     ValueError if `env_id` has no preset (listing the ids that have one); TypeError naming an
     override that is not a field of `config_cls` (listing the fields).
     """
-    algorithm = getattr(config_cls, "ALGORITHM", config_cls.__name__)
+    algorithm = config_cls.ALGORITHM
     if env_id not in presets:
         raise ValueError(
             f"env_id = {env_id!r} has no tuned {algorithm} preset; presets exist for: "

@@ -8,6 +8,7 @@ import pytest
 
 from rljax import cli
 from rljax.algos import dqn, ppo, reinforce
+from rljax.config import tuned_config
 
 # The environments each issue asks a preset for (issue 12: CartPole, Acrobot, MountainCar;
 # issue 13: Pendulum, MountainCarContinuous).
@@ -111,3 +112,20 @@ def test_cli_tuned_refusals_print_one_line_and_exit_2(argv, message, tmp_path, c
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_tuned_refusals_are_these_messages():
+    with pytest.raises(ValueError) as error:
+        reinforce.tuned("FrozenLake-v1")
+    assert str(error.value) == ("env_id = 'FrozenLake-v1' has no tuned REINFORCE preset; presets "
+                                "exist for: 'CartPole-v1', 'Acrobot-v1', 'Pendulum-v1'")
+    with pytest.raises(TypeError) as error:  # through tuned() Python itself refuses a 2nd env_id
+        tuned_config(reinforce.Config, reinforce.PRESETS, "CartPole-v1", {"env_id": "Acrobot-v1"})
+    assert str(error.value) == ("tuned('CartPole-v1') got override(s) env_id that set the env "
+                                "twice (it is the first argument)")
+    with pytest.raises(TypeError) as error:
+        reinforce.tuned("CartPole-v1", zeta=1, alpha=2)
+    message = str(error.value)
+    assert message.startswith("tuned('CartPole-v1') got override(s) alpha, zeta that are not "
+                              "REINFORCE Config fields; fields: num_envs, total_timesteps, ")
+    assert "env_id" not in message.split("fields:")[-1]
