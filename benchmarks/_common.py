@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -87,3 +87,79 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, tuple):
         return list(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def sweep_cell(module: Any, config: Any, num_seeds: int, seed: int, eval_episodes: int,
+               target_mean: float | None, floor: float | None) -> tuple[dict[str, Any], dict]:
+    """Train `num_seeds` seeds of `config` in one `rljax.sweep.sweep` program, evaluate each
+    greedily over `eval_episodes` episodes and judge the target (the mean over seeds at least
+    `target_mean`, every seed at least `floor` where set, nothing diverged; None: reported only).
+
+    Returns (the results entry every cell shares: config, per-seed means, mean, IQM with its
+    stratified-bootstrap 95% CI, min, max, target, verdict, divergence, timing; the sweep's result).
+    """
+    import jax
+
+    from rljax import sweep
+    from rljax.config import to_dict
+
+    start = time.perf_counter()
+    result = sweep.sweep(module, jax.random.key(seed), config, num_seeds=num_seeds,
+                         num_eval_episodes=eval_episodes)
+    wall_s = time.perf_counter() - start
+    per_seed = result["eval_returns"][0].mean(axis=-1)
+    score, low, high = stats.iqm_ci(per_seed, num_resamples=10_000)
+    mean, worst = float(per_seed.mean()), float(per_seed.min())
+    diverged = int(result["summary"][0]["diverged"])
+    meets = None
+    if target_mean is not None:
+        meets = bool(mean >= target_mean and (floor is None or worst >= floor) and not diverged)
+    timing = result["timing"][0]
+    entry = {
+        "config": to_dict(config),
+        "num_seeds": num_seeds,
+        "seed": seed,
+        "eval_episodes": eval_episodes,
+        "per_seed_mean_eval": per_seed.tolist(),
+        "mean": mean,
+        "iqm": float(score),
+        "iqm_ci95": [float(low), float(high)],
+        "min": worst,
+        "max": float(per_seed.max()),
+        "target_mean": target_mean,
+        "target_floor": floor,
+        "meets_target": meets,
+        "diverged": diverged,
+        "compile_s": timing["compile_s"],
+        "run_s": timing["run_s"],
+        "wall_s": wall_s,
+        "num_devices": timing["num_devices"],
+    }
+    return entry, result
+
+
+def cell_line(name: str, entry: dict[str, Any], extra: str = "") -> str:
+    """One printed line per cell: mean, IQM [CI], worst seed, divergence, `extra`, the verdict."""
+    low, high = entry["iqm_ci95"]
+    meets = entry["meets_target"]
+    verdict = "" if meets is None else ("  meets target" if meets else "  MISSES target")
+    return (f"{name:32s} mean {entry['mean']:8.1f}  IQM {entry['iqm']:8.1f} [{low:.1f}, {high:.1f}]"
+            f"  worst {entry['min']:8.1f}  diverged {entry['diverged']}{extra}{verdict}")
+
+
+def run_cells(previous: dict[str, Any], names: Sequence[str], order: Sequence[str],
+              run_cell: Callable[[str], dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """`run_cell(name)` for each of `names`, each entry with its own provenance block, merged
+    into `previous` (the cells a results file already holds: the others are kept); returned in
+    `order`."""
+    cells = dict(previous)
+    for name in names:
+        block = provenance()
+        cells[name] = run_cell(name)
+        cells[name]["provenance"] = finish(block)
+    return {name: cells[name] for name in order if name in cells}
+
+
+def read_results(path: Path) -> dict[str, Any]:
+    """A results file's content, or {} if it does not exist yet."""
+    return json.loads(path.read_text()) if path.exists() else {}

@@ -23,7 +23,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
@@ -33,14 +32,14 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
-from rljax import plotting, stats, sweep  # noqa: E402
+from _common import (  # noqa: E402
+    RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
+)
+from rljax import plotting  # noqa: E402
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
 from rljax.cli import learning_curve  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
 
 MODULES = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
 # name -> (target mean over seeds or None: reported only, floor every seed must reach or None)
@@ -66,53 +65,21 @@ def run_cell(name: str, num_seeds: int, seed: int, eval_episodes: int) -> dict:
     """Train and evaluate one preset's seeds; returns its results entry."""
     algo_name, env_id = name.split("/")
     module = MODULES[algo_name]
-    target_mean, floor = CELLS[name]
     config = module.tuned(env_id)
-    start = time.perf_counter()
-    result = sweep.sweep(module, jax.random.key(seed), config, num_seeds=num_seeds,
-                         num_eval_episodes=eval_episodes)
-    wall_s = time.perf_counter() - start
-    per_seed = result["eval_returns"][0].mean(axis=-1)
-    score, low, high = stats.iqm_ci(per_seed, num_resamples=10_000)
-    mean, worst = float(per_seed.mean()), float(per_seed.min())
-    diverged = int(result["summary"][0]["diverged"])
-    meets = None
-    if target_mean is not None:
-        meets = bool(mean >= target_mean and (floor is None or worst >= floor) and not diverged)
+    entry, result = sweep_cell(module, config, num_seeds, seed, eval_episodes, *CELLS[name])
     metrics = {k: np.asarray(v[0]) for k, v in result["metrics"].items()}
     env_steps, returns = learning_curve(metrics)
     index = np.unique(np.linspace(0, returns.shape[1] - 1, CURVE_POINTS).round().astype(int))
-    timing = result["timing"][0]
-    entry = {
-        "config": to_dict(config),
+    entry.update({
         "source": module.PRESETS[env_id].source,
-        "num_seeds": num_seeds,
-        "seed": seed,
-        "eval_episodes": eval_episodes,
-        "per_seed_mean_eval": per_seed.tolist(),
-        "mean": mean,
-        "iqm": float(score),
-        "iqm_ci95": [float(low), float(high)],
-        "min": worst,
-        "max": float(per_seed.max()),
-        "target_mean": target_mean,
-        "target_floor": floor,
-        "meets_target": meets,
-        "diverged": diverged,
         "env_steps_budget": config.total_timesteps,
         "real_env_steps_per_seed": np.asarray(metrics["env_steps"][:, -1]).tolist(),
-        "compile_s": timing["compile_s"],
-        "run_s": timing["run_s"],
-        "wall_s": wall_s,
-        "num_devices": timing["num_devices"],
-        "solved_every_seed": bool(worst >= SOLVED) if env_id == "CartPole-v1" else None,
+        "solved_every_seed": bool(entry["min"] >= SOLVED) if env_id == "CartPole-v1" else None,
         "curve_env_steps": env_steps[:, index].tolist(),
         "curve_episode_return": returns[:, index].tolist(),
-    }
-    verdict = "" if meets is None else ("  meets target" if meets else "  MISSES target")
-    print(f"{name:30s} mean {mean:8.1f}  IQM {score:8.1f} [{low:.1f}, {high:.1f}]  worst {worst:8.1f}"
-          f"  diverged {diverged}  budget {config.total_timesteps:,}  wall {wall_s:.0f} s "
-          f"({timing['compile_s']:.0f} s compile){verdict}", flush=True)
+    })
+    print(cell_line(name, entry, f"  budget {config.total_timesteps:,}  wall {entry['wall_s']:.0f} s "
+                                 f"({entry['compile_s']:.0f} s compile)"), flush=True)
     return entry
 
 
@@ -157,12 +124,9 @@ def main() -> None:
     args = parser.parse_args()
 
     run_block = provenance()
-    previous = json.loads(args.out.read_text()) if args.out.exists() else {}
-    cells = dict(previous.get("cells", {}))
-    for name in args.cells:
-        block = provenance()
-        cells[name] = run_cell(name, args.seeds, args.seed, args.eval_episodes)
-        cells[name]["provenance"] = finish(block)
+    previous = read_results(args.out)
+    ordered = run_cells(previous.get("cells", {}), args.cells, CELLS,
+                        lambda name: run_cell(name, args.seeds, args.seed, args.eval_episodes))
     sb3 = previous.get("stable_baselines3")
     if args.sb3_python:
         block = provenance()
@@ -171,9 +135,7 @@ def main() -> None:
         for algo_name, entry in sb3["algorithms"].items():
             print(f"SB3 {algo_name:5s} CartPole-v1  mean {entry['mean']:8.1f}  worst {entry['min']:8.1f}"
                   f"  wall {entry['wall_s']:.0f} s for {args.seeds} seeds", flush=True)
-    robustness_path = RESULTS_DIR / "robustness.json"
-    robustness = json.loads(robustness_path.read_text())["cells"] if robustness_path.exists() else {}
-    ordered = {name: cells[name] for name in CELLS if name in cells}
+    robustness = read_results(RESULTS_DIR / "robustness.json").get("cells", {})
     figures(ordered, robustness, args.out.parent)
     payload = {"provenance": finish(run_block),
                "description": "tuned presets, seeds vmapped, greedy evaluation",

@@ -956,6 +956,19 @@ def robustness_figures(results: Path) -> list[Figure]:
     return figures
 
 
+def time_to_solve_row(row: str, r: str, budget: str) -> list[Figure]:
+    """The time-to-solve table's row `row`, from the entry at key prefix `r` (its budget under
+    `budget`: rljax's cells and SB3's name it differently)."""
+    where = lambda column: Cell(TIME_TO_SOLVE, (row,), column)  # noqa: E731
+    return [
+        Figure(where("env steps per seed"), (r + budget,), steps),
+        Figure(where("mean"), (r + "mean",), "{:.1f}"),
+        Figure(where("lowest seed"), (r + "min",), "{:.1f}"),
+        Figure(where("wall-clock s, compile included"), (r + "wall_s", r + "solved_every_seed"),
+               lambda wall, solved: f"{wall:.0f}" if solved else f"{wall:.0f} (not solved)"),
+    ]
+
+
 def preset_figures(results: Path) -> list[Figure]:
     if not (results / "presets.json").exists():
         return []
@@ -976,26 +989,10 @@ def preset_figures(results: Path) -> list[Figure]:
             Figure(Cell(PRESETS, row, "met"), (r + "meets_target",), met_text),
         ]
         if env == "CartPole-v1":
-            tts = (f"rljax {PRESET_ROWS[algo]} (tuned)",)
-            figures += [
-                Figure(Cell(TIME_TO_SOLVE, tts, "env steps per seed"), (r + "env_steps_budget",), steps),
-                Figure(Cell(TIME_TO_SOLVE, tts, "mean"), (r + "mean",), "{:.1f}"),
-                Figure(Cell(TIME_TO_SOLVE, tts, "lowest seed"), (r + "min",), "{:.1f}"),
-                Figure(Cell(TIME_TO_SOLVE, tts, "wall-clock s, compile included"), (r + "wall_s",
-                       r + "solved_every_seed"),
-                       lambda wall, solved: f"{wall:.0f}" if solved else f"{wall:.0f} (not solved)"),
-            ]
+            figures += time_to_solve_row(f"rljax {PRESET_ROWS[algo]} (tuned)", r, "env_steps_budget")
     for algo in data.get("stable_baselines3", {}).get("algorithms", {}):
-        tts = (f"SB3 {algo.upper()} (zoo)",)
-        r = f"presets.json:stable_baselines3.algorithms.{algo}."
-        figures += [
-            Figure(Cell(TIME_TO_SOLVE, tts, "env steps per seed"), (r + "timesteps",), steps),
-            Figure(Cell(TIME_TO_SOLVE, tts, "mean"), (r + "mean",), "{:.1f}"),
-            Figure(Cell(TIME_TO_SOLVE, tts, "lowest seed"), (r + "min",), "{:.1f}"),
-            Figure(Cell(TIME_TO_SOLVE, tts, "wall-clock s, compile included"),
-                   (r + "wall_s", r + "solved_every_seed"),
-                   lambda wall, solved: f"{wall:.0f}" if solved else f"{wall:.0f} (not solved)"),
-        ]
+        figures += time_to_solve_row(f"SB3 {algo.upper()} (zoo)",
+                                     f"presets.json:stable_baselines3.algorithms.{algo}.", "timesteps")
     figures += [Figure(Phrase("(`python benchmarks/presets.py --sb3-python <venv>`; 1-minute load "
                               "average {:.1f} at the start, {:.1f} at the end;"),
                        load_keys("presets.json", results))]

@@ -17,10 +17,8 @@ kept).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-import time
 from pathlib import Path
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
@@ -30,13 +28,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
-from rljax import stats, sweep  # noqa: E402
+from _common import (  # noqa: E402
+    RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
+)
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
 
 # name -> (module, Config fields beyond env_id, target mean, floor every seed must reach or None)
 CELLS = {
@@ -61,53 +58,21 @@ def downsample(curves: np.ndarray, points: int = CURVE_POINTS) -> tuple[np.ndarr
 def run_cell(name: str, num_seeds: int, seed: int, eval_episodes: int) -> dict:
     """Train and evaluate one cell's `num_seeds` seeds; returns its results entry."""
     module, fields, target_mean, floor = CELLS[name]
-    env_id = name.split("/")[1]
-    config = module.Config(env_id=env_id, **fields)
-    start = time.perf_counter()
-    result = sweep.sweep(module, jax.random.key(seed), config, num_seeds=num_seeds,
-                         num_eval_episodes=eval_episodes)
-    wall_s = time.perf_counter() - start
-    per_seed = result["eval_returns"][0].mean(axis=-1)
-    score, low, high = stats.iqm_ci(per_seed, num_resamples=10_000)
-    diverged = int(result["summary"][0]["diverged"])
-    worst = float(per_seed.min())
-    mean = float(per_seed.mean())
-    meets = None
-    if target_mean is not None:
-        meets = bool(mean >= target_mean and (floor is None or worst >= floor) and not diverged)
+    config = module.Config(env_id=name.split("/")[1], **fields)
+    entry, result = sweep_cell(module, config, num_seeds, seed, eval_episodes, target_mean, floor)
+    per_seed = np.asarray(entry["per_seed_mean_eval"])
     index, returns = downsample(np.asarray(result["metrics"]["episode_return"][0], float))
     _, env_steps = downsample(np.asarray(result["metrics"]["env_steps"][0], float))
-    timing = result["timing"][0]
-    entry = {
-        "config": to_dict(config),
-        "num_seeds": num_seeds,
-        "seed": seed,
-        "eval_episodes": eval_episodes,
-        "per_seed_mean_eval": per_seed.tolist(),
-        "mean": mean,
-        "iqm": float(score),
-        "iqm_ci95": [float(low), float(high)],
-        "min": worst,
-        "max": float(per_seed.max()),
+    entry.update({
         "worst_seed_index": int(per_seed.argmin()),
-        "target_mean": target_mean,
-        "target_floor": floor,
         "seeds_below_floor": None if floor is None else int((per_seed < floor).sum()),
-        "meets_target": meets,
-        "diverged": diverged,
-        "compile_s": timing["compile_s"],
-        "run_s": timing["run_s"],
-        "wall_s": wall_s,
-        "num_devices": timing["num_devices"],
         "curve_iterations": index.tolist(),
         "curve_env_steps": env_steps.tolist(),
         "curve_episode_return": returns.tolist(),
-    }
+    })
     floor_text = "" if floor is None else f", {entry['seeds_below_floor']} below {floor:g}"
-    verdict = "" if meets is None else ("  meets target" if meets else "  MISSES target")
-    print(f"{name:32s} mean {mean:8.1f}  IQM {score:8.1f} [{low:.1f}, {high:.1f}]  worst {worst:8.1f}"
-          f"{floor_text}  diverged {diverged}  ({timing['compile_s']:.0f} s compile, "
-          f"{timing['run_s']:.0f} s run){verdict}", flush=True)
+    print(cell_line(name, entry, f"{floor_text}  ({entry['compile_s']:.0f} s compile, "
+                                 f"{entry['run_s']:.0f} s run)"), flush=True)
     return entry
 
 
@@ -122,16 +87,12 @@ def main() -> None:
     args = parser.parse_args()
 
     run_block = provenance()
-    previous = json.loads(args.out.read_text()) if args.out.exists() else {}
-    cells = dict(previous.get("cells", {}))
-    for name in args.cells:
-        block = provenance()
-        cells[name] = run_cell(name, args.seeds, args.seed, args.eval_episodes)
-        cells[name]["provenance"] = finish(block)
+    cells = run_cells(read_results(args.out).get("cells", {}), args.cells, CELLS,
+                      lambda name: run_cell(name, args.seeds, args.seed, args.eval_episodes))
     write_json(args.out, {
         "provenance": finish(run_block),
         "description": "documented defaults at their budgets, many seeds vmapped, greedy evaluation",
-        "cells": {name: cells[name] for name in CELLS if name in cells},
+        "cells": cells,
     })
     print(f"wrote {args.out}")
 
