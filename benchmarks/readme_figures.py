@@ -925,6 +925,19 @@ def met_text(meets: bool | None) -> str:
     return "-" if meets is None else ("yes" if meets else "**no**")
 
 
+def seed_summary_cells(table: str, row: tuple[str, ...], r: str, worst: str) -> list[Figure]:
+    """A many-seed cell's columns (robustness and presets tables): mean, IQM [95% CI], the worst
+    seed (column `worst`), the target and whether it was met, from the entry at key prefix `r`."""
+    return [
+        Figure(Cell(table, row, "mean"), (r + "mean",), "{:.1f}"),
+        Figure(Cell(table, row, "IQM [95% CI]"), (r + "iqm", r + "iqm_ci95"),
+               lambda v, ci: f"{v:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"),
+        Figure(Cell(table, row, worst), (r + "min",), "{:.1f}"),
+        Figure(Cell(table, row, "target"), (r + "target_mean", r + "target_floor"), target_text),
+        Figure(Cell(table, row, "met"), (r + "meets_target",), met_text),
+    ]
+
+
 def robustness_figures(results: Path) -> list[Figure]:
     if not (results / "robustness.json").exists():
         return []
@@ -934,15 +947,7 @@ def robustness_figures(results: Path) -> list[Figure]:
         algo, env = name.split("/")
         row = (ROBUSTNESS_ROWS[algo], env)
         r = f"robustness.json:cells.{name}."
-        figures += [
-            Figure(Cell(ROBUSTNESS, row, "mean"), (r + "mean",), "{:.1f}"),
-            Figure(Cell(ROBUSTNESS, row, "IQM [95% CI]"), (r + "iqm", r + "iqm_ci95"),
-                   lambda v, ci: f"{v:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"),
-            Figure(Cell(ROBUSTNESS, row, "worst seed"), (r + "min",), "{:.1f}"),
-            Figure(Cell(ROBUSTNESS, row, "target"), (r + "target_mean", r + "target_floor"),
-                   target_text),
-            Figure(Cell(ROBUSTNESS, row, "met"), (r + "meets_target",), met_text),
-        ]
+        figures += seed_summary_cells(ROBUSTNESS, row, r, "worst seed")
     figures += [Figure(Phrase("(`python benchmarks/robustness.py`; 1-minute load average {:.1f} at "
                               "the start, {:.1f} at the end;"), load_keys("robustness.json", results))]
     if (results / "reinforce_noise_drift.json").exists():
@@ -978,16 +983,8 @@ def preset_figures(results: Path) -> list[Figure]:
         algo, env = name.split("/")
         row = (PRESET_ROWS[algo], env)
         r = f"presets.json:cells.{name}."
-        figures += [
-            Figure(Cell(PRESETS, row, "budget"), (r + "env_steps_budget",), steps),
-            Figure(Cell(PRESETS, row, "mean"), (r + "mean",), "{:.1f}"),
-            Figure(Cell(PRESETS, row, "IQM [95% CI]"), (r + "iqm", r + "iqm_ci95"),
-                   lambda v, ci: f"{v:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"),
-            Figure(Cell(PRESETS, row, "lowest seed"), (r + "min",), "{:.1f}"),
-            Figure(Cell(PRESETS, row, "target"), (r + "target_mean", r + "target_floor"),
-                   target_text),
-            Figure(Cell(PRESETS, row, "met"), (r + "meets_target",), met_text),
-        ]
+        figures.append(Figure(Cell(PRESETS, row, "budget"), (r + "env_steps_budget",), steps))
+        figures += seed_summary_cells(PRESETS, row, r, "lowest seed")
         if env == "CartPole-v1":
             figures += time_to_solve_row(f"rljax {PRESET_ROWS[algo]} (tuned)", r, "env_steps_budget")
     for algo in data.get("stable_baselines3", {}).get("algorithms", {}):
