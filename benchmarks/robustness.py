@@ -21,12 +21,14 @@ import os
 import sys
 from pathlib import Path
 
-if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
-    os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={os.cpu_count() or 1}"
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+
+if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
+    use_cpu_cores()
 
 import numpy as np  # noqa: E402
 
