@@ -50,7 +50,22 @@ class PolicyHead:
     log_std_init: float | None  # the learned log-std vector's initial value; None: no log-std
 
     def sample(self, key: jax.Array, dist: Any) -> jax.Array:
-        """Actions drawn from `dist`: int32[...] or float[..., d] (unclipped)."""
+        """Actions drawn from `dist`: int32[...] or float[..., d] (unclipped).
+
+        The same as `sample_from_noise(dist, noise(key, batch_shape, dtype))`.
+        """
+        raise NotImplementedError
+
+    def noise(self, key: jax.Array, batch_shape: tuple[int, ...], dtype: Any) -> jax.Array:
+        """The random numbers `sample` draws for `batch_shape` states: float[*batch_shape, k].
+
+        Drawn ahead (for a whole rollout at once) and given to `sample_from_noise`, they make
+        the same actions as `sample` with the same key.
+        """
+        raise NotImplementedError
+
+    def sample_from_noise(self, dist: Any, noise: jax.Array) -> jax.Array:
+        """Actions from `dist` and pre-drawn `noise` (of `noise`), as `sample` makes them."""
         raise NotImplementedError
 
     def log_prob(self, dist: Any, action: jax.Array) -> jax.Array:
@@ -91,7 +106,15 @@ class Categorical(PolicyHead):
         return self.num_actions
 
     def sample(self, key: jax.Array, dist: jax.Array) -> jax.Array:
-        return jax.random.categorical(key, dist).astype(jnp.int32)
+        return self.sample_from_noise(dist, self.noise(key, dist.shape[:-1], dist.dtype))
+
+    def noise(self, key: jax.Array, batch_shape: tuple[int, ...], dtype: Any) -> jax.Array:
+        """Gumbel(0, 1) noise float[*batch_shape, num_actions] (the Gumbel-max trick)."""
+        return jax.random.gumbel(key, tuple(batch_shape) + (self.num_actions,), dtype)
+
+    def sample_from_noise(self, dist: jax.Array, noise: jax.Array) -> jax.Array:
+        """argmax(logits + Gumbel noise): a draw from softmax(logits), int32[...]."""
+        return jnp.argmax(dist + noise, axis=-1).astype(jnp.int32)
 
     def log_prob(self, dist: jax.Array, action: jax.Array) -> jax.Array:
         log_probs = jax.nn.log_softmax(dist)
@@ -132,7 +155,14 @@ class Gaussian(PolicyHead):
         return self.action_dim
 
     def sample(self, key: jax.Array, dist: GaussianParams) -> jax.Array:
-        noise = jax.random.normal(key, dist.mean.shape, dist.mean.dtype)
+        return self.sample_from_noise(dist, self.noise(key, dist.mean.shape[:-1], dist.mean.dtype))
+
+    def noise(self, key: jax.Array, batch_shape: tuple[int, ...], dtype: Any) -> jax.Array:
+        """Standard normal noise float[*batch_shape, action_dim]."""
+        return jax.random.normal(key, tuple(batch_shape) + (self.action_dim,), dtype)
+
+    def sample_from_noise(self, dist: GaussianParams, noise: jax.Array) -> jax.Array:
+        """mean + sigma * noise, float[..., d] (unclipped)."""
         return dist.mean + jnp.exp(dist.log_std) * noise
 
     def log_prob(self, dist: GaussianParams, action: jax.Array) -> jax.Array:

@@ -79,10 +79,23 @@ def step_envs(
     `extras` None) and the episodes completed at this step (leaves [N]).
     """
     num_envs = runner.obs.shape[0]
+    return _step_with_keys(
+        jax.random.split(key, num_envs), runner, action, env, env_params, action_to_env
+    )
+
+
+def _step_with_keys(keys, runner, action, env, env_params, action_to_env):
+    """`step_envs` with the per-env keys [N] given."""
     env_action = action if action_to_env is None else action_to_env(action)
-    obs, env_state, reward, terminated, truncated, info = jax.vmap(
-        env.step, in_axes=(0, 0, 0, None)
-    )(jax.random.split(key, num_envs), runner.env_state, env_action, env_params)
+    stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+        keys, runner.env_state, env_action, env_params
+    )
+    return _advance(runner, action, stepped)
+
+
+def _advance(runner: EnvRunner, action: jax.Array, stepped) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
+    """The runner, Transition and completed episodes after N envs returned `stepped`."""
+    obs, env_state, reward, terminated, truncated, info = stepped
     done = jnp.logical_or(terminated, truncated)
     episode_return = runner.episodes.running_return + reward
     episode_length = runner.episodes.running_length + 1
@@ -112,6 +125,7 @@ def rollout(
     env_params: Any,
     num_steps: int,
     action_to_env: ActionToEnv | None = None,
+    policy_noise: Callable[[jax.Array], Any] | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
     """Run `num_steps` steps of N environments under `policy` as one `lax.scan`.
 
@@ -119,18 +133,44 @@ def rollout(
     own action (a policy head's `to_env`: a Gaussian sample is clipped to the Box bounds for
     the env, and its log-prob stays that of the unclipped sample). Returns the final runner,
     a `Transition` with leaves [T, N, ...] and the `CompletedEpisodes` with leaves [T, N].
-    """
 
-    def one_step(runner: EnvRunner, step_key: jax.Array):
-        policy_key, env_key = jax.random.split(step_key)
-        action, extras = policy(policy_params, runner.obs, policy_key)
-        runner, transition, completed = step_envs(
-            env_key, runner, action, env, env_params, action_to_env
-        )
+    Randomness is drawn before the scan, for all T steps at once: the per-step keys, the
+    envs' auto-reset states (`draw_resets`, for rljax's environments) and, with
+    `policy_noise(key) -> noise`, the policy's noise, which `policy` then receives in place
+    of its key. On a CPU every random draw is a small loop of its own, so one vectorized draw
+    per rollout instead of several per step is most of a rollout's time; the trajectory is
+    the one that stepping `env.step` with the same keys gives.
+    """
+    num_envs = runner.obs.shape[0]
+    policy_keys, env_keys = jax.vmap(jax.random.split, out_axes=1)(
+        jax.random.split(key, num_steps)
+    )
+    env_keys = jax.vmap(lambda k: jax.random.split(k, num_envs))(env_keys)  # [T, N]
+    policy_inputs = policy_keys if policy_noise is None else jax.vmap(policy_noise)(policy_keys)
+    # on the class: a wrapper forwarding attributes to an inner env must keep its own step
+    presampled = callable(getattr(type(env), "draw_resets", None))
+    if presampled:
+        env_keys, resets = env.draw_resets(env_keys, env_params)
+    else:
+        resets = None
+
+    def one_step(runner: EnvRunner, inputs):
+        policy_input, step_keys, reset = inputs
+        action, extras = policy(policy_params, runner.obs, policy_input)
+        if presampled:
+            env_action = action if action_to_env is None else action_to_env(action)
+            stepped = jax.vmap(env.step_with_reset, in_axes=(0, 0, 0, None, 0))(
+                step_keys, runner.env_state, env_action, env_params, reset
+            )
+            runner, transition, completed = _advance(runner, action, stepped)
+        else:
+            runner, transition, completed = _step_with_keys(
+                step_keys, runner, action, env, env_params, action_to_env
+            )
         return runner, (transition._replace(extras=extras), completed)
 
     runner, (transitions, completed) = jax.lax.scan(
-        one_step, runner, jax.random.split(key, num_steps)
+        one_step, runner, (policy_inputs, env_keys, resets)
     )
     return runner, transitions, completed
 

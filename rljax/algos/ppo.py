@@ -366,16 +366,22 @@ def collect(
     """
     network, head = parts.network, parts.head
 
-    def policy(params, obs, key):
+    dtype = runner.obs.dtype if jnp.issubdtype(runner.obs.dtype, jnp.floating) else jnp.result_type(float)
+
+    def policy_noise(step_key):  # drawn for all steps before the rollout's scan
+        return head.noise(step_key, (config.num_envs,), dtype)
+
+    def policy(params, obs, noise):
         dist, value = network.apply(params, obs)
-        action = head.sample(key, dist)
+        action = head.sample_from_noise(dist, noise)
         extras = {"log_prob": head.log_prob(dist, action), "value": value}
         if config.objective == "kl_penalty":  # the exact KL needs pi_old's whole distribution
             extras["dist"] = dist
         return action, extras
 
     runner, transitions, completed = rollout(
-        key, runner, policy, params, parts.env, parts.env_params, config.num_steps, head.to_env
+        key, runner, policy, params, parts.env, parts.env_params, config.num_steps, head.to_env,
+        policy_noise,
     )
     next_values = network.apply(params, transitions.next_obs, method=ActorCritic.value)
     rewards = transitions.reward
@@ -488,14 +494,17 @@ def update(
         finite = learner.finite & jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
         return Learner(params, opt_state, finite), aux
 
-    def epoch(learner: Learner, epoch_key: jax.Array):
-        permutation = jax.random.permutation(epoch_key, config.batch_size)
+    def epoch(learner: Learner, permutation: jax.Array):
         minibatches = jax.tree.map(
             lambda x: x[permutation].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
         )
         return jax.lax.scan(minibatch_step, learner, minibatches)
 
-    learner, aux = jax.lax.scan(epoch, learner, jax.random.split(key, config.update_epochs))
+    # every epoch's shuffle drawn at once: one random draw per update instead of one per epoch
+    permutations = jax.vmap(lambda k: jax.random.permutation(k, config.batch_size))(
+        jax.random.split(key, config.update_epochs)
+    )
+    learner, aux = jax.lax.scan(epoch, learner, permutations)
     return learner, jax.tree.map(jnp.mean, aux)
 
 

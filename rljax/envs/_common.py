@@ -52,10 +52,35 @@ class AutoResetEnvironment(environment.Environment):
     @partial(jax.jit, static_argnames=("self",))
     def _step(self, key: jax.Array, state: Any, action: Any, params: Any):
         step_key, reset_key = self.split_step_key(key)
+        reset = self.reset_env(reset_key, params)
+        return self.step_with_reset(step_key, state, action, params, reset)
+
+    def draw_resets(self, keys: jax.Array, params: Any) -> tuple[jax.Array, tuple[Any, Any]]:
+        """What `step(key)` would draw, for a whole array of step keys at once.
+
+        `keys`: step keys of any leading shape [...]. Returns (the keys `step_env` gets [...],
+        the auto-reset (obs, state) with leaves [..., ...]). Drawing them in one vectorized
+        call, outside a rollout's scan, replaces one threefry call per step by one per rollout;
+        `step_with_reset(step_key, ..., reset)` then steps exactly as `step(key)` does.
+        """
+        flat = keys.reshape((-1,))
+        step_keys, reset_keys = jax.vmap(self.split_step_key)(flat)
+        reset = jax.vmap(self.reset_env, in_axes=(0, None))(reset_keys, params)
+        unflatten = lambda x: x.reshape(keys.shape + x.shape[1:])  # noqa: E731
+        return unflatten(step_keys), jax.tree.map(unflatten, reset)
+
+    def step_with_reset(
+        self, step_key: jax.Array, state: Any, action: Any, params: Any, reset: tuple[Any, Any]
+    ):
+        """`step` with its auto-reset `(obs, state)` given (from `draw_resets` or `reset_env`).
+
+        Same 6-tuple as `step`; the action is not validated (call `validate_action` first
+        for a concrete one).
+        """
         obs_step, state_step, reward, terminated, info = self.step_env(step_key, state, action, params)
         truncated = self.is_truncated(state_step, params)
         done = jnp.logical_or(terminated, truncated)
-        obs_reset, state_reset = self.reset_env(reset_key, params)
+        obs_reset, state_reset = reset
         state = jax.tree.map(lambda r, s: jax.lax.select(done, r, s), state_reset, state_step)
         obs = jax.tree.map(lambda r, s: jax.lax.select(done, r, s), obs_reset, obs_step)
         info = {**info, "terminated": terminated, "truncated": truncated, "final_observation": obs_step}
