@@ -417,7 +417,8 @@ def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Pro
     import jax
 
     shapes = tuple((tuple(x.shape), str(x.dtype)) for x in jax.tree.leaves(state))
-    key = (algo.__name__, size, jax.tree.structure(config), shapes)
+    layout = str(getattr(jax.tree.leaves(state)[0], "sharding", None))
+    key = (algo.__name__, size, jax.tree.structure(config), shapes, layout)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
     program = _seed_program(algo, size)
@@ -430,6 +431,33 @@ def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Pro
         compiled, seconds, _ = progress.compiling(compile_call)
     _COMPILED[key] = compiled
     return compiled, seconds
+
+
+def seed_devices(num_seeds: int) -> list:
+    """The devices `train_seeds` shards `num_seeds` seeds over: the most of jax's devices
+    whose count divides `num_seeds` (so every device holds the same number of seeds)."""
+    import jax
+
+    devices = jax.devices()
+    count = max(d for d in range(1, len(devices) + 1) if num_seeds % d == 0)
+    return devices[:count]
+
+
+def shard_seeds(state: Any, num_seeds: int) -> Any:
+    """`state` (leaves [S, ...]) laid out with its seed axis split over `seed_devices(S)`.
+
+    The seeds are independent, so the sharded program is the vmapped one cut into slices:
+    each seed's results are bitwise those of a one-device run.
+    """
+    import jax
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = seed_devices(num_seeds)
+    if len(devices) == 1:
+        return state
+    sharding = NamedSharding(Mesh(np.asarray(devices), ("seeds",)), PartitionSpec("seeds"))
+    return jax.device_put(state, sharding)
 
 
 def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterations: int | None = None,
@@ -453,6 +481,7 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
         state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))(keys, config)
     else:
         state = jax.tree.map(jax.numpy.array, state)  # own buffers: chunks donate them
+    state = shard_seeds(state, keys.shape[0])
     sizes = chunk_sizes(n, target_chunks)
     compile_s = run_s = 0.0
     metrics_parts: list[dict] = []
@@ -633,6 +662,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
 
     score, low, high = stats.iqm_ci(per_seed)
     rate = steps_run / max(run_s, 1e-9)
+    num_devices = len(seed_devices(options.seeds))
     summary = {
         "algo": algo_name,
         "env_id": config.env_id,
@@ -650,6 +680,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         "checkpoint_s": checkpoint_s[0],
         "env_steps_per_s": rate,
         "env_steps_per_s_counts": "all seeds together, running time only (compilation excluded)",
+        "devices": num_devices,
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)
@@ -658,7 +689,8 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
         f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
         f"{summary['eval_return_mean']:.1f} (IQM {summary['eval_return_iqm']:.1f}, 95% CI "
         f"[{low:.1f}, {high:.1f}]), {summary['diverged_seeds']} diverged, "
-        f"{rate:,.0f} env steps/s (all seeds), compile {compile_s:.1f} s -> {folder}"
+        f"{rate:,.0f} env steps/s (all seeds, {num_devices} device{'s' if num_devices > 1 else ''}), "
+        f"compile {compile_s:.1f} s -> {folder}"
     )
     return 0
 
@@ -998,9 +1030,38 @@ def _print_help() -> None:
         print(f"  {name:<15} {doc}")
 
 
+def _runs_several_members(argv: list[str]) -> bool:
+    """Whether the command runs several vmapped members: `sweep`, or `--seeds N` with N > 1."""
+    if argv and argv[0] == "sweep":
+        return True
+    for flag in ("--seeds", "--num-seeds"):
+        if flag in argv[:-1]:
+            value = argv[argv.index(flag) + 1]
+            return value.isdigit() and int(value) > 1
+        for arg in argv:
+            if arg.startswith(flag + "="):
+                value = arg.split("=", 1)[1]
+                return value.isdigit() and int(value) > 1
+    return False
+
+
 def _apply_cpu_devices(argv: list[str]) -> list[str]:
-    """`--cpu-devices N` (any command) splits the CPU into N XLA devices before jax starts."""
+    """`--cpu-devices N` (any command) splits the CPU into N XLA devices before jax starts.
+
+    Without it, a command that runs several members (`sweep`, `--seeds N` > 1) gets one CPU
+    device per core, so its seeds are sharded over every core; the user's own XLA_FLAGS
+    device count, or a jax that has already started (rljax called from Python), is kept.
+    """
     if "--cpu-devices" not in argv:
+        if _runs_several_members(argv) and "xla_force_host_platform_device_count" not in (
+            os.environ.get("XLA_FLAGS", "")
+        ):
+            from rljax.devices import use_cpu_cores
+
+            try:
+                use_cpu_cores()
+            except RuntimeError:  # jax already running in this process: leave it as it is
+                pass
         return argv
     index = argv.index("--cpu-devices")
     try:

@@ -303,7 +303,9 @@ def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_pat
     assert cli.main(["train", "q_learning", "--out", str(whole), "--chunks", "1", *INTERRUPT_FLAGS]) == 0
 
     cut = tmp_path / "cut"
-    command = [sys.executable, "-m", "rljax", "train", "q_learning", "--out", str(cut), *INTERRUPT_FLAGS]
+    # one CPU device, as the uninterrupted run in this process: this test is about the signal
+    command = [sys.executable, "-m", "rljax", "train", "q_learning", "--out", str(cut),
+               "--cpu-devices", "1", *INTERRUPT_FLAGS]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                env=SUBPROCESS_ENV)
     deadline = time.monotonic() + 400
@@ -353,3 +355,32 @@ def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_pa
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert cli.main(["resume", str(cut), "--no-progress"]) == 0
     assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+
+
+@pytest.mark.timeout(400)
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_several_seeds_are_sharded_over_the_cores_by_default_with_the_same_results(tmp_path, algo):
+    """`rljax train ALGO --seeds 4` splits the CPU into one device per core and shards the seeds
+    over them unless `--cpu-devices 1`; every seed's metrics are the same bytes either way."""
+    env = {k: v for k, v in SUBPROCESS_ENV.items() if k != "XLA_FLAGS"}
+    cores = os.cpu_count() or 1
+    folders = {}
+    for name, extra in (("default", []), ("one", ["--cpu-devices", "1"])):
+        folders[name] = tmp_path / name
+        command = [sys.executable, "-m", "rljax", "train", algo, "--seeds", "4", "--no-progress",
+                   "--eval-episodes", "2", "--out", str(folders[name]), *tiny_flags(algo), *extra]
+        done = subprocess.run(command, capture_output=True, text=True, timeout=350, env=env)
+        assert done.returncode == 0, done.stderr[-3000:]
+    summaries = {n: json.loads((f / "summary.json").read_text()) for n, f in folders.items()}
+    assert summaries["one"]["devices"] == 1
+    assert summaries["default"]["devices"] == max(d for d in range(1, min(cores, 4) + 1) if 4 % d == 0)
+    assert (folders["default"] / "metrics.csv").read_bytes() == (folders["one"] / "metrics.csv").read_bytes()
+    assert summaries["default"]["eval_return_per_seed"] == summaries["one"]["eval_return_per_seed"]
+
+
+def test_seed_devices_divide_the_seeds():
+    devices = jax.devices()
+    for num_seeds in (1, 2, 3, 4, 6, 8):
+        used = cli.seed_devices(num_seeds)
+        assert num_seeds % len(used) == 0 and len(used) <= len(devices)
+        assert used == devices[:len(used)]
