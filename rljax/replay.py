@@ -109,3 +109,28 @@ def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Any:
     """
     indices = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
     return jax.tree.map(lambda x: jnp.take(x, indices, axis=0), buffer.storage)
+
+
+def index_bits(key: jax.Array, batch_size: int) -> jax.Array:
+    """The random words a batch of B indices is made from: uint32[B] (`indices_from_bits`).
+
+    Drawn ahead of time (for many gradient steps at once), they leave the buffer's fill level,
+    which is only known when the batch is taken, to `indices_from_bits`.
+    """
+    return jax.random.bits(key, (batch_size,), jnp.uint32)
+
+
+def indices_from_bits(bits: jax.Array, size: jax.Array) -> jax.Array:
+    """Slot indices int32[B] in [0, max(size, 1)) from uint32 words: bits mod size.
+
+    Uniform up to a relative bias below size / 2**32 (2.3e-4 for a million slots).
+    """
+    span = jnp.maximum(size, 1).astype(jnp.uint32)
+    return (bits % span).astype(jnp.int32)
+
+
+def sample_at(buffer: ReplayBuffer, indices: jax.Array) -> Any:
+    """The items at slot `indices` int[B] (clipped into the capacity); leaves [B, ...]."""
+    # mode="clip": jnp.take's default ("fill") masks every gathered row against the bounds
+    return jax.tree.map(lambda x: jnp.take(x, indices, axis=0, mode="clip"), buffer.storage)
+

@@ -84,6 +84,38 @@ def step_envs(
     )
 
 
+def draw_env_randomness(keys: jax.Array, env: Any, env_params: Any) -> tuple[jax.Array, Any]:
+    """What stepping envs with `keys` [..., N] will draw, drawn now: (step keys, resets).
+
+    For rljax's environments (their class has `draw_resets`) the auto-reset states are drawn
+    for every key in one vectorized call; for any other env (a gymnax env, a wrapper that
+    forwards attributes to an inner env: it must keep its own `step`) the keys are returned
+    as they are and resets is None. Feed the slices to `step_envs_drawn`.
+    """
+    if callable(getattr(type(env), "draw_resets", None)):
+        return env.draw_resets(keys, env_params)
+    return keys, None
+
+
+def step_envs_drawn(
+    step_keys: jax.Array,
+    resets: Any,
+    runner: EnvRunner,
+    action: jax.Array,
+    env: Any,
+    env_params: Any,
+    action_to_env: ActionToEnv | None = None,
+) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
+    """`step_envs` with the randomness drawn ahead by `draw_env_randomness` (slices [N])."""
+    if resets is None:
+        return _step_with_keys(step_keys, runner, action, env, env_params, action_to_env)
+    env_action = action if action_to_env is None else action_to_env(action)
+    stepped = jax.vmap(env.step_with_reset, in_axes=(0, 0, 0, None, 0))(
+        step_keys, runner.env_state, env_action, env_params, resets
+    )
+    return _advance(runner, action, stepped)
+
+
 def _step_with_keys(keys, runner, action, env, env_params, action_to_env):
     """`step_envs` with the per-env keys [N] given."""
     env_action = action if action_to_env is None else action_to_env(action)
@@ -147,26 +179,14 @@ def rollout(
     )
     env_keys = jax.vmap(lambda k: jax.random.split(k, num_envs))(env_keys)  # [T, N]
     policy_inputs = policy_keys if policy_noise is None else jax.vmap(policy_noise)(policy_keys)
-    # on the class: a wrapper forwarding attributes to an inner env must keep its own step
-    presampled = callable(getattr(type(env), "draw_resets", None))
-    if presampled:
-        env_keys, resets = env.draw_resets(env_keys, env_params)
-    else:
-        resets = None
+    env_keys, resets = draw_env_randomness(env_keys, env, env_params)
 
     def one_step(runner: EnvRunner, inputs):
         policy_input, step_keys, reset = inputs
         action, extras = policy(policy_params, runner.obs, policy_input)
-        if presampled:
-            env_action = action if action_to_env is None else action_to_env(action)
-            stepped = jax.vmap(env.step_with_reset, in_axes=(0, 0, 0, None, 0))(
-                step_keys, runner.env_state, env_action, env_params, reset
-            )
-            runner, transition, completed = _advance(runner, action, stepped)
-        else:
-            runner, transition, completed = _step_with_keys(
-                step_keys, runner, action, env, env_params, action_to_env
-            )
+        runner, transition, completed = step_envs_drawn(
+            step_keys, reset, runner, action, env, env_params, action_to_env
+        )
         return runner, (transition._replace(extras=extras), completed)
 
     runner, (transitions, completed) = jax.lax.scan(

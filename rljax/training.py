@@ -21,6 +21,21 @@ def all_finite(*trees: Any) -> jax.Array:
     return jnp.stack(flags).all()
 
 
+def sum_is_finite(tree: Any) -> jax.Array:
+    """bool[]: the sum of every entry of every floating-point leaf is finite.
+
+    False whenever an entry is NaN or infinite (and when the sum overflows, which for a
+    gradient is a divergence too); one pass over the data, where a norm takes two (squares,
+    then their sum).
+    """
+    sums = [
+        jnp.sum(leaf)
+        for leaf in jax.tree.leaves(tree)
+        if jnp.issubdtype(jnp.asarray(leaf).dtype, jnp.inexact)
+    ]
+    return jnp.isfinite(sum(sums)) if sums else jnp.array(True)
+
+
 def select_tree(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
     """Leafwise `where(pred, on_true, on_false)` for two trees of the same structure."""
     return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
@@ -41,11 +56,17 @@ def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -
 PROGRESS_UPDATES = 100
 
 
+# Iterations whose random numbers `scan_iterations` draws in one go when given `draw`.
+DRAW_BLOCK = 64
+
+
 def scan_iterations(
-    iteration: Callable[[Any], tuple[Any, dict]],
+    iteration: Callable[..., tuple[Any, dict]],
     state: Any,
     num_iterations: int,
     progress: Callable[[dict], Any] | None = None,
+    draw: Callable[[Any, int], Any] | None = None,
+    block_size: int | None = None,
 ) -> tuple[Any, dict]:
     """Run `iteration(state) -> (state, metrics)` `num_iterations` times as one `lax.scan`.
 
@@ -56,20 +77,46 @@ def scan_iterations(
     so S seeds make up to S x 100 host calls; and jax never writes a program with a host
     callback to the persistent compilation cache (the CLI drives its progress from the host
     between chunks instead, see `chunk_sizes`).
+
+    With `draw(state, count) -> inputs` (leaves [count, ...]: the random numbers of the next
+    `count` iterations, exactly as they would be drawn one iteration at a time, the state's key
+    after each included), the body is `iteration(state, inputs[i])` and the inputs are drawn
+    `block_size` (default `DRAW_BLOCK`) iterations at a time, inside the scan. On a CPU every random draw is a small
+    loop of its own, so this takes most of the draws out of the per-iteration body; a run's
+    results do not depend on the block size or on where a run is cut into calls.
     """
     every = max(1, -(-num_iterations // PROGRESS_UPDATES))
 
-    def body(state: Any, index: jax.Array):
-        state, metrics = iteration(state)
+    def report(index: jax.Array, metrics: dict) -> None:
         if progress is not None:
             scalars = {k: v for k, v in metrics.items() if jnp.ndim(v) == 0}
-            report = jnp.logical_or(index % every == every - 1, index == num_iterations - 1)
-            jax.lax.cond(
-                report, lambda m: jax.debug.callback(progress, m), lambda m: None, scalars
-            )
-        return state, metrics
+            due = jnp.logical_or(index % every == every - 1, index == num_iterations - 1)
+            jax.lax.cond(due, lambda m: jax.debug.callback(progress, m), lambda m: None, scalars)
 
-    return jax.lax.scan(body, state, jnp.arange(num_iterations))
+    if draw is None:
+
+        def body(state: Any, index: jax.Array):
+            state, metrics = iteration(state)
+            report(index, metrics)
+            return state, metrics
+
+        return jax.lax.scan(body, state, jnp.arange(num_iterations))
+
+    block = max(1, min(DRAW_BLOCK if block_size is None else block_size, num_iterations))
+
+    def drawn_body(carry: tuple[Any, Any], index: jax.Array):
+        state, drawn = carry
+        slot = index % block
+        refill = jnp.logical_and(slot == 0, index > 0)
+        drawn = jax.lax.cond(refill, lambda s, d: draw(s, block), lambda s, d: d, state, drawn)
+        state, metrics = iteration(state, jax.tree.map(lambda x: x[slot], drawn))
+        report(index, metrics)
+        return (state, drawn), metrics
+
+    (state, _), metrics = jax.lax.scan(
+        drawn_body, (state, draw(state, block)), jnp.arange(num_iterations)
+    )
+    return state, metrics
 
 
 def chunk_sizes(num_iterations: int, target_chunks: int) -> list[int]:

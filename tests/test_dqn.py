@@ -529,3 +529,41 @@ def test_max_grad_norm_clips_each_gradient_before_adam():
 def test_new_dqn_fields_refuse_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         dqn.Config(**{field: value})
+
+
+# ---------------------------------------------------------------------------------------------
+# Random numbers drawn ahead, a block of iterations at a time
+# ---------------------------------------------------------------------------------------------
+
+
+def test_epsilon_greedy_from_noise_explores_where_the_uniform_is_below_epsilon():
+    q_values = jnp.array([[0.0, 1.0], [2.0, 0.0], [0.0, 3.0]])
+    explore = jnp.array([0.05, 0.5, 0.29])
+    random_action = jnp.array([0, 1, 0], jnp.int32)
+    actions = dqn.epsilon_greedy_from_noise(q_values, 0.3, explore, random_action)
+    # rows 0 and 2 explore (0.05, 0.29 < 0.3) and take the random action; row 1 is greedy
+    np.testing.assert_array_equal(actions, [0, 0, 0])
+    np.testing.assert_array_equal(dqn.epsilon_greedy_from_noise(q_values, 0.0, explore, random_action), [1, 0, 1])
+
+
+def test_drawn_noise_is_what_epsilon_greedy_draws_from_the_same_key():
+    q_values = jax.random.normal(jax.random.key(0), (500, 3))
+    key = jax.random.key(1)
+    explore, random_action = dqn.exploration_noise(key, (500,), 3)
+    np.testing.assert_array_equal(
+        dqn.epsilon_greedy(key, q_values, 0.4),
+        dqn.epsilon_greedy_from_noise(q_values, 0.4, explore, random_action))
+    assert 0.3 < float(jnp.mean(explore < 0.4)) < 0.5 and set(np.unique(random_action)) == {0, 1, 2}
+
+
+@pytest.mark.parametrize("block_size", [1, 5])
+def test_a_run_does_not_depend_on_how_many_iterations_draw_at_once(monkeypatch, block_size):
+    """Block 1 draws every iteration's numbers in that iteration, as a loop would; any block
+    size gives the same run bit for bit (the default block is DRAW_BLOCK)."""
+    from rljax import training
+
+    whole = jax.jit(dqn.train)(jax.random.key(4), TINY)
+    monkeypatch.setattr(training, "DRAW_BLOCK", block_size)
+    other = jax.jit(dqn.train)(jax.random.key(4), TINY)
+    assert _bitwise_equal(other[1], whole[1])
+    assert _bitwise_equal(jax.random.key_data(other[0].rng), jax.random.key_data(whole[0].rng))

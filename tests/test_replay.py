@@ -172,3 +172,26 @@ def test_a_one_slot_buffer_keeps_the_newest_item():
         buffer = replay.add(buffer, _items(start, 1))
     assert int(buffer.size) == 1 and int(buffer.position) == 0
     np.testing.assert_array_equal(np.asarray(buffer.storage.reward), [9.0])
+
+
+def test_indices_from_bits_are_the_words_modulo_the_fill_level():
+    bits = jnp.array([0, 1, 7, 8, 2**32 - 1], jnp.uint32)
+    np.testing.assert_array_equal(replay.indices_from_bits(bits, jnp.int32(8)), [0, 1, 7, 0, 7])
+    np.testing.assert_array_equal(replay.indices_from_bits(bits, jnp.int32(0)), [0, 0, 0, 0, 0])  # empty: slot 0
+    np.testing.assert_array_equal(replay.indices_from_bits(bits, jnp.int32(3)), [0, 1, 1, 2, 0])
+
+
+def test_indices_drawn_from_bits_cover_the_filled_slots_uniformly():
+    bits = jax.vmap(lambda k: replay.index_bits(k, 1000))(jax.random.split(jax.random.key(0), 30))
+    indices = np.asarray(replay.indices_from_bits(bits.ravel(), jnp.int32(6)))
+    counts = np.bincount(indices, minlength=6)
+    assert indices.min() == 0 and indices.max() == 5
+    # chi-square with 5 degrees of freedom: 20.5 is its 0.999 quantile
+    expected = indices.size / 6
+    assert float(((counts - expected) ** 2 / expected).sum()) < 20.5
+
+
+def test_sample_at_takes_the_given_slots():
+    buffer = replay.init(jnp.zeros((2,)), 4)
+    buffer = replay.add(buffer, jnp.arange(8.0).reshape(4, 2))
+    np.testing.assert_array_equal(replay.sample_at(buffer, jnp.array([3, 0, 3])), [[6, 7], [0, 1], [6, 7]])

@@ -21,7 +21,7 @@ steps summed over all N environments (what `metrics["env_steps"]` reports).
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import flax.struct
 import jax
@@ -44,8 +44,8 @@ from rljax.config import (
 )
 from rljax.evaluate import episode_returns
 from rljax.networks import QNetwork
-from rljax.rollout import EnvRunner, init_runner, mean_completed, step_envs
-from rljax.training import guarded_update, scan_iterations
+from rljax.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
+from rljax.training import guarded_update, scan_iterations, sum_is_finite
 
 LOSSES = ("mse", "huber")
 
@@ -268,11 +268,24 @@ def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
 
 def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon: jax.Array) -> jax.Array:
     """Actions int32[N] from Q [N, A]: uniformly random with probability epsilon, else argmax."""
+    explore, random_action = exploration_noise(key, q_values.shape[:-1], q_values.shape[-1])
+    return epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
+
+
+def exploration_noise(key: jax.Array, batch_shape: tuple[int, ...], num_actions: int):
+    """(uniform float[*batch_shape], random actions int32[*batch_shape]): what
+    `epsilon_greedy` draws from `key`, for drawing ahead."""
     explore_key, action_key = jax.random.split(key)
+    random_action = jax.random.randint(action_key, batch_shape, 0, num_actions, jnp.int32)
+    return jax.random.uniform(explore_key, batch_shape), random_action
+
+
+def epsilon_greedy_from_noise(
+    q_values: jax.Array, epsilon: jax.Array, explore: jax.Array, random_action: jax.Array
+) -> jax.Array:
+    """`epsilon_greedy` with its noise given: random_action where explore < epsilon, else argmax."""
     greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-    random = jax.random.randint(action_key, greedy.shape, 0, q_values.shape[-1], jnp.int32)
-    explore = jax.random.uniform(explore_key, greedy.shape) < epsilon
-    return jnp.where(explore, random, greedy)
+    return jnp.where(explore < epsilon, random_action, greedy)
 
 
 def td_target(
@@ -353,24 +366,67 @@ def init(rng: jax.Array, config: Config) -> TrainState:
     )
 
 
-def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, network: QNetwork):
+class IterationNoise(NamedTuple):
+    """One iteration's random numbers, drawn ahead (`draw_noise`); V = vector steps, N = envs."""
+
+    rng: jax.Array  # the run's key after this iteration
+    explore: jax.Array  # float[V, N]: a step explores where this is below epsilon
+    random_action: jax.Array  # int32[V, N]: the action it then takes
+    env_keys: jax.Array  # key[V, N]: the envs' step keys
+    resets: Any  # the envs' auto-reset (obs, state), leaves [V, N, ...] (None: drawn in step)
+    sample_bits: jax.Array  # uint32[G, B]: random words of the G gradient steps' batches
+
+
+def draw_noise(state: TrainState, count: int, config: Config, env: Any, env_params: Any) -> IterationNoise:
+    """The random numbers of the next `count` iterations from `state.rng`, leaves [count, ...].
+
+    Each iteration splits the run key into (next key, collect key, sample key) as one
+    iteration at a time would; everything drawn from the collect and sample keys is then
+    drawn for all `count` iterations at once.
+    """
+
+    def advance(rng, _):
+        rng, collect_key, sample_key = jax.random.split(rng, 3)
+        return rng, (rng, collect_key, sample_key)
+
+    _, (rngs, collect_keys, sample_keys) = jax.lax.scan(advance, state.rng, None, length=count)
+    num_vector_steps, num_envs = config.vector_steps_per_iteration, config.num_envs
+    step_keys = jax.vmap(lambda k: jax.random.split(k, num_vector_steps))(collect_keys)  # [K, V]
+    act_keys, env_keys = jax.vmap(jax.vmap(jax.random.split, out_axes=1), out_axes=1)(step_keys)
+    num_actions = env.action_space(env_params).n
+    explore, random_action = jax.vmap(jax.vmap(
+        lambda k: exploration_noise(k, (num_envs,), num_actions)))(act_keys)
+    env_keys = jax.vmap(jax.vmap(lambda k: jax.random.split(k, num_envs)))(env_keys)  # [K, V, N]
+    env_keys, resets = draw_env_randomness(env_keys, env, env_params)
+    if config.gradient_steps == 1:  # the batch is drawn from the sample key itself
+        sample_bits = jax.vmap(lambda k: replay.index_bits(k, config.batch_size))(sample_keys)[:, None]
+    else:
+        sample_bits = jax.vmap(lambda k: jax.vmap(lambda b: replay.index_bits(b, config.batch_size))(
+            jax.random.split(k, config.gradient_steps)))(sample_keys)
+    return IterationNoise(rngs, explore, random_action, env_keys, resets, sample_bits)
+
+
+def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: Any, env_params: Any,
+               network: QNetwork):
     """One iteration: act and store `vector_steps_per_iteration` steps, then maybe learn."""
-    rng, collect_key, sample_key = jax.random.split(state.rng, 3)
     steps_before = state.iteration * config.steps_per_iteration
 
     def env_step(runner: EnvRunner, inputs):
-        key, index = inputs
-        act_key, env_key = jax.random.split(key)
+        explore, random_action, step_keys, resets, index = inputs
         epsilon = epsilon_at(config, steps_before + index * config.num_envs)
-        action = epsilon_greedy(act_key, network.apply(state.params, runner.obs), epsilon)
-        runner, transition, completed = step_envs(env_key, runner, action, env, env_params)
+        q_values = network.apply(state.params, runner.obs)
+        action = epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
+        runner, transition, completed = step_envs_drawn(
+            step_keys, resets, runner, action, env, env_params
+        )
         return runner, (replay.experience_from_transition(transition), completed)
 
     num_vector_steps = config.vector_steps_per_iteration
     runner, (experience, completed) = jax.lax.scan(
         env_step,
         state.runner,
-        (jax.random.split(collect_key, num_vector_steps), jnp.arange(num_vector_steps)),
+        (noise.explore, noise.random_action, noise.env_keys, noise.resets,
+         jnp.arange(num_vector_steps)),
     )
     # [K, N, ...] -> [K * N, ...], step-major: the order the steps happened in.
     experience = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), experience)
@@ -381,29 +437,28 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
     optimizer = make_optimizer(config)
     dtype = jnp.result_type(float)
 
-    def one_gradient_step(carry, batch_key):
+    def one_gradient_step(carry, batch_bits):
         params, opt_state, diverged = carry
-        batch = replay.sample(buffer, batch_key, config.batch_size)
+        batch = replay.sample_at(buffer, replay.indices_from_bits(batch_bits, buffer.size))
         (loss, q_mean), grads = jax.value_and_grad(td_loss, has_aux=True)(
             params, state.target_params, batch, network, config
         )
         updates, new_opt_state = optimizer.update(grads, opt_state, params)
         new_params = optax.apply_updates(params, updates)
-        # Finite loss and gradient norm with finite params give finite Adam updates, so this
-        # check stands for "loss, grads and new params all finite" at less cost than a check of
-        # every leaf (about 55 vs 90 us per gradient step on our CPU).
-        finite = jnp.logical_and(jnp.isfinite(loss), jnp.isfinite(optax.tree.norm(grads)))
+        # A finite loss and finite gradients (their sum is finite) with finite params give
+        # finite Adam updates, so this check stands for "loss, grads and new params all
+        # finite" at less cost than a check of every new leaf.
+        finite = jnp.logical_and(jnp.isfinite(loss), sum_is_finite(grads))
         (params, opt_state), diverged = guarded_update(
             diverged, finite, (new_params, new_opt_state), (params, opt_state)
         )
         return (params, opt_state, diverged), (loss.astype(dtype), q_mean.astype(dtype))
 
     def gradient_step(operand):
-        if config.gradient_steps == 1:  # the one-step program stays as it was, key included
-            carry, (loss, q_mean) = one_gradient_step(operand, sample_key)
+        if config.gradient_steps == 1:  # the one-step program has no inner scan
+            carry, (loss, q_mean) = one_gradient_step(operand, noise.sample_bits[0])
         else:  # several steps on fresh batches, all against this iteration's target network
-            batch_keys = jax.random.split(sample_key, config.gradient_steps)
-            carry, (losses, q_means) = jax.lax.scan(one_gradient_step, operand, batch_keys)
+            carry, (losses, q_means) = jax.lax.scan(one_gradient_step, operand, noise.sample_bits)
             loss, q_mean = losses.mean(), q_means.mean()
         return (*carry, loss, q_mean)
 
@@ -431,7 +486,7 @@ def _iteration(state: TrainState, config: Config, env: Any, env_params: Any, net
         opt_state=opt_state,
         runner=runner,
         buffer=buffer,
-        rng=rng,
+        rng=noise.rng,
         iteration=state.iteration + 1,
         gradient_steps=state.gradient_steps + learn.astype(jnp.int32) * config.gradient_steps,
         diverged=diverged,
@@ -465,7 +520,11 @@ def run(
     network = _network_for(config, env, env_params)
 
     return scan_iterations(
-        lambda s: _iteration(s, config, env, env_params, network), state, num_iterations, progress
+        lambda s, noise: _iteration(s, noise, config, env, env_params, network),
+        state,
+        num_iterations,
+        progress,
+        draw=lambda s, count: draw_noise(s, count, config, env, env_params),
     )
 
 
