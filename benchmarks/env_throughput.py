@@ -4,6 +4,8 @@ Each implementation steps N environments with uniformly random actions, auto-res
 - JAX (rljax, gymnax): one compiled program = reset N envs, then `lax.scan` over T steps of
   `vmap(env.step)`, actions sampled inside the scan. Compile time (`.lower().compile()`) is
   reported apart from run time (best of a few calls, `block_until_ready`).
+- rljax-rollout: the same steps through `rljax.rollout.rollout` (what training uses), in blocks
+  of 128 steps whose actions, step keys and auto-reset states are drawn before each block's scan.
 - Gymnasium: `make_vec(id, N, vectorization_mode="sync")` (a Python loop over N envs),
   for CartPole also `vectorization_mode="vector_entry_point"` (numpy-vectorized
   CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each measurement is time-boxed.
@@ -37,7 +39,8 @@ from rljax import machine as provenance_lib  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
-JAX_IMPLS = ("rljax", "gymnax")
+JAX_IMPLS = ("rljax", "rljax-rollout", "gymnax")
+ROLLOUT_BLOCK = 128  # steps per rljax.rollout call in "rljax-rollout" (its draws are per call)
 GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
 
 
@@ -46,7 +49,7 @@ GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
 
 def make_jax_env(impl: str, env_id: str) -> tuple[Any, Any]:
     """`(env, params)` from rljax or from gymnax itself."""
-    if impl == "rljax":
+    if impl in ("rljax", "rljax-rollout"):
         import rljax
 
         return rljax.make(env_id)
@@ -91,6 +94,43 @@ def random_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Call
     return run
 
 
+def library_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Callable:
+    """`run(key)` as `random_rollout`, through `rljax.rollout.rollout`: blocks of
+    ROLLOUT_BLOCK steps, each drawing its actions and auto-reset states before its scan (what
+    training does). Steps `num_steps` rounded down to whole blocks (at least one)."""
+    from rljax.rollout import init_runner, rollout
+
+    block = min(num_steps, ROLLOUT_BLOCK)
+    num_blocks = max(1, num_steps // block)
+    num_actions = env.num_actions
+
+    def noise(key):
+        return jax.random.randint(key, (num_envs,), 0, num_actions)
+
+    def policy(_, obs, action):
+        return action, None
+
+    def run(key: jax.Array):
+        key, reset_key = jax.random.split(key)
+        runner = init_runner(reset_key, env, params, num_envs)
+
+        def body(carry, block_key):
+            runner, reward_sum, episodes = carry
+            runner, transitions, completed = rollout(
+                block_key, runner, policy, None, env, params, block, policy_noise=noise)
+            return (runner, reward_sum + transitions.reward.sum(0),
+                    episodes + completed.done.sum(0)), None
+
+        carry = (runner, jnp.zeros((num_envs,), jnp.result_type(float)),
+                 jnp.zeros((num_envs,), jnp.int32))
+        (runner, reward_sum, episodes), _ = jax.lax.scan(
+            body, carry, jax.random.split(key, num_blocks))
+        return runner.obs, reward_sum, episodes
+
+    run.num_steps = num_blocks * block
+    return run
+
+
 def measure_jax(
     impl: str, env_id: str, num_envs: int, num_steps: int, repeats: int
 ) -> dict[str, Any]:
@@ -98,7 +138,10 @@ def measure_jax(
     env, params = make_jax_env(impl, env_id)
     key = jax.random.key(0)
     start = time.perf_counter()
-    compiled = jax.jit(random_rollout(env, params, num_envs, num_steps)).lower(key).compile()
+    program = (library_rollout if impl == "rljax-rollout" else random_rollout)(
+        env, params, num_envs, num_steps)
+    num_steps = getattr(program, "num_steps", num_steps)
+    compiled = jax.jit(program).lower(key).compile()
     compile_s = time.perf_counter() - start
     jax.block_until_ready(compiled(key))  # first call: buffer allocation etc.
     run_times = []
@@ -200,8 +243,8 @@ def print_table(results: list[dict[str, Any]]) -> None:
     compile_s = {(r["env_id"], r["impl"], r["num_envs"]): r["compile_s"] for r in results}
     keys = sorted({(r["env_id"], r["num_envs"]) for r in results}, key=lambda k: (ENV_IDS.index(k[0]) if k[0] in ENV_IDS else 99, k[1]))
     header = (
-        f"{'env':<12} {'N':>5} | {'rljax':>8} {'gymnax':>8} {'gym sync':>9} {'gym vec':>8}"
-        f" {'gym 1':>7} | {'/gymnax':>7} {'/sync':>7} {'/vec':>7} | {'compile s':>9}"
+        f"{'env':<12} {'N':>5} | {'rljax':>8} {'rollout':>8} {'gymnax':>8} {'gym sync':>9} {'gym vec':>8}"
+        f" {'gym 1':>7} | {'/gymnax':>7} {'/sync':>7} {'/vec':>7} {'roll/vec':>8} | {'compile s':>9}"
     )
     print("environment steps per second (random actions, auto-reset)")
     print(header)
@@ -211,14 +254,16 @@ def print_table(results: list[dict[str, Any]]) -> None:
         ours = get("rljax")
         c = compile_s.get((env_id, "rljax", n))
         print(
-            f"{env_id:<12} {n:>5} | {fmt_rate(ours):>8} {fmt_rate(get('gymnax')):>8}"
+            f"{env_id:<12} {n:>5} | {fmt_rate(ours):>8} {fmt_rate(get('rljax-rollout')):>8} {fmt_rate(get('gymnax')):>8}"
             f" {fmt_rate(get('gymnasium-sync')):>9} {fmt_rate(get('gymnasium-vector')):>8}"
             f" {fmt_rate(get('gymnasium-single')):>7} | {fmt_ratio(ours, get('gymnax')):>7}"
             f" {fmt_ratio(ours, get('gymnasium-sync')):>7}"
-            f" {fmt_ratio(ours, get('gymnasium-vector')):>7} | "
+            f" {fmt_ratio(ours, get('gymnasium-vector')):>7}"
+            f" {fmt_ratio(get('rljax-rollout'), get('gymnasium-vector')):>8} | "
             f"{'-' if c is None else f'{c:.2f}':>9}"
         )
-    print("ratios are rljax's steps/s over the other's; compile s is rljax's XLA compile time")
+    print("ratios are rljax's steps/s over the other's (roll/vec: rljax.rollout's); compile s is "
+          "rljax's XLA compile time; rollout = rljax.rollout, randomness drawn per 128-step block")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
