@@ -58,6 +58,65 @@ def _log_std_param(module: nn.Module, log_std_init: float | None, action_dim: in
     return module.param("log_std", nn.initializers.constant(log_std_init), (action_dim,))
 
 
+# Layers with at most this many outputs (policy, value and Q heads) are computed one output at
+# a time: a CPU multiplies [B, h] by a vector far faster than by a [h, 2] matrix.
+NARROW_OUTPUTS = 4
+
+
+def linear(x: jax.Array, kernel: jax.Array, bias: jax.Array) -> jax.Array:
+    """x @ kernel + bias: x [..., in], kernel [in, out], bias [out] -> [..., out].
+
+    The same function as a dense layer, computed the way XLA's CPU backend runs fastest at RL
+    sizes (measured in benchmarks/README.md): a narrow layer as one matrix-vector product per
+    output, a wide one with a weight gradient whose operands are laid out for a plain
+    matrix product (`_wide_linear`).
+    """
+    if kernel.shape[1] <= NARROW_OUTPUTS:
+        columns = [x @ kernel[:, j] for j in range(kernel.shape[1])]
+        return jnp.stack(columns, axis=-1) + bias
+    return _wide_linear(x, kernel, bias)
+
+
+@jax.custom_vjp
+def _wide_linear(x: jax.Array, kernel: jax.Array, bias: jax.Array) -> jax.Array:
+    return x @ kernel + bias
+
+
+def _wide_linear_forward(x, kernel, bias):
+    return x @ kernel + bias, (x, kernel)
+
+
+def _wide_linear_backward(residuals, grad):
+    x, kernel = residuals
+    rows = x.reshape(-1, x.shape[-1])
+    grad_rows = grad.reshape(-1, grad.shape[-1])
+    # x^T g contracts over the batch, the leading axis of both: XLA folds a plain transpose
+    # into the product, which then runs as a transposed-operand GEMM about half as fast on a
+    # CPU; the barrier keeps the transpose a copy, so the product is an ordinary one.
+    kernel_grad = jax.lax.optimization_barrier(rows.T) @ grad_rows
+    return grad @ kernel.T, kernel_grad.astype(kernel.dtype), grad_rows.sum(axis=0).astype(kernel.dtype)
+
+
+_wide_linear.defvjp(_wide_linear_forward, _wide_linear_backward)
+
+
+class Linear(nn.Module):
+    """A dense layer (flax `nn.Dense`'s parameters: kernel [in, features], bias [features])
+    computed by `linear`."""
+
+    features: int
+    kernel_init: Callable = nn.initializers.lecun_normal()
+    bias_init: Callable = nn.initializers.zeros
+    param_dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        kernel = self.param("kernel", self.kernel_init, (x.shape[-1], self.features), self.param_dtype)
+        bias = self.param("bias", self.bias_init, (self.features,), self.param_dtype)
+        dtype = jnp.result_type(x, kernel)
+        return linear(x.astype(dtype), kernel.astype(dtype), bias.astype(dtype))
+
+
 class MLP(nn.Module):
     """Dense layers with `activation` between them, then a linear head of `out_dim`.
 
@@ -77,20 +136,23 @@ class MLP(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = activation_fn(self.activation)
-        for size in self.hidden_sizes:
-            x = act(self._dense(size, math.sqrt(2.0))(x))
-        return self._dense(self.out_dim, self.head_scale)(x)
+        for index, size in enumerate(self.hidden_sizes):
+            x = act(self._dense(size, math.sqrt(2.0), index)(x))
+        return self._dense(self.out_dim, self.head_scale, len(self.hidden_sizes))(x)
 
-    def _dense(self, features: int, scale: float) -> nn.Dense:
+    def _dense(self, features: int, scale: float, index: int) -> Linear:
+        # named as nn.Dense layers are, so parameter trees (and checkpoints) keep their paths
         param_dtype = jnp.result_type(float)
+        name = f"Dense_{index}"
         if self.orthogonal:
-            return nn.Dense(
+            return Linear(
                 features,
                 kernel_init=nn.initializers.orthogonal(scale),
                 bias_init=nn.initializers.zeros,
                 param_dtype=param_dtype,
+                name=name,
             )
-        return nn.Dense(features, param_dtype=param_dtype)
+        return Linear(features, param_dtype=param_dtype, name=name)
 
 
 class ActorCritic(nn.Module):
