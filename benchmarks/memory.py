@@ -3,6 +3,7 @@
 
     python benchmarks/memory.py                 # PPO and DQN, 64 seeds, CartPole-v1
     python benchmarks/memory.py --seeds 64 --out results/memory.json
+    python benchmarks/memory.py --baseline before.json   # embed an earlier commit's run beside
 
 Each algorithm runs in a fresh child process (so the peak resident set size is that program's
 alone): it compiles `jit(vmap(train))` for the seeds, reads XLA's memory analysis (argument,
@@ -62,6 +63,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=64)
     parser.add_argument("--algos", nargs="+", default=["ppo", "dqn"], choices=["ppo", "dqn"])
     parser.add_argument("--out", default=None)
+    parser.add_argument("--baseline", default=None,
+                        help="a results file this script wrote at another commit, kept under "
+                             "'baseline' with its provenance (for before/after)")
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -84,7 +88,16 @@ def main() -> None:
               f"(run {r['run_s']:.1f} s)", flush=True)
     _common.finish(provenance)
     out = Path(args.out) if args.out else _common.RESULTS_DIR / "memory.json"
-    _common.write_json(out, {"programs": results, "provenance": provenance})
+    payload = {"programs": results, "provenance": provenance}
+    if args.baseline:
+        payload["baseline"] = json.loads(Path(args.baseline).read_text())
+        for algo_name, now in results.items():
+            before = payload["baseline"]["programs"].get(algo_name)
+            if before:
+                print(f"{algo_name}: XLA temp {before['temp_bytes'] / 2**20:.1f} -> "
+                      f"{now['temp_bytes'] / 2**20:.1f} MiB, peak RSS "
+                      f"{before['peak_rss_bytes'] / 2**20:.0f} -> {now['peak_rss_bytes'] / 2**20:.0f} MiB")
+    _common.write_json(out, payload)
     print(f"wrote {out}")
 
 

@@ -409,13 +409,14 @@ def _has_provenance(name: str, results: Path) -> bool:
 
 PARITY = "| precision | env | policy | transitions | terminated | truncated | max abs obs error"
 PARITY_BOX = "| precision | env | policy | transitions | terminated | truncated | max relative obs"
-THROUGHPUT = "| env | N | rljax | gymnax |"
+THROUGHPUT = "| env | N | rljax | rljax.rollout | gymnax |"
 ALGORITHMS = "| algorithm | module | measured"
 PPO = "| env | mean | min | max | IQM [95% CI] | rljax steps/s"
 REINFORCE = "| env | variant | mean |"
 EXPERIMENT = "| env | algorithm | lr |"
 DQN = "| env | mean | min | max | IQM [95% CI] | PureJaxRL mean |"
 DQN_SPEED = "| CartPole-v1 env steps/s |"
+SPEED = "| algorithm | env | rljax 1 seed |"
 Q_LEARNING = "| map (slippery) |"
 SWEEP = "| algorithm | seeds | 1 device |"
 ROBUSTNESS = "| algorithm | env (32 seeds) | mean |"
@@ -462,7 +463,8 @@ def parity_figures(results: Path) -> list[Figure]:
 
 
 def throughput_figures(results: Path) -> list[Figure]:
-    columns = {"rljax": "rljax", "gymnax": "gymnax", "Gymnasium SyncVectorEnv": "gymnasium-sync",
+    columns = {"rljax": "rljax", "rljax.rollout": "rljax-rollout", "gymnax": "gymnax",
+               "Gymnasium SyncVectorEnv": "gymnasium-sync",
                "Gymnasium CartPoleVectorEnv": "gymnasium-vector"}
     ratios = {"rljax / gymnax": ("gymnax", lambda a, b: f"{a / b:.2f}x"),
               "rljax / Sync": ("gymnasium-sync", lambda a, b: f"{a / b:.0f}x"),
@@ -482,13 +484,17 @@ def throughput_figures(results: Path) -> list[Figure]:
                 if impl != "gymnasium-vector" or env_id == "CartPole-v1":
                     figures.append(Figure(Cell(THROUGHPUT, row, column),
                                           (at("rljax"), at(impl)), fmt))
+            if env_id == "CartPole-v1":
+                figures.append(Figure(Cell(THROUGHPUT, row, "rljax.rollout / VectorEnv"),
+                                      (at("rljax-rollout"), at("gymnasium-vector")),
+                                      lambda a, b: f"{a / b:.2g}x" if a / b < 100 else f"{a / b:.0f}x"))
     vector = [f"env_throughput.json:results[env_id=CartPole-v1,impl={impl},num_envs={n}]"
               ".steps_per_second" for n in (64, 1024, 4096) for impl in ("rljax", "gymnasium-vector")]
     figures.append(Figure(
-        Phrase("numbers only on a reset, is {} at 4096 envs and slower at 1024 and below."), tuple(vector),
-        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v1k < r1k and v4k > r4k, "faster",
-                                                    "numpy's CartPoleVectorEnv overtakes rljax "
-                                                    "at 4096 envs only")]))
+        Phrase("numbers only on a reset, is {} at 4096 envs and slower at 64 and below."), tuple(vector),
+        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v4k > r4k, "faster",
+                                                    "numpy's CartPoleVectorEnv beats vmapped "
+                                                    "env.step at 4096 envs, not at 64")]))
     block = "provenance" if _has_provenance("env_throughput.json", results) else "machine"
     figures.append(Figure(Phrase("compile timed apart; {}-core Intel Xeon, jax {}, 1-minute load "
                                  "average {:.1f} at the start, {:.1f} at the end;"),
@@ -575,34 +581,6 @@ def ppo_figures(results: Path) -> list[Figure]:
         (c + "greedy_eval.num_seeds_at_500", c + "greedy_eval.per_run"),
         lambda at_500, runs: ["every seed reaches" if at_500 == len(runs)
                               else f"{at_500} of {len(runs)} seeds reach"]))
-    figures.append(Figure(
-        Phrase("On two cores, one program of 8 seeds makes {:.2f}x / {:.2f}x the env steps per CPU "
-               "second of one seed (CartPole / Acrobot); sharding the seeds over two CPU devices is "
-               "{} (see"),
-        (*(f"ppo_{e}.json:timing.rljax_{n}.env_steps_per_cpu_s"
-           for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds")),
-         "sweep_scaling.json:scaling[algo=ppo,seeds=8,devices=2].speedup_vs_1_device"),
-        lambda c1, c8, a1, a8, sharded: [c8 / c1, a8 / a1, holds(sharded > 1, "faster",
-                                                                 "two devices beat one")]))
-    ppo_files = [f"ppo_{e}.json" for e in ("CartPole-v1", "Acrobot-v1")]
-    blocks = ["provenance" if _has_provenance(name, results) else "machine" for name in ppo_files]
-    figures.append(Figure(
-        Phrase("The wall-clock columns were measured on a {} machine (the load averages above, "
-               "against {} cores):"),
-        (*load_keys(ppo_files[0], results), *load_keys(ppo_files[1], results),
-         f"{ppo_files[0]}:{blocks[0]}.cores"),
-        lambda *loads_and_cores: [holds(max(loads_and_cores[:4]) > loads_and_cores[4], "busy",
-                                        "the load average exceeded the cores"),
-                                  loads_and_cores[4]]))
-    ratio = "timing.speed_ratio_rljax_over_purejaxrl_"
-    cpu_ratio = "timing.cpu_time_ratio_purejaxrl_over_rljax_"
-    figures.append(Figure(
-        Phrase("rljax is {:.2f}x / {:.2f}x PureJaxRL's speed on CartPole and {:.2f}x / {:.2f}x on "
-               "Acrobot (1 / 8 seeds) in wall-clock time, and {:.2f}x / {:.2f}x and {:.2f}x / "
-               "{:.2f}x per second of process CPU time, {} the 1.5x aimed for."),
-        tuple(f"ppo_{e}.json:{r}{n}" for r in (ratio, cpu_ratio)
-              for e in ("CartPole-v1", "Acrobot-v1") for n in ("1_seed", "8_seeds")),
-        lambda *ratios: [*ratios, holds(max(ratios) < 1.5, "not", "rljax is below 1.5x")]))
     for objective in ("kl_penalty", "none"):
         g = f"ppo_CartPole-v1_{objective}.json:greedy_eval."
         figures.append(Figure(
@@ -807,9 +785,9 @@ def dqn_figures(results: Path) -> list[Figure]:
                                      "`results/dqn_*.json`"), load_keys(acrobot, results)))
     speed = "dqn_speed_CartPole-v1.json"
     figures.append(Figure(
-        Phrase("(interleaved, best of {}, {}-core Xeon, 1-minute load average {:.1f} before and "
-               "{:.1f} after; `results/dqn_speed_CartPole-v1.json`)"),
-        (f"{speed}:repeats", f"{speed}:provenance.cores", *load_keys(speed, results))))
+        Phrase("(alternating, median\nof {} rounds, {}-core Xeon, 1-minute load average {:.1f} before "
+               "and {:.1f} after;\n`results/dqn_speed_CartPole-v1.json`)"),
+        (f"{speed}:rounds", f"{speed}:provenance.cores", *load_keys(speed, results))))
     for name, label in (("rljax", "rljax"), ("purejaxrl", "PureJaxRL")):
         p = f"dqn_speed_CartPole-v1.json:programs.{name}_"
         figures.append(Figure(Cell(DQN_SPEED, (label,), "1 seed"),
@@ -996,6 +974,50 @@ def preset_figures(results: Path) -> list[Figure]:
     return figures
 
 
+def speed_figures(results: Path) -> list[Figure]:
+    figures = []
+    files = [(algo, env_id, f"{algo}_speed_{env_id}.json") for algo in ("ppo", "dqn")
+             for env_id in ("CartPole-v1", "Acrobot-v1")]
+    for algo, env_id, name in files:
+        row = (algo.upper(), env_id)
+        p = f"{name}:programs."
+        for column, program in (("rljax 1 seed", "rljax_1_seed"), ("PureJaxRL 1 seed", "purejaxrl_1_seed"),
+                                ("rljax 8 seeds", "rljax_8_seeds"),
+                                ("PureJaxRL 8 seeds", "purejaxrl_8_seeds")):
+            figures.append(Figure(Cell(SPEED, row, column), (p + program + ".env_steps_per_s",), rate))
+        for column, label in (("1 seed ratio", "1_seed"), ("8 seeds ratio", "8_seeds")):
+            figures.append(Figure(Cell(SPEED, row, column),
+                                  (f"{name}:speed_ratio_rljax_over_purejaxrl.{label}",), "{:.2f}x"))
+        figures.append(Figure(Cell(SPEED, row, "rljax 8 seeds / 1 seed"),
+                              (f"{name}:rljax_many_over_one_seed.8_seeds",), "{:.2f}x"))
+    first = files[0][2]
+    loads = [key for _, _, name in files for key in load_keys(name, results)]
+    figures.append(Figure(
+        Phrase("<checkout>`: {} PPO and {} DQN env steps per seed; {}-core Xeon, one CPU device, jax\n"
+               "{}, 1-minute load average between {:.1f} and {:.1f};"),
+        (f"{first}:env_steps_per_seed", f"{files[2][2]}:env_steps_per_seed",
+         f"{first}:provenance.cores", f"{first}:provenance.versions.jax", *loads),
+        lambda ppo_steps, dqn_steps, cores, jax_version, *values: [
+            f"{ppo_steps:,}", f"{dqn_steps:,}", cores, jax_version, min(values), max(values)]))
+    figures.append(Figure(
+        Phrase("runs, median of {} rounds"), (f"{first}:rounds",)))
+    m = "memory.json:"
+    mib = lambda *values: [v / 2**20 for v in values]  # noqa: E731
+    figures.append(Figure(
+        Phrase("PPO {:.1f} MiB of XLA scratch ({:.1f} before\nthese changes; the pre-drawn "
+               "randomness of a rollout) and a peak RSS of {:.0f} MiB ({:.0f} before); DQN\n"
+               "{:.1f} MiB scratch ({:.1f} before: 64 iterations' random numbers) and {:.0f} MiB "
+               "({:.0f} before)."),
+        tuple(f"{m}{block}programs.{algo}.{field}" for algo in ("ppo", "dqn")
+              for field in ("temp_bytes", "peak_rss_bytes") for block in ("", "baseline."))
+        and (f"{m}programs.ppo.temp_bytes", f"{m}baseline.programs.ppo.temp_bytes",
+             f"{m}programs.ppo.peak_rss_bytes", f"{m}baseline.programs.ppo.peak_rss_bytes",
+             f"{m}programs.dqn.temp_bytes", f"{m}baseline.programs.dqn.temp_bytes",
+             f"{m}programs.dqn.peak_rss_bytes", f"{m}baseline.programs.dqn.peak_rss_bytes"),
+        mib))
+    return figures
+
+
 def figures(results: Path = RESULTS) -> list[Figure]:
     """Every figure README quotes from a results file (some depend on what the files hold)."""
     results = Path(results)
@@ -1004,6 +1026,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
         *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
         *compile_time_figures(results), *robustness_figures(results), *preset_figures(results),
+        *speed_figures(results),
     ]
 
 

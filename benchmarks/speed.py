@@ -85,8 +85,7 @@ def main() -> None:
     config = module.Config(env_id=args.env, total_timesteps=total)
     steps = config.num_iterations * config.steps_per_iteration
     provenance = _common.provenance(args.purejaxrl)
-    provenance["xla_flags"] = os.environ.get("XLA_FLAGS", "")
-    provenance["cpu_devices"] = jax.local_device_count()
+    settings = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count()}
     programs = programs_for(args.algo, config, args.seeds, args.purejaxrl)
 
     compiled, compile_s = {}, {}
@@ -108,10 +107,10 @@ def main() -> None:
     _common.finish(provenance)
 
     result = {"algo": args.algo, "env_id": args.env, "config": to_dict(config),
-              "env_steps_per_seed": steps, "rounds": args.repeats, "programs": {},
-              "provenance": provenance}
+              "env_steps_per_seed": steps, "rounds": args.repeats, "settings": settings,
+              "programs": {}, "provenance": provenance}
     print(f"{args.algo} {args.env}: {steps} env steps per seed, median of {args.repeats} "
-          f"alternating rounds; XLA_FLAGS={provenance['xla_flags']!r}; load "
+          f"alternating rounds; XLA_FLAGS={settings['xla_flags']!r}; load "
           f"{provenance['load_average_before']} -> {provenance['load_average_after']}")
     for name, (_, _, seeds) in programs.items():
         median = statistics.median(walls[name])

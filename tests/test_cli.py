@@ -360,22 +360,23 @@ def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_pa
 @pytest.mark.timeout(400)
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])
 def test_several_seeds_are_sharded_over_the_cores_by_default_with_the_same_results(tmp_path, algo):
-    """`rljax train ALGO --seeds 4` splits the CPU into one device per core and shards the seeds
-    over them unless `--cpu-devices 1`; every seed's metrics are the same bytes either way."""
+    """`rljax train ALGO --seeds 4` in a fresh process splits the CPU into one device per core
+    and shards the seeds over them (unless `--cpu-devices 1`); every seed's metrics are the same
+    bytes as this one-device process's run of the same command."""
+    assert len(jax.devices()) == 1  # the test process: one CPU device
     env = {k: v for k, v in SUBPROCESS_ENV.items() if k != "XLA_FLAGS"}
     cores = os.cpu_count() or 1
-    folders = {}
-    for name, extra in (("default", []), ("one", ["--cpu-devices", "1"])):
-        folders[name] = tmp_path / name
-        command = [sys.executable, "-m", "rljax", "train", algo, "--seeds", "4", "--no-progress",
-                   "--eval-episodes", "2", "--out", str(folders[name]), *tiny_flags(algo), *extra]
-        done = subprocess.run(command, capture_output=True, text=True, timeout=350, env=env)
-        assert done.returncode == 0, done.stderr[-3000:]
-    summaries = {n: json.loads((f / "summary.json").read_text()) for n, f in folders.items()}
+    flags = ["--seeds", "4", "--no-progress", "--eval-episodes", "2", *tiny_flags(algo)]
+    sharded, one = tmp_path / "sharded", tmp_path / "one"
+    done = subprocess.run([sys.executable, "-m", "rljax", "train", algo, "--out", str(sharded), *flags],
+                          capture_output=True, text=True, timeout=350, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert cli.main(["train", algo, "--out", str(one), *flags]) == 0
+    summaries = {n: json.loads((f / "summary.json").read_text()) for n, f in (("sharded", sharded), ("one", one))}
     assert summaries["one"]["devices"] == 1
-    assert summaries["default"]["devices"] == max(d for d in range(1, min(cores, 4) + 1) if 4 % d == 0)
-    assert (folders["default"] / "metrics.csv").read_bytes() == (folders["one"] / "metrics.csv").read_bytes()
-    assert summaries["default"]["eval_return_per_seed"] == summaries["one"]["eval_return_per_seed"]
+    assert summaries["sharded"]["devices"] == max(d for d in range(1, min(cores, 4) + 1) if 4 % d == 0)
+    assert (sharded / "metrics.csv").read_bytes() == (one / "metrics.csv").read_bytes()
+    assert summaries["sharded"]["eval_return_per_seed"] == summaries["one"]["eval_return_per_seed"]
 
 
 def test_seed_devices_divide_the_seeds():

@@ -101,12 +101,15 @@ def test_write_puts_a_changed_result_into_its_cell_and_phrase_and_check_then_pas
 
     def change(data):
         data["timing"]["rljax_8_seeds"]["compile_s"] = 123.44  # a cell
-        data["timing"]["speed_ratio_rljax_over_purejaxrl_1_seed"] = 1.234  # inside a sentence
     perturb(results, "ppo_CartPole-v1.json", change)
+
+    def change_memory(data):
+        data["programs"]["ppo"]["temp_bytes"] = int(12.34 * 2**20)  # inside a sentence
+    perturb(results, "memory.json", change_memory)
     before = readme.read_text()
     failed = run_figures("--check", *paths)
     assert failed.returncode == 1 and "compile (1 / 8 seeds)" in failed.stdout
-    assert "rljax is" in failed.stdout
+    assert "MiB of XLA scratch" in failed.stdout
 
     written = run_figures("--write", *paths)
     assert written.returncode == 0, written.stderr
@@ -115,7 +118,7 @@ def test_write_puts_a_changed_result_into_its_cell_and_phrase_and_check_then_pas
     row = next(line for line in text.splitlines()
                if line.startswith("| CartPole-v1 |") and " s / " in line)
     assert row.split("|")[8].strip().endswith("s / 123.4 s")
-    assert "rljax is 1.23x / " in text
+    assert "PPO 12.3 MiB of XLA scratch" in text
     # nothing else moved: exactly the two figures' lines differ
     changed = [(a, b) for a, b in zip(before.splitlines(), text.splitlines()) if a != b]
     assert len(changed) == 2 and len(before.splitlines()) == len(text.splitlines())
