@@ -13,6 +13,8 @@ from rljax import checkpoint
 from rljax.algos import dqn, ppo
 from tests.tiny import raw, tiny_config
 
+pytestmark = pytest.mark.xdist_group("checkpoint")  # one worker runs its module fixtures
+
 NUM_SEEDS = 2
 
 

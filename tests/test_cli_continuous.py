@@ -14,7 +14,7 @@ from PIL import Image, ImageSequence
 
 from rljax import checkpoint, cli, render
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("cli_continuous")]  # one worker runs its module fixtures
 
 # Tiny PPO: 2 envs x 100 steps x 3 iterations, so each env's first episode (Pendulum: always
 # 200 steps, Gymnasium's TimeLimit) ends in the second iteration.

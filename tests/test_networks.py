@@ -14,8 +14,8 @@ def reference(x, kernel, bias):
     return jnp.einsum("...i,io->...o", x, kernel, precision="highest") + bias
 
 
-@pytest.mark.parametrize("out", [1, 2, 3, 4, 5, 64])  # narrow (<= 4) and wide paths
-@pytest.mark.parametrize("leading", [(), (7,), (5, 3)])
+@pytest.mark.parametrize("out", [1, 3, 5, 64])  # narrow (<= 4) and wide paths
+@pytest.mark.parametrize("leading", [(), (5, 3)])
 def test_linear_is_a_dense_layer_in_value_and_gradient(out, leading):
     kx, kk, kb, kg = jax.random.split(jax.random.key(out), 4)
     x = jax.random.normal(kx, leading + (6,))

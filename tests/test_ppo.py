@@ -15,6 +15,8 @@ import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from rljax.algos import ppo
 from rljax.config import stack
 
+pytestmark = pytest.mark.xdist_group("ppo")  # one worker runs its module fixtures
+
 # A tiny CartPole run shared by the contract tests, so each program compiles once.
 SMALL = ppo.Config(
     env_id="CartPole-v1",

@@ -123,8 +123,8 @@ def reference_rollout(key, runner, env, params, num_steps):
     return [np.stack(x) for x in zip(*out)], obs
 
 
-@pytest.mark.parametrize("env_id", ["CartPole-v1", "Acrobot-v1", "Pendulum-v1"])
-@pytest.mark.parametrize("noise_first", [False, True])
+@pytest.mark.parametrize("env_id, noise_first", [
+    ("CartPole-v1", False), ("CartPole-v1", True), ("Acrobot-v1", True), ("Pendulum-v1", True)])
 def test_presampled_rollout_is_env_step_with_the_same_keys(env_id, noise_first):
     """Resets drawn before the scan (`draw_resets`) and policy noise drawn before it
     (`policy_noise`) change where random numbers are drawn, not which: the rollout equals

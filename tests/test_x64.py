@@ -39,7 +39,7 @@ def report(tmp_path_factory):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-pytestmark = pytest.mark.timeout(960)
+pytestmark = [pytest.mark.timeout(960), pytest.mark.xdist_group("x64")]  # one worker runs its module fixtures
 
 
 @pytest.mark.parametrize("algo_name", ["ppo", "reinforce", "dqn", "q_learning"])
