@@ -1034,15 +1034,11 @@ def _runs_several_members(argv: list[str]) -> bool:
     """Whether the command runs several vmapped members: `sweep`, or `--seeds N` with N > 1."""
     if argv and argv[0] == "sweep":
         return True
-    for flag in ("--seeds", "--num-seeds"):
-        if flag in argv[:-1]:
-            value = argv[argv.index(flag) + 1]
-            return value.isdigit() and int(value) > 1
-        for arg in argv:
-            if arg.startswith(flag + "="):
-                value = arg.split("=", 1)[1]
-                return value.isdigit() and int(value) > 1
-    return False
+    if "--seeds" in argv[:-1]:
+        value = argv[argv.index("--seeds") + 1]
+    else:
+        value = next((a.split("=", 1)[1] for a in argv if a.startswith("--seeds=")), "1")
+    return value.isdigit() and int(value) > 1
 
 
 def _apply_cpu_devices(argv: list[str]) -> list[str]:

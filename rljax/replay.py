@@ -108,7 +108,7 @@ def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> Any:
     The buffer must hold at least one item (an empty buffer returns slot 0's zeros).
     """
     indices = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    return jax.tree.map(lambda x: jnp.take(x, indices, axis=0), buffer.storage)
+    return sample_at(buffer, indices)
 
 
 def index_bits(key: jax.Array, batch_size: int) -> jax.Array:

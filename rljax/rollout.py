@@ -79,8 +79,8 @@ def step_envs(
     `extras` None) and the episodes completed at this step (leaves [N]).
     """
     num_envs = runner.obs.shape[0]
-    return _step_with_keys(
-        jax.random.split(key, num_envs), runner, action, env, env_params, action_to_env
+    return step_envs_drawn(
+        jax.random.split(key, num_envs), None, runner, action, env, env_params, action_to_env
     )
 
 
@@ -106,22 +106,17 @@ def step_envs_drawn(
     env_params: Any,
     action_to_env: ActionToEnv | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
-    """`step_envs` with the randomness drawn ahead by `draw_env_randomness` (slices [N])."""
+    """`step_envs` with the randomness drawn ahead by `draw_env_randomness` (slices [N]);
+    with `resets` None the envs' own `step` draws its auto-reset from `step_keys`."""
+    env_action = action if action_to_env is None else action_to_env(action)
     if resets is None:
-        return _step_with_keys(step_keys, runner, action, env, env_params, action_to_env)
-    env_action = action if action_to_env is None else action_to_env(action)
-    stepped = jax.vmap(env.step_with_reset, in_axes=(0, 0, 0, None, 0))(
-        step_keys, runner.env_state, env_action, env_params, resets
-    )
-    return _advance(runner, action, stepped)
-
-
-def _step_with_keys(keys, runner, action, env, env_params, action_to_env):
-    """`step_envs` with the per-env keys [N] given."""
-    env_action = action if action_to_env is None else action_to_env(action)
-    stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-        keys, runner.env_state, env_action, env_params
-    )
+        stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+            step_keys, runner.env_state, env_action, env_params
+        )
+    else:
+        stepped = jax.vmap(env.step_with_reset, in_axes=(0, 0, 0, None, 0))(
+            step_keys, runner.env_state, env_action, env_params, resets
+        )
     return _advance(runner, action, stepped)
 
 

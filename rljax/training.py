@@ -8,14 +8,19 @@ import jax
 import jax.numpy as jnp
 
 
-def all_finite(*trees: Any) -> jax.Array:
-    """bool[]: every floating-point leaf of every tree is finite."""
-    flags = [
-        jnp.all(jnp.isfinite(leaf))
+def _float_leaves(*trees: Any) -> list[jax.Array]:
+    """The floating-point leaves of `trees`, in order."""
+    return [
+        leaf
         for tree in trees
         for leaf in jax.tree.leaves(tree)
         if jnp.issubdtype(jnp.asarray(leaf).dtype, jnp.inexact)
     ]
+
+
+def all_finite(*trees: Any) -> jax.Array:
+    """bool[]: every floating-point leaf of every tree is finite."""
+    flags = [jnp.all(jnp.isfinite(leaf)) for leaf in _float_leaves(*trees)]
     if not flags:
         return jnp.array(True)
     return jnp.stack(flags).all()
@@ -28,11 +33,7 @@ def sum_is_finite(tree: Any) -> jax.Array:
     gradient is a divergence too); one pass over the data, where a norm takes two (squares,
     then their sum).
     """
-    sums = [
-        jnp.sum(leaf)
-        for leaf in jax.tree.leaves(tree)
-        if jnp.issubdtype(jnp.asarray(leaf).dtype, jnp.inexact)
-    ]
+    sums = [jnp.sum(leaf) for leaf in _float_leaves(tree)]
     return jnp.isfinite(sum(sums)) if sums else jnp.array(True)
 
 
@@ -81,9 +82,10 @@ def scan_iterations(
     With `draw(state, count) -> inputs` (leaves [count, ...]: the random numbers of the next
     `count` iterations, exactly as they would be drawn one iteration at a time, the state's key
     after each included), the body is `iteration(state, inputs[i])` and the inputs are drawn
-    `block_size` (default `DRAW_BLOCK`) iterations at a time, inside the scan. On a CPU every random draw is a small
-    loop of its own, so this takes most of the draws out of the per-iteration body; a run's
-    results do not depend on the block size or on where a run is cut into calls.
+    `block_size` (default `DRAW_BLOCK`) iterations at a time, inside the scan. On a CPU every
+    random draw is a small loop of its own, so this takes most of the draws out of the
+    per-iteration body; a run's results do not depend on the block size or on where a run is
+    cut into calls.
     """
     every = max(1, -(-num_iterations // PROGRESS_UPDATES))
 
