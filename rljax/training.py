@@ -109,15 +109,16 @@ def scan_iterations(
     def drawn_body(carry: tuple[Any, Any], index: jax.Array):
         state, drawn = carry
         slot = index % block
-        refill = jnp.logical_and(slot == 0, index > 0)
-        drawn = jax.lax.cond(refill, lambda s, d: draw(s, block), lambda s, d: d, state, drawn)
+        drawn = jax.lax.cond(slot == 0, lambda s, d: draw(s, block), lambda s, d: d, state, drawn)
         state, metrics = iteration(state, jax.tree.map(lambda x: x[slot], drawn))
         report(index, metrics)
         return (state, drawn), metrics
 
-    (state, _), metrics = jax.lax.scan(
-        drawn_body, (state, draw(state, block)), jnp.arange(num_iterations)
-    )
+    # The cond fills the first block too (index 0), so the draw is compiled once, not also
+    # before the scan: the buffer starts as zeros of its shapes, never read before that fill.
+    shapes = jax.eval_shape(lambda s: draw(s, block), state)
+    empty = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+    (state, _), metrics = jax.lax.scan(drawn_body, (state, empty), jnp.arange(num_iterations))
     return state, metrics
 
 
