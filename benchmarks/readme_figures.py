@@ -19,6 +19,7 @@ To re-point a figure after a benchmark's output changes, edit its entry in `figu
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import string
@@ -137,11 +138,19 @@ def _literal(text: str) -> Any:
 
 
 def load(name: str, results: Path = RESULTS) -> Any:
-    """The parsed results file `name` under `results`; MissingResult when it does not exist."""
+    """The parsed results file `name` under `results` (read-only: callers share it);
+    MissingResult when it does not exist."""
     file = Path(results) / name
     if not file.is_file():
         raise MissingResult(f"results/{name} does not exist yet (run its benchmark)")
-    return json.loads(file.read_text())
+    stat = file.stat()
+    return _parsed(str(file), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed(file: str, mtime_ns: int, size: int) -> Any:
+    """One parse per version of a file (README's ~550 figures read ~40 files ~800 times)."""
+    return json.loads(Path(file).read_text())
 
 
 def value_at(key: str, results: Path = RESULTS) -> Any:
@@ -178,8 +187,10 @@ def split_cells(line: str) -> list[str]:
     return [cell.strip() for cell in line.strip().strip("|").split("|")]
 
 
-def tables(text: str) -> list[tuple[str, list[str], list[tuple[int, list[str]]]]]:
-    """(header line, header cells, [(line number, cells) per row]) of every markdown table."""
+@functools.lru_cache(maxsize=8)
+def tables(text: str) -> tuple[tuple[str, list[str], list[tuple[int, list[str]]]], ...]:
+    """(header line, header cells, [(line number, cells) per row]) of every markdown table
+    (read-only: cached per text, as every cell of one README looks its table up again)."""
     found, lines = [], text.splitlines()
     i = 0
     while i < len(lines):
@@ -191,7 +202,7 @@ def tables(text: str) -> list[tuple[str, list[str], list[tuple[int, list[str]]]]
             found.append((header, split_cells(header), rows))
         else:
             i += 1
-    return found
+    return tuple(found)
 
 
 def locate_cell(text: str, cell: Cell) -> tuple[int, int]:

@@ -11,10 +11,9 @@ import os
 import sys
 
 MODE = sys.argv[1]
-if MODE == "devices":
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
-else:
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"
+# the device count on top of the suite's own flags (tests/conftest.py), which it inherits
+os.environ["XLA_FLAGS"] = (f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count="
+                           f"{2 if MODE == 'devices' else 1}").strip()
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

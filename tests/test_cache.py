@@ -43,35 +43,40 @@ def _cli(args, cache_dir, tmp_path, name):
 TRAIN = ["train", "ppo", "--seeds", "2", "--eval-episodes", "2", *tiny_flags("ppo")]
 
 
+@pytest.fixture(scope="module")
+def cold_run(tmp_path_factory):  # module scope: the no-cache test compares against it too
+    """One run with an empty cache folder: (cache folder, its entries, stderr, run folder)."""
+    tmp_path = tmp_path_factory.mktemp("cold")
+    folder = tmp_path / "cache"
+    err, out = _cli(TRAIN, str(folder), tmp_path, "cold")
+    return folder, sorted(n for n in os.listdir(folder) if n.endswith("-cache")), err, out
+
+
+pytestmark = pytest.mark.xdist_group("cache")  # the cold run, once, on one worker
+
+
 @pytest.mark.timeout(600)
-def test_a_second_process_loads_every_program_and_gets_bitwise_the_same_run(tmp_path):
-    folder = str(tmp_path / "cache")
-    cold_err, cold = _cli(TRAIN, folder, tmp_path, "cold")
-    entries = sorted(n for n in os.listdir(folder) if n.endswith("-cache"))
+def test_a_second_process_loads_every_program_then_a_corrupted_cache_warns_once(cold_run, tmp_path):
+    """Warm: every program loaded, no entry written, the same bytes. Then every entry corrupted:
+    one warning line and a normal compile, still the same bytes. (One folder for both: the cache
+    key holds the folder's path, so a copied cache would not be read at all.)"""
+    folder, entries, cold_err, cold = cold_run
     assert any(name.startswith("jit__lambda") for name in entries), entries  # the training chunks
     assert "compiled in" in cold_err and "loaded from the compilation cache" not in cold_err
-    warm_err, warm = _cli(TRAIN, folder, tmp_path, "warm")
+    warm_err, warm = _cli(TRAIN, str(folder), tmp_path, "warm")
     assert "loaded from the compilation cache" in warm_err
     # nothing compiled anew, so no entry written
     assert sorted(n for n in os.listdir(folder) if n.endswith("-cache")) == entries
-    off_err, off = _cli(TRAIN, "", tmp_path, "off")
-    assert "loaded from the compilation cache" not in off_err
     # XLA:CPU's harmless per-load log lines stay hidden
     assert "cpu_aot_loader" not in warm_err and "Traceback" not in warm_err
-    metrics = (cold / "metrics.csv").read_bytes()
-    assert metrics == (warm / "metrics.csv").read_bytes() == (off / "metrics.csv").read_bytes()
+    assert (cold / "metrics.csv").read_bytes() == (warm / "metrics.csv").read_bytes()
 
-
-@pytest.mark.timeout(300)
-def test_a_corrupted_cache_gives_one_warning_and_a_normal_run(tmp_path):
-    folder = tmp_path / "cache"
-    _, first = _cli(TRAIN, str(folder), tmp_path, "first")
     for entry in folder.glob("*-cache"):
         entry.write_bytes(b"not an executable")
-    err, second = _cli(TRAIN, str(folder), tmp_path, "second")
+    err, second = _cli(TRAIN, str(folder), tmp_path, "corrupted")
     warnings = [line for line in err.splitlines() if line.startswith("rljax: warning:")]
     assert len(warnings) == 1 and "compilation cache error" in warnings[0], err
-    assert (first / "metrics.csv").read_bytes() == (second / "metrics.csv").read_bytes()
+    assert (cold / "metrics.csv").read_bytes() == (second / "metrics.csv").read_bytes()
 
 
 def test_an_unusable_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsys, monkeypatch):
@@ -86,12 +91,27 @@ def test_an_unusable_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsy
 
 
 @pytest.mark.timeout(300)
-def test_no_cache_flag_and_empty_variable_write_nothing(tmp_path):
+def test_no_cache_flag_writes_nothing_and_gives_the_cached_runs_result(cold_run, tmp_path):
     folder = tmp_path / "cache"
     out = tmp_path / "run"
     env = {**os.environ, "RLJAX_CACHE_DIR": str(folder), "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-m", "rljax", "--no-cache", *TRAIN, "--out", str(out),
-                           "--no-progress"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=240)
+    env.pop("TF_CPP_MIN_LOG_LEVEL", None)
+    done = subprocess.run([sys.executable, "-m", "rljax", "--no-cache", *TRAIN, "--out", str(out)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert not folder.exists() and (out / "metrics.csv").is_file()
+    assert not folder.exists() and "loaded from the compilation cache" not in done.stderr
+    assert (out / "metrics.csv").read_bytes() == (cold_run[3] / "metrics.csv").read_bytes()
+
+
+def test_an_empty_rljax_cache_dir_turns_the_cli_cache_off(monkeypatch):
+    """`RLJAX_CACHE_DIR=` (empty) means no cache: the CLI never calls enable_compilation_cache."""
+    from rljax import cli
+
+    calls = []
+    monkeypatch.setattr(cache, "enable_compilation_cache", lambda *a, **k: calls.append(a))
+    monkeypatch.setenv("RLJAX_CACHE_DIR", "")
+    assert cli._apply_cache(["train", "ppo"]) == ["train", "ppo"]
+    assert calls == []
+    monkeypatch.setenv("RLJAX_CACHE_DIR", "/nonexistent/rljax-cache")
+    cli._apply_cache(["train", "ppo"])
+    assert calls == [()]

@@ -291,7 +291,11 @@ def test_default_chunk_count_is_about_ten_of_one_length():
 
 # Big enough batches that each of the 10 default chunks takes a noticeable time after compiling,
 # so that SIGINT sent when the first checkpoint appears lands before the last chunk ends.
-INTERRUPT_FLAGS = ["--num-envs", "64", "--num-steps", "500", "--total-timesteps", str(64 * 500 * 100),
+# 40 iterations make 10 chunks of 4 (cli.auto_chunks), so 9 chunks of compute are left when the
+# first checkpoint appears; Python runs the signal handler as soon as the running chunk returns.
+INTERRUPT_ITERATIONS = 40
+INTERRUPT_FLAGS = ["--num-envs", "64", "--num-steps", "500",
+                   "--total-timesteps", str(64 * 500 * INTERRUPT_ITERATIONS),
                    "--seeds", "2", "--eval-episodes", "2", "--no-progress"]
 
 
@@ -318,7 +322,7 @@ def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_pat
     assert process.returncode == 128 + signum, stderr
     assert f"interrupted ({signal.Signals(signum).name}) after" in stderr and "rljax resume" in stderr
     status = json.loads((cut / "status.json").read_text())
-    assert status["complete"] is False and 0 < status["iterations_done"] < status["iterations_total"] == 100
+    assert status["complete"] is False and 0 < status["iterations_done"] < status["iterations_total"] == INTERRUPT_ITERATIONS
     assert not (cut / "metrics.csv").exists() and not (cut / "summary.json").exists()
     assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == status["iterations_done"]
 
@@ -364,7 +368,9 @@ def test_several_seeds_are_sharded_over_the_cores_by_default_with_the_same_resul
     bytes as this one-device process's run of the same command."""
     algo = "ppo"  # DQN's sharded seeds were checked the same way once; the path is shared
     assert len(jax.devices()) == 1  # the test process: one CPU device
-    env = {k: v for k, v in SUBPROCESS_ENV.items() if k != "XLA_FLAGS"}
+    # the suite's XLA_FLAGS (tests/conftest.py) hold no device count, so the CLI picks its own
+    env = SUBPROCESS_ENV
+    assert "device_count" not in env.get("XLA_FLAGS", "")
     cores = os.cpu_count() or 1
     flags = ["--seeds", "4", "--no-progress", "--eval-episodes", "2", *tiny_flags(algo)]
     sharded, one = tmp_path / "sharded", tmp_path / "one"

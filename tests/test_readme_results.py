@@ -7,6 +7,8 @@ To re-point a figure after regenerating results, edit its entry in benchmarks/re
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
 import shutil
@@ -82,8 +84,12 @@ def readme_copy(tmp_path):
 
 
 def run_figures(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "readme_figures.py"), *args],
-                          capture_output=True, text=True, timeout=60)
+    """`python benchmarks/readme_figures.py ARGS`, run in this process (its main(), as the script's
+    last line calls it): exit status and what it printed."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = readme_figures.main(list(args))
+    return subprocess.CompletedProcess(["readme_figures.py", *args], status, out.getvalue(), err.getvalue())
 
 
 def perturb(results: Path, name: str, change) -> None:
