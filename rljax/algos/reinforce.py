@@ -144,9 +144,10 @@ class Config:
 
 PRESETS: dict[str, Preset] = {
     "CartPole-v1": Preset(
-        dict(total_timesteps=200_000, baseline="value"),
-        "rljax's defaults at 200k step slots: on 8 other seeds (results/budget_reinforce_"
-        "CartPole-v1.json) the mean first reaches 475 at 160k and holds through 320k",
+        dict(total_timesteps=240_000, baseline="value"),
+        "rljax's defaults at 240k step slots, the smallest budget at which every one of 8 other "
+        "seeds (results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean "
+        "first reaches 475 at 160k, the lowest seed at 240k)",
     ),
     "Acrobot-v1": Preset(
         dict(total_timesteps=1_000_000, baseline="value", learning_rate=0.01),
