@@ -10,12 +10,13 @@ import json
 import os
 import sys
 
-MODE = sys.argv[1]
-# the device count on top of the suite's own flags (tests/conftest.py), which it inherits
-os.environ["XLA_FLAGS"] = (f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count="
-                           f"{2 if MODE == 'devices' else 1}").strip()
-
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+
+MODE = sys.argv[1]
+# the device count, kept beside the suite's own XLA flags (tests/conftest.py) that this inherits
+use_cpu_cores(2 if MODE == "devices" else 1)
 
 import jax  # noqa: E402
 

@@ -93,13 +93,8 @@ def test_an_unusable_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsy
 @pytest.mark.timeout(300)
 def test_no_cache_flag_writes_nothing_and_gives_the_cached_runs_result(cold_run, tmp_path):
     folder = tmp_path / "cache"
-    out = tmp_path / "run"
-    env = {**os.environ, "RLJAX_CACHE_DIR": str(folder), "PYTHONPATH": str(ROOT)}
-    env.pop("TF_CPP_MIN_LOG_LEVEL", None)
-    done = subprocess.run([sys.executable, "-m", "rljax", "--no-cache", *TRAIN, "--out", str(out)],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert not folder.exists() and "loaded from the compilation cache" not in done.stderr
+    err, out = _cli(["--no-cache", *TRAIN], str(folder), tmp_path, "run")
+    assert not folder.exists() and "loaded from the compilation cache" not in err
     assert (out / "metrics.csv").read_bytes() == (cold_run[3] / "metrics.csv").read_bytes()
 
 
