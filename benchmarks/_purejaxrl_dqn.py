@@ -119,7 +119,7 @@ def config_from(config: Any) -> dict[str, Any]:
         "LR": float(config.learning_rate),
         "LEARNING_STARTS": config.learning_starts,
         "TRAINING_INTERVAL": config.train_frequency,
-        "LR_LINEAR_DECAY": False,
+        "LR_LINEAR_DECAY": bool(config.anneal_lr),
         "GAMMA": float(config.gamma),
         "TAU": float(config.tau),
         "ENV_NAME": config.env_id,

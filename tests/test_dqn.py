@@ -455,19 +455,22 @@ def test_polyak_target_is_the_running_average_of_the_online_params_by_hand():
 
 
 def _adam_on_output_bias(q0: float, target: float, lr: float, steps: int,
-                         max_grad_norm: float = 0.0) -> tuple[float, list[float]]:
+                         max_grad_norm: float = 0.0,
+                         anneal_over: int = 0) -> tuple[float, list[float]]:
     """Adam (b1 0.9, b2 0.999, eps 1e-8; Kingma and Ba's bias correction) on one scalar
     Q(s, 0) with loss (Q - target)^2, its gradient first clipped to `max_grad_norm` (0: never),
-    in float64. Returns (Q after `steps` updates, the loss at each update)."""
+    in float64; with `anneal_over` = K > 0 update t (1-based) uses lr x (1 - (t - 1) / K).
+    Returns (Q after `steps` updates, the loss at each update)."""
     q, m, v, losses = q0, 0.0, 0.0, []
     for t in range(1, steps + 1):
+        step_lr = lr * (1 - (t - 1) / anneal_over) if anneal_over else lr
         losses.append((q - target) ** 2)
         grad = 2.0 * (q - target)
         if max_grad_norm > 0 and abs(grad) > max_grad_norm:
             grad *= max_grad_norm / abs(grad)
         m = 0.9 * m + 0.1 * grad
         v = 0.999 * v + 0.001 * grad**2
-        q -= lr * (m / (1 - 0.9**t)) / (np.sqrt(v / (1 - 0.999**t)) + 1e-8)
+        q -= step_lr * (m / (1 - 0.9**t)) / (np.sqrt(v / (1 - 0.999**t)) + 1e-8)
     return q, losses
 
 
@@ -506,6 +509,24 @@ def test_gradient_steps_are_counted_over_a_whole_run():
     config = dataclasses.replace(TINY, gradient_steps=5)
     state, _ = jax.jit(dqn.train)(jax.random.key(0), config)
     assert int(state.gradient_steps) == 5 * (400 - 40) // 4
+    assert config.num_gradient_steps == 5 * (400 - 40) // 4
+
+
+def test_anneal_lr_decays_adam_step_linearly_to_zero_over_the_runs_gradient_steps():
+    """The probe's run has 3 gradient steps (all in its last iteration), so with anneal_lr they
+    use lr x 1, 2/3, 1/3: three scalar Adam updates by hand, different from constant lr."""
+    lr = 0.2
+    config = _probe_config(learning_rate=lr, gradient_steps=3, anneal_lr=True)
+    assert config.num_gradient_steps == 3
+    expected, _ = _adam_on_output_bias(2.0, 2.5, lr, 3, anneal_over=3)
+    constant, _ = _adam_on_output_bias(2.0, 2.5, lr, 3)
+    assert abs(expected - constant) > 1e-2  # the probe tells them apart
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
+                          target_params=_constant_q_params(config, [0.0, 3.0]))
+    state, _ = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
+    np.testing.assert_allclose(float(q[0]), expected, rtol=1e-5)
 
 
 def test_max_grad_norm_clips_each_gradient_before_adam():
@@ -525,7 +546,8 @@ def test_max_grad_norm_clips_each_gradient_before_adam():
 
 
 @pytest.mark.parametrize("field, value", [("gradient_steps", 0), ("gradient_steps", 1.5),
-                                          ("max_grad_norm", -1.0), ("max_grad_norm", "10")])
+                                          ("max_grad_norm", -1.0), ("max_grad_norm", "10"),
+                                          ("anneal_lr", 1)])
 def test_new_dqn_fields_refuse_bad_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         dqn.Config(**{field: value})

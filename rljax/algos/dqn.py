@@ -84,7 +84,10 @@ class Config:
     hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)")
     double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation")
     loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
-    learning_rate: float = leaf(2.5e-4, "Adam step size")
+    learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
+    anneal_lr: bool = static(
+        False, "decay the step size linearly to 0 over the run's gradient steps"
+    )
     max_grad_norm: float = static(
         0.0, "clip each gradient to this global norm (SB3 uses 10); 0 leaves it unclipped"
     )
@@ -143,8 +146,11 @@ class Config:
                 f"train_frequency = {self.train_frequency} (at least one iteration)"
             )
         check_hidden_sizes(self, "hidden_sizes")
-        if not isinstance(self.double_dqn, bool):
-            raise ValueError(f"Config.double_dqn = {self.double_dqn!r} is invalid: must be a bool")
+        for name in ("double_dqn", "anneal_lr"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(
+                    f"Config.{name} = {getattr(self, name)!r} is invalid: must be a bool"
+                )
         check_choice(self, "loss", LOSSES)
         check(self, "learning_rate", lambda v: v > 0, "must be > 0")
         if isinstance(self.max_grad_norm, bool) or not (
@@ -174,6 +180,13 @@ class Config:
     def num_iterations(self) -> int:
         """Iterations in a full run: total_timesteps // train_frequency."""
         return self.total_timesteps // self.train_frequency
+
+    @property
+    def num_gradient_steps(self) -> int:
+        """Gradient steps in a full run: gradient_steps in every iteration i (1-based) whose
+        env steps i x train_frequency exceed learning_starts."""
+        learning_iterations = self.num_iterations - self.learning_starts // self.train_frequency
+        return max(learning_iterations, 0) * self.gradient_steps
 
 
 ZOO_DQN = "rl-baselines3-zoo hyperparams/dqn.yml"
@@ -248,8 +261,19 @@ def _network_for(config: Config, env: Any, env_params: Any) -> QNetwork:
 
 
 def make_optimizer(config: Config) -> optax.GradientTransformation:
-    """Adam with the (possibly traced) learning rate, after the global-norm clip if one is set."""
-    adam = optax.adam(config.learning_rate)
+    """Adam with the (possibly traced) learning rate, after the global-norm clip if one is set.
+
+    With `anneal_lr` the rate after k gradient steps is learning_rate x max(0, 1 - k / K),
+    K = `config.num_gradient_steps` (PureJaxRL's LR_LINEAR_DECAY, counted in gradient steps).
+    """
+    learning_rate = config.learning_rate
+    if config.anneal_lr:
+        total = max(config.num_gradient_steps, 1)
+
+        def learning_rate(count):
+            return config.learning_rate * jnp.maximum(0.0, 1.0 - count / total)
+
+    adam = optax.adam(learning_rate)
     if config.max_grad_norm > 0:
         return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
     return adam
