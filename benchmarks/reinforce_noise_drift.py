@@ -73,7 +73,9 @@ def main() -> None:
     block = provenance()
     success = uniform_policy_success_rate(10_000, args.seed)
     print(f"uniformly random policy: {success:.2%} of episodes reach the goal")
-    config = reinforce.Config(env_id="Acrobot-v1", baseline="value")
+    # The mechanism without the defaults' remedies (entropy bonus, bootstrapped cuts).
+    config = reinforce.Config(env_id="Acrobot-v1", baseline="value", num_envs=8, ent_coef=0.0,
+                              bootstrap_truncation=False)
     reinforce.masked_standardise = noise_weights  # the weights REINFORCE standardises
     keys = jax.random.split(jax.random.key(args.seed), args.seeds)
     _, metrics = jax.jit(jax.vmap(reinforce.train, in_axes=(0, None)), static_argnums=1)(keys, config)

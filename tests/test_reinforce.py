@@ -247,6 +247,44 @@ def test_returns_to_go_are_discounted_and_the_time_limit_cut_does_not_bootstrap(
     np.testing.assert_allclose(np.asarray(batch.returns)[mask], expected[mask], rtol=1e-6)
 
 
+def test_bootstrapped_returns_add_the_discounted_final_value_only_where_the_limit_cut():
+    returns = jnp.array([[3.0, 1.0], [2.0, 1.0], [1.0, 1.0]])  # [T=3, N=2]
+    out = reinforce.bootstrapped_returns(
+        returns, jnp.array([True, False]), jnp.array([2.0, 5.0]), 0.5
+    )
+    # column 0: + 0.5^(3-t) * 2 = 0.25, 0.5, 1.0; column 1 was not cut: unchanged
+    np.testing.assert_allclose(np.asarray(out), [[3.25, 1.0], [2.5, 1.0], [2.0, 1.0]])
+
+
+@pytest.mark.parametrize("bootstrap", [True, False])
+def test_baseline_is_fit_to_returns_completed_from_v_only_at_a_time_limit_cut(bootstrap):
+    """Countdown: episodes of L ~ U{1..6} steps, cut at 5. L = 6 is cut by the limit (G_t gets
+    gamma^(5-t) V(final obs)); L = 5 terminates at the limit's step and must not bootstrap.
+    The value loss is recomputed here from the closed-form returns and V applied by hand."""
+    gamma = 0.9
+    config = tiny("probe/Countdown-v0", num_envs=64, gamma=gamma, baseline="value",
+                  normalize_returns=False, bootstrap_truncation=bootstrap)
+    env, env_params = rljax.make(config.env_id)
+    state = reinforce.init(jax.random.key(0), config)
+    batch = reinforce.collect_episodes(jax.random.key(4), config, state.params["policy"], env,
+                                       env_params)
+    lengths = np.asarray(batch.episode_length)
+    reached = np.asarray(batch.reached_limit)
+    assert reached.any() and (~reached & (lengths == 5)).any()  # both kinds of length-5 episode
+    assert np.all(lengths[reached] == 5)
+    value_net = rljax.networks.ValueNetwork(config.value_hidden, config.activation)
+    v = float(value_net.apply(state.params["value"], jnp.ones((1,))))  # every obs is [1.0]
+    t = np.arange(5)[:, None]
+    remaining = lengths[None, :] - t
+    expected = (1 - gamma**remaining) / (1 - gamma)
+    if bootstrap:
+        expected = expected + np.where(reached[None, :], gamma ** (5 - t) * v, 0.0)
+    mask = np.asarray(batch.mask)
+    expected_loss = np.sum(np.where(mask, (v - expected) ** 2, 0.0)) / mask.sum()
+    grads = reinforce.loss_gradients(state.params, batch, config, env, env_params)
+    assert float(grads.value_loss) == pytest.approx(expected_loss, rel=1e-5)
+
+
 def test_value_baseline_reduces_gradient_variance():
     """The variance of REINFORCE's own update direction (`loss_gradients`, the code `train`
     runs), with the learned baseline against without it, on the same trained networks."""
@@ -390,6 +428,7 @@ def test_evaluate_returns_complete_episode_returns():
         ("policy_hidden", ()),
         ("normalize_returns", "yes"),
         ("discount_weighting", 1),
+        ("bootstrap_truncation", "yes"),
     ],
 )
 def test_invalid_config_raises_naming_the_field(field, value):
@@ -407,7 +446,7 @@ def test_defaults_are_valid_and_derived_counts_follow():
 def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_the_gradient():
     """grad(with ent_coef c) = grad(c = 0) - c * grad[(1/N) sum_tn mask_tn H_tn], H computed
     here from the softmax by hand (-sum p log p), never by the head under test."""
-    config = tiny("CartPole-v1", num_envs=3, baseline="value")
+    config = tiny("CartPole-v1", num_envs=3, baseline="value", ent_coef=0.0)
     env, env_params = rljax.make(config.env_id)
     state = reinforce.init(jax.random.key(0), config)
     batch = reinforce.collect_episodes(jax.random.key(1), config, state.params["policy"], env, env_params)

@@ -8,7 +8,8 @@ plays ONE complete episode from a fresh reset under the current policy, and the 
     w_t = G_t - V(S_t)         (baseline="value"; V is fit to G_t by least squares)
 
 with G_t = sum_{k>=t} gamma^(k-t) R_{k+1} the exact return-to-go of the episode
-(`rljax.returns.discounted_returns`, never bootstrapped). The gamma^t factor is the textbook's
+(`rljax.returns.discounted_returns`; with the baseline, a return cut by the time limit is
+completed from V, below). The gamma^t factor is the textbook's
 (`discount_weighting=True`); most implementations drop it, which `discount_weighting=False` does.
 With `normalize_returns` the weights w_t are shifted and scaled to zero mean and unit standard
 deviation over the real steps of the batch before they multiply the gradient. `ent_coef` adds
@@ -22,12 +23,24 @@ That costs a whole 500-step scan per update even while episodes are short: it is
 one-episode-per-update Monte-Carlo with fixed shapes, and is why `total_timesteps` counts step
 *slots* (num_envs x 500 per update), an upper bound on the real steps in `metrics["env_steps"]`.
 
-The 500-step time limit: the episode generated is what the estimator sees, so a cut episode's
-return-to-go is the sum of the rewards actually received, not bootstrapped from V(final obs).
-REINFORCE is a Monte-Carlo method (the plain variant has no V to bootstrap from), and with the
-cut counted as the episode's end the estimator is exactly unbiased for the objective it
-optimises, the expected discounted return of the first 500 steps. The tail it ignores,
-gamma^(500-t) * V(S_500), matters only for the last ~1/(1-gamma) steps of a maximal episode.
+The 500-step time limit. Plain REINFORCE has no V, so a cut episode's return-to-go is the sum
+of the rewards actually received: exactly unbiased for the expected discounted return of the
+first 500 steps. With the baseline (`bootstrap_truncation=True`, the default) an episode cut
+by the time limit, not terminated, is completed from the baseline as Gymnasium's
+terminated/truncated split intends:
+
+    G_t = sum_{t<=k<T} gamma^(k-t) R_{k+1} + gamma^(T-t) V(S_T),
+
+so the objective is the discounted return of the unlimited task, as for PPO. Without it, when
+no episode of a batch reaches Acrobot's goal every return-to-go is a function of t alone,
+-(1 - gamma^(T-t)) / (1 - gamma), which a baseline of the state cannot fit; with it they are all
+about V's -1 / (1 - gamma).
+
+The defaults (2 episodes per update, `ent_coef` 0.01, the bootstrap) are what took REINFORCE +
+baseline on Acrobot-v1 from seeds that never leave -500 (8 episodes, neither: a uniform policy
+reaches the goal in ~1.5% of episodes, and Adam turns the batches without a success into a
+random walk away from exploring) to every one of 32 seeds at -131 or better, on two seed keys
+(results/sweeps/rb_acro_*, with their commands; results/robustness.json for the defaults).
 
 Actions: the policy head comes from the env's action space (`rljax.policies`), categorical for
 Discrete and Gaussian for a 1-D Box (clipped to the bounds for the env, log-prob of the
@@ -70,8 +83,9 @@ class Config:
 
     env_id, num_envs (episodes per update), total_timesteps (step slots: num_envs x 500 per
     update), optimizer ("adam" or "sgd", for the policy), baseline ("none" or "value"),
-    normalize_returns, discount_weighting (the textbook's gamma^t factor), network sizes and
-    activation are static; learning_rate, value_learning_rate and gamma are leaves.
+    normalize_returns, discount_weighting (the textbook's gamma^t factor), bootstrap_truncation,
+    network sizes and activation are static; learning_rate, value_learning_rate, gamma and
+    ent_coef are leaves.
     """
 
     ALGORITHM = "REINFORCE"
@@ -79,7 +93,7 @@ class Config:
     OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     env_id: str = static("CartPole-v1", "environment id (rljax.make)")
-    num_envs: int = static(8, "parallel environments = complete episodes per update")
+    num_envs: int = static(2, "parallel environments = complete episodes per update")
     total_timesteps: int = static(
         1_000_000, "budget of env-step slots; each update uses num_envs x max_steps_in_episode"
     )
@@ -99,8 +113,13 @@ class Config:
         3e-3, "baseline step size (always Adam, so a policy step-size sweep leaves V sane)"
     )
     gamma: float = leaf(0.99, "discount factor in (0, 1]")
+    bootstrap_truncation: bool = static(
+        True,
+        "baseline='value': complete a return cut by the time limit with gamma^(T-t) V(final obs)"
+        " (plain REINFORCE has no V and never bootstraps)",
+    )
     ent_coef: float = leaf(
-        0.0, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0"
+        0.01, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0"
     )
 
     def __post_init__(self) -> None:
@@ -108,7 +127,7 @@ class Config:
         check_positive_int(self, "num_envs", "total_timesteps")
         check_choice(self, "optimizer", ("adam", "sgd"))
         check_choice(self, "baseline", ("none", "value"))
-        for name in ("normalize_returns", "discount_weighting"):
+        for name in ("normalize_returns", "discount_weighting", "bootstrap_truncation"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(
                     f"Config.{name} = {getattr(self, name)!r} is invalid: must be True or False"
@@ -285,6 +304,8 @@ class Episodes(NamedTuple):
     returns: jax.Array  # [T, N]: exact returns-to-go G_t (meaningful where mask)
     episode_return: jax.Array  # [N]: undiscounted return of each env's episode
     episode_length: jax.Array  # [N] int32: its length = real steps
+    final_obs: jax.Array  # [N, *obs_shape]: the observation after the last step of the scan
+    reached_limit: jax.Array  # [N] bool: the episode was cut by the time limit, not terminated
 
 
 def collect_episodes(
@@ -322,7 +343,22 @@ def collect_episodes(
         returns=returns,
         episode_return=jnp.sum(jnp.where(ended, completed.returns, 0.0), axis=0),
         episode_length=jnp.sum(mask, axis=0).astype(jnp.int32),
+        # The scan is as long as the time limit, so a cut can only come at its last step.
+        final_obs=batch.next_obs[-1],
+        reached_limit=jnp.logical_and(mask[-1], jnp.logical_not(batch.terminated[-1])),
     )
+
+
+def bootstrapped_returns(
+    returns: jax.Array, reached_limit: jax.Array, final_values: jax.Array, gamma: float | jax.Array
+) -> jax.Array:
+    """float[T, N]: `returns` (Monte-Carlo, [T, N]) plus gamma^(T-t) * final_values[n] in the
+    columns whose episode was cut by the time limit (`reached_limit`, bool[N]); others unchanged.
+    """
+    num_steps = returns.shape[0]
+    steps_to_cut = jnp.arange(num_steps, 0, -1, dtype=returns.dtype)  # T - t
+    tail = jnp.where(reached_limit, final_values, 0.0).astype(returns.dtype)
+    return returns + (gamma ** steps_to_cut)[:, None] * tail[None, :]
 
 
 class Gradients(NamedTuple):
@@ -341,13 +377,17 @@ def loss_gradients(
     """The losses and gradients of one update on `batch` ([T, N] episodes), a pure function.
 
     The weights are w_t = G_t - V(S_t) with baseline="value" (V from `params["value"]`,
-    before its own update), w_t = G_t otherwise; standardised over the real steps with
-    `normalize_returns`. The policy gradient is that of L - ent_coef * (1/N) sum_n sum_t
+    before its own update; G_t completed by `bootstrapped_returns` with
+    `bootstrap_truncation`, and V fit to that G_t), w_t = G_t otherwise; standardised over
+    the real steps with `normalize_returns`. The policy gradient is that of L - ent_coef * (1/N) sum_n sum_t
     mask_tn H(pi(.|S_tn)): the entropy bonus per real step, summed per episode as L is.
     """
     head, policy_net, value_net = _networks(config, env, env_params)
     mask, returns = batch.mask, batch.returns
     count = jnp.maximum(jnp.sum(mask), 1)
+    if config.baseline == "value" and config.bootstrap_truncation:
+        final_values = jax.lax.stop_gradient(value_net.apply(params["value"], batch.final_obs))
+        returns = bootstrapped_returns(returns, batch.reached_limit, final_values, config.gamma)
 
     def value_loss_fn(value_params):
         values = value_net.apply(value_params, batch.obs)
