@@ -641,19 +641,14 @@ def reinforce_figures(results: Path) -> list[Figure]:
                               load_keys(acrobot, results)))
     if loads:
         figures.append(Figure(
-            Phrase("The steps/s column is wall-clock time on a {} machine (those load averages "
-                   "against {} cores),"),
-            (*loads, f"{cartpole}:provenance.cores"),
-            lambda *loads_and_cores: [holds(max(loads_and_cores[:-1]) > loads_and_cores[-1],
-                                            "busy", "the load average exceeded the cores"),
-                                      loads_and_cores[-1]]))
+            Phrase("The steps/s column is wall-clock time (those load averages against {} "
+                   "cores),"),
+            (f"{cartpole}:provenance.cores",), lambda cores: [cores]))
     figures.append(Figure(
-        Phrase("weights, the baseline {} at the end;"),
+        Phrase("the baseline moves the final mean by {} on CartPole and by {} on Acrobot;"),
         tuple(f"reinforce_{e}.json:runs.{b}.mean" for e in ("CartPole-v1", "Acrobot-v1")
               for b in ("value", "none")),
-        lambda cv, cn, av, an: [holds(abs(cv - cn) <= 0.05 * abs(cn) and abs(av - an) <= 0.05 * abs(an),
-                                      "changes little", "the baseline changes the final "
-                                      "returns by at most 5%")]))
+        lambda cv, cn, av, an: [f"{cv - cn:+.1f}", f"{av - an:+.1f}"]))
     figures.append(Figure(
         Phrase("`python benchmarks/reinforce.py --env <env>` ({} seeds, {} step slots,"),
         (v + "num_seeds", v + "config.total_timesteps"),

@@ -163,16 +163,20 @@ class Config:
 
 PRESETS: dict[str, Preset] = {
     "CartPole-v1": Preset(
-        dict(total_timesteps=240_000, baseline="value"),
-        "rljax's defaults at 240k step slots, the smallest budget at which every one of 8 other "
-        "seeds (results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean "
-        "first reaches 475 at 160k, the lowest seed at 240k)",
+        dict(total_timesteps=240_000, baseline="value", num_envs=8, ent_coef=0.0,
+             bootstrap_truncation=False),
+        "rljax's defaults before 2026-12-18 (8 episodes per update, no entropy bonus, no "
+        "bootstrap) at 240k step slots, the smallest budget at which every one of 8 other seeds "
+        "(results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean first "
+        "reaches 475 at 160k, the lowest seed at 240k); today's defaults (2 episodes per update) "
+        "need 320k for that (results/budget_reinforce_CartPole-v1_2episodes.json)",
     ),
     "Acrobot-v1": Preset(
-        dict(total_timesteps=1_000_000, baseline="value", learning_rate=0.01),
-        "rljax's defaults with lr 0.01, which gets there sooner (results/budget_reinforce_"
-        "Acrobot-v1.json); no budget up to 1M reaches -100 over 8 seeds: some seeds never leave "
-        "-500 (README, Robustness)",
+        dict(total_timesteps=880_000, baseline="value"),
+        "rljax's defaults at 880k step slots, the smallest budget from which every one of 8 other "
+        "seeds (results/budget_reinforce_Acrobot-v1.json, key 7) stays at -100 or better (CartPole's "
+        "rule; the mean first reaches -100 at 480k and stays from 720k, which gave -120.6 on the "
+        "presets' seeds; lr 0.01 stays far below)",
     ),
     "Pendulum-v1": Preset(
         dict(total_timesteps=1_000_000, baseline="value", gamma=0.9),
