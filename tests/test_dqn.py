@@ -512,6 +512,15 @@ def test_gradient_steps_are_counted_over_a_whole_run():
     assert config.num_gradient_steps == 5 * (400 - 40) // 4
 
 
+def _q_after_probe_run(config: dqn.Config) -> float:
+    """Q(s, 0) after the probe's 4 iterations from online Q = (2, 1), target Q = (0, 3)."""
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
+                          target_params=_constant_q_params(config, [0.0, 3.0]))
+    state, _ = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    return float(dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))[0])
+
+
 def test_anneal_lr_decays_adam_step_linearly_to_zero_over_the_runs_gradient_steps():
     """The probe's run has 3 gradient steps (all in its last iteration), so with anneal_lr they
     use lr x 1, 2/3, 1/3: three scalar Adam updates by hand, different from constant lr."""
@@ -521,12 +530,7 @@ def test_anneal_lr_decays_adam_step_linearly_to_zero_over_the_runs_gradient_step
     expected, _ = _adam_on_output_bias(2.0, 2.5, lr, 3, anneal_over=3)
     constant, _ = _adam_on_output_bias(2.0, 2.5, lr, 3)
     assert abs(expected - constant) > 1e-2  # the probe tells them apart
-    state = dqn.init(jax.random.key(0), config)
-    state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
-                          target_params=_constant_q_params(config, [0.0, 3.0]))
-    state, _ = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
-    q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
-    np.testing.assert_allclose(float(q[0]), expected, rtol=1e-5)
+    np.testing.assert_allclose(_q_after_probe_run(config), expected, rtol=1e-5)
 
 
 def test_max_grad_norm_clips_each_gradient_before_adam():
@@ -537,12 +541,7 @@ def test_max_grad_norm_clips_each_gradient_before_adam():
     assert abs(expected_clipped - expected_plain) > 5e-3  # the probe tells them apart
     for max_grad_norm, expected in ((0.5, expected_clipped), (0.0, expected_plain)):
         config = _probe_config(learning_rate=0.2, gradient_steps=2, max_grad_norm=max_grad_norm)
-        state = dqn.init(jax.random.key(0), config)
-        state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
-                              target_params=_constant_q_params(config, [0.0, 3.0]))
-        state, _ = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
-        q = dqn.make_network(config, 2).apply(state.params, jnp.ones((1,)))
-        np.testing.assert_allclose(float(q[0]), expected, rtol=1e-5)
+        np.testing.assert_allclose(_q_after_probe_run(config), expected, rtol=1e-5)
 
 
 @pytest.mark.parametrize("field, value", [("gradient_steps", 0), ("gradient_steps", 1.5),
