@@ -200,12 +200,18 @@ def to_dict(config: Any) -> dict[str, Any]:
 
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:
-    """Build `cls` from `to_dict` output; unknown keys raise ValueError naming them."""
+    """Build `cls` from `to_dict` output; unknown keys raise ValueError naming them.
+
+    A field missing from `values` takes `cls.FIELDS_ADDED_LATER[name]` if the class lists it
+    there (the value that reproduces configs saved before the field existed, where that differs
+    from today's default), else the default.
+    """
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(names))
     if unknown:
         raise ValueError(f"unknown {cls.__name__} field(s): {', '.join(unknown)}")
-    kwargs = {}
+    added_later = getattr(cls, "FIELDS_ADDED_LATER", {})
+    kwargs = {name: value for name, value in added_later.items() if name not in values}
     for key, value in values.items():
         default = names[key].default
         if isinstance(default, tuple) and isinstance(value, list):

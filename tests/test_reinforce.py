@@ -469,3 +469,17 @@ def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_
     chex.assert_trees_all_equal(bonus.value_grads, plain.value_grads)
     with pytest.raises(ValueError, match="ent_coef"):
         dataclasses.replace(config, ent_coef=-0.1)
+
+
+def test_a_config_saved_before_the_new_fields_loads_as_the_program_it_ran():
+    """Run folders and checkpoints written before `ent_coef` and `bootstrap_truncation` existed
+    ran without the bonus and the bootstrap; loading them must not switch today's defaults on."""
+    from rljax.config import from_dict, to_dict
+
+    saved = to_dict(reinforce.Config(num_envs=8))
+    del saved["ent_coef"], saved["bootstrap_truncation"]
+    old = from_dict(reinforce.Config, saved)
+    assert (old.ent_coef, old.bootstrap_truncation, old.num_envs) == (0.0, False, 8)
+    current = reinforce.Config(ent_coef=0.02)
+    assert from_dict(reinforce.Config, to_dict(current)) == current  # named fields win
+    assert (reinforce.Config().ent_coef, reinforce.Config().bootstrap_truncation) == (0.01, True)

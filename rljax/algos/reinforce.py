@@ -89,6 +89,9 @@ class Config:
     """
 
     ALGORITHM = "REINFORCE"
+    # What a saved config without these fields ran with (`rljax.config.from_dict`): resuming
+    # a run saved before they existed continues the same program.
+    FIELDS_ADDED_LATER = {"ent_coef": 0.0, "bootstrap_truncation": False}
     ACTION_SPACES = ("Discrete", "Box")  # categorical or Gaussian head
     OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
