@@ -386,8 +386,9 @@ def loss_gradients(
     The weights are w_t = G_t - V(S_t) with baseline="value" (V from `params["value"]`,
     before its own update; G_t completed by `bootstrapped_returns` with
     `bootstrap_truncation`, and V fit to that G_t), w_t = G_t otherwise; standardised over
-    the real steps with `normalize_returns`. The policy gradient is that of L - ent_coef * (1/N) sum_n sum_t
-    mask_tn H(pi(.|S_tn)): the entropy bonus per real step, summed per episode as L is.
+    the real steps with `normalize_returns`. The policy gradient is that of
+    L - ent_coef * (1/N) sum_n sum_t mask_tn H(pi(.|S_tn)): the entropy bonus per real step,
+    summed per episode as L is.
     """
     head, policy_net, value_net = _networks(config, env, env_params)
     mask, returns = batch.mask, batch.returns
