@@ -483,3 +483,18 @@ def test_a_config_saved_before_the_new_fields_loads_as_the_program_it_ran():
     current = reinforce.Config(ent_coef=0.02)
     assert from_dict(reinforce.Config, to_dict(current)) == current  # named fields win
     assert (reinforce.Config().ent_coef, reinforce.Config().bootstrap_truncation) == (0.01, True)
+
+
+def test_final_obs_is_the_observation_after_the_cut_and_every_cut_is_reached_limit():
+    """Probe-TimeLimit-v0: obs = time / 3, never terminates, cut at step 3. The bootstrap must
+    see the observation reached by the last step (3/3 = 1), not the one it acted in (2/3)."""
+    import probe_envs  # noqa: F401  (registers the Probe-* environments)
+
+    config = tiny("Probe-TimeLimit-v0", num_envs=4, baseline="value")
+    env, env_params = rljax.make(config.env_id)
+    params = reinforce.init(jax.random.key(0), config).params["policy"]
+    batch = reinforce.collect_episodes(jax.random.key(1), config, params, env, env_params)
+    chex.assert_shape(batch.final_obs, (4, 1))
+    np.testing.assert_allclose(np.asarray(batch.final_obs), 1.0)
+    np.testing.assert_allclose(np.asarray(batch.obs)[:, 0, 0], [0.0, 1 / 3, 2 / 3], rtol=1e-6)
+    assert np.asarray(batch.reached_limit).all()
