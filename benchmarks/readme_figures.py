@@ -628,18 +628,15 @@ def reinforce_figures(results: Path) -> list[Figure]:
                         "the policy and the baseline share one Adam learning rate"), gamma]))
     # files written before provenance recorded no load: a phrase per regenerated file
     cartpole, acrobot = (f"reinforce_{e}.json" for e in ("CartPole-v1", "Acrobot-v1"))
-    loads = []
     if _has_provenance(cartpole, results):
-        loads += load_keys(cartpole, results)
         figures.append(Figure(
             Phrase("greedy episodes per seed; 1-minute load average {:.1f} at the start and {:.1f} at "
                    "the end on CartPole"), load_keys(cartpole, results)))
     if _has_provenance(acrobot, results):
-        loads += load_keys(acrobot, results)
         figures.append(Figure(Phrase("at the end on CartPole, {:.1f} and {:.1f} on Acrobot; "
                                      "`results/reinforce_*.json`"),
                               load_keys(acrobot, results)))
-    if loads:
+    if _has_provenance(cartpole, results) or _has_provenance(acrobot, results):
         figures.append(Figure(
             Phrase("The steps/s column is wall-clock time (those load averages against {} "
                    "cores),"),

@@ -74,8 +74,7 @@ def main() -> None:
     success = uniform_policy_success_rate(10_000, args.seed)
     print(f"uniformly random policy: {success:.2%} of episodes reach the goal")
     # The mechanism without the defaults' remedies (entropy bonus, bootstrapped cuts).
-    config = reinforce.Config(env_id="Acrobot-v1", baseline="value", num_envs=8, ent_coef=0.0,
-                              bootstrap_truncation=False)
+    config = reinforce.Config(env_id="Acrobot-v1", baseline="value", **reinforce.EARLIER_DEFAULTS)
     reinforce.masked_standardise = noise_weights  # the weights REINFORCE standardises
     keys = jax.random.split(jax.random.key(args.seed), args.seeds)
     _, metrics = jax.jit(jax.vmap(reinforce.train, in_axes=(0, None)), static_argnums=1)(keys, config)

@@ -172,6 +172,16 @@ def check_positive_int(config: Any, *names: str) -> None:
             )
 
 
+def check_bool(config: Any, *names: str) -> None:
+    """Raise ValueError unless each named field is True or False (not 0, 1 or "yes")."""
+    for name in names:
+        value = getattr(config, name)
+        if not isinstance(value, bool):
+            raise ValueError(
+                f"{type(config).__name__}.{name} = {value!r} is invalid: must be True or False"
+            )
+
+
 def check_hidden_sizes(config: Any, name: str) -> None:
     """Raise ValueError unless the field is a non-empty tuple of positive ints."""
     value = getattr(config, name)

@@ -58,13 +58,13 @@ def make_config(algorithm: str, env_id: str, learning_rate: float, budget: int,
         )
     from rljax.algos import reinforce
 
-    # The notes' REINFORCE: no entropy bonus and pure Monte-Carlo returns, 8 episodes per
-    # update, whatever rljax's defaults (which add an entropy bonus and bootstrap the cut) are.
+    # The notes' REINFORCE, whatever rljax's defaults (which add an entropy bonus and
+    # bootstrap the cut) are.
     return reinforce, reinforce.Config(
         env_id=env_id, total_timesteps=budget, learning_rate=learning_rate,
         optimizer=reinforce_optimizer,
         baseline="value" if algorithm == "reinforce_baseline" else "none",
-        num_envs=8, ent_coef=0.0, bootstrap_truncation=False,
+        **reinforce.EARLIER_DEFAULTS,
     )
 
 

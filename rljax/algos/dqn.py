@@ -35,6 +35,7 @@ from rljax.config import (
     tuned_config,
     check_env_id,
     check,
+    check_bool,
     check_choice,
     check_hidden_sizes,
     check_positive_int,
@@ -146,11 +147,7 @@ class Config:
                 f"train_frequency = {self.train_frequency} (at least one iteration)"
             )
         check_hidden_sizes(self, "hidden_sizes")
-        for name in ("double_dqn", "anneal_lr"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(
-                    f"Config.{name} = {getattr(self, name)!r} is invalid: must be a bool"
-                )
+        check_bool(self, "double_dqn", "anneal_lr")
         check_choice(self, "loss", LOSSES)
         check(self, "learning_rate", lambda v: v > 0, "must be > 0")
         if isinstance(self.max_grad_norm, bool) or not (

@@ -62,6 +62,7 @@ from rljax.config import (
     tuned_config,
     check_env_id,
     check,
+    check_bool,
     check_choice,
     check_hidden_sizes,
     check_positive_int,
@@ -130,11 +131,7 @@ class Config:
         check_positive_int(self, "num_envs", "total_timesteps")
         check_choice(self, "optimizer", ("adam", "sgd"))
         check_choice(self, "baseline", ("none", "value"))
-        for name in ("normalize_returns", "discount_weighting", "bootstrap_truncation"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(
-                    f"Config.{name} = {getattr(self, name)!r} is invalid: must be True or False"
-                )
+        check_bool(self, "normalize_returns", "discount_weighting", "bootstrap_truncation")
         check_choice(self, "activation", ("tanh", "relu"))
         check_hidden_sizes(self, "policy_hidden")
         check_hidden_sizes(self, "value_hidden")
@@ -164,10 +161,14 @@ class Config:
         return self.total_timesteps // self.steps_per_iteration
 
 
+EARLIER_DEFAULTS = dict(num_envs=8, ent_coef=0.0, bootstrap_truncation=False)
+"""The fields whose defaults changed on 2026-12-18, at their earlier values: the notes' REINFORCE
+(no entropy bonus, pure Monte-Carlo returns, 8 episodes per update), which the lecture's
+experiment and the CartPole preset keep."""
+
 PRESETS: dict[str, Preset] = {
     "CartPole-v1": Preset(
-        dict(total_timesteps=240_000, baseline="value", num_envs=8, ent_coef=0.0,
-             bootstrap_truncation=False),
+        dict(total_timesteps=240_000, baseline="value", **EARLIER_DEFAULTS),
         "rljax's defaults before 2026-12-18 (8 episodes per update, no entropy bonus, no "
         "bootstrap) at 240k step slots, the smallest budget at which every one of 8 other seeds "
         "(results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean first "
