@@ -17,3 +17,25 @@ os.environ["RLJAX_CACHE_DIR"] = ""
 _OPT_FLAG = "--xla_backend_optimization_level"
 if os.environ.get("RLJAX_TEST_XLA_OPT") != "default" and _OPT_FLAG not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_OPT_FLAG}=0".strip()
+
+# One compilation cache for the whole run, shared by the xdist workers: many tests build the
+# same small programs (the same tiny config in several modules, and on both workers), and a
+# program compiled once is loaded from then on. The process that starts the run makes the folder
+# (workers inherit the variable) and deletes it at the end; `RLJAX_TEST_SUITE_CACHE=` turns it
+# off. Results are bitwise the same with and without the cache (tests/test_cache.py).
+import shutil
+import tempfile
+
+_SUITE_CACHE_VAR = "RLJAX_TEST_SUITE_CACHE"
+_OWNED_CACHE = None
+if _SUITE_CACHE_VAR not in os.environ:
+    _OWNED_CACHE = os.environ[_SUITE_CACHE_VAR] = tempfile.mkdtemp(prefix="rljax-suite-cache-")
+if os.environ[_SUITE_CACHE_VAR]:
+    from rljax.cache import enable_compilation_cache
+
+    enable_compilation_cache(os.environ[_SUITE_CACHE_VAR])
+
+
+def pytest_unconfigure(config):
+    if _OWNED_CACHE is not None:
+        shutil.rmtree(_OWNED_CACHE, ignore_errors=True)
