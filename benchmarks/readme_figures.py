@@ -669,6 +669,18 @@ def _fixed(text: str) -> str:
     return text.replace("{", "{{").replace("}", "}}")
 
 
+def quick_verdict_figures(results: Path) -> list[Figure]:
+    """The Quick start's sentence on how often the quick run decides the claims."""
+    q = "quick_verdicts.json:"
+    return [Figure(
+        Phrase("with other seed keys, {} of {} groups of {} seeds decided all {} claims and {} of "
+               "{} single verdicts were decided"),
+        (q + "all_decided_groups", q + "groups", q + "seeds_per_group", q + "claims"),
+        lambda all_decided, groups, seeds, claims: [
+            all_decided, groups, seeds, len(claims), sum(c["decided_groups"] for c in claims),
+            sum(c["groups"] for c in claims)])]
+
+
 def experiment_figures(results: Path) -> list[Figure]:
     try:
         experiment = load("seed_experiment.json", results)
@@ -1027,6 +1039,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
     return [
         *parity_figures(results), *throughput_figures(results), *algorithm_figures(results),
         *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
+        *quick_verdict_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
         *compile_time_figures(results), *robustness_figures(results), *preset_figures(results),
         *speed_figures(results),

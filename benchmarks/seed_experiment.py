@@ -4,7 +4,12 @@ vmapped program. Writes results/seed_experiment.json and results/seed_experiment
 prints the table and the notes' claims with verdicts. The library side is rljax/experiment.py.
 
     python benchmarks/seed_experiment.py            # the full grid
-    python benchmarks/seed_experiment.py --quick    # 2 seeds, small budgets (rljax reproduce --quick)
+    python benchmarks/seed_experiment.py --quick    # 3 seeds, small budgets (rljax reproduce --quick)
+    python benchmarks/seed_experiment.py --reverdict  # today's verdict rules on the stored runs
+
+`--reverdict` trains nothing: it applies rljax.experiment.claims (the verdict rules as they are
+now) to the summary stored in OUT_DIR/seed_experiment.json and rewrites its claims and report,
+recording that it did.
 """
 
 from __future__ import annotations
@@ -18,10 +23,37 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from rljax import experiment  # noqa: E402
 
 
+def reverdict(path: str) -> None:
+    """Rewrite the claims and report of a stored experiment with today's verdict rules."""
+    import datetime
+    import json
+    import subprocess
+
+    with open(path) as f:
+        results = json.load(f)  # its provenance block stays as it is: nothing is rerun
+    before = [c["verdict"] for c in results["claims"]]
+    results["claims"] = experiment.claims(results["summary"])
+    results["markdown"] = experiment.report_markdown(results)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+    results.setdefault("verdicts_recomputed", []).append({
+        "date": datetime.date.today().isoformat(), "rules_at_commit": commit,
+        "changed": [{"claim": c["claim"], "before": b, "after": c["verdict"]}
+                    for c, b in zip(results["claims"], before) if c["verdict"] != b],
+    })
+    with open(path, "w") as f:
+        json.dump(results, f, indent=1)
+    for change in results["verdicts_recomputed"][-1]["changed"]:
+        print(f"{change['claim']}:\n  before: {change['before']}\n  after:  {change['after']}")
+    print("rewrote", path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="2 seeds, small budgets")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (8; quick: 2)")
+    parser.add_argument("--quick", action="store_true", help="3 seeds, small budgets")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (8; quick: 3)")
+    parser.add_argument("--reverdict", action="store_true",
+                        help="recompute the verdicts of the stored seed_experiment.json")
     parser.add_argument("--out-dir", default="results")
     parser.add_argument("--envs", nargs="+", default=list(experiment.ENVS))
     parser.add_argument("--algorithms", nargs="+", default=list(experiment.ALGORITHMS),
@@ -40,6 +72,9 @@ def main() -> None:
                      f"{experiment.QUICK_BUDGETS[(env_id, algo)]:,})",
             )
     args = parser.parse_args()
+    if args.reverdict:
+        reverdict(os.path.join(args.out_dir, "seed_experiment.json"))
+        return
     budgets = {}
     for env_id in experiment.ENVS:
         short = env_id.split("-")[0].lower()

@@ -905,7 +905,7 @@ def command_reproduce(args: list[str]) -> int:
 
     values = _parse(
         _options_only("Reproduce", {
-            "quick": (bool, False, "2 seeds and small budgets: real work in about a minute"),
+            "quick": (bool, False, "3 seeds and small budgets, chosen so that every claim gets a verdict"),
             "out": (str, "reproduce", "folder for the figures, JSON and report.md"),
             "overwrite": (bool, False, "replace an existing folder"),
         }),

@@ -43,7 +43,16 @@ FULL_BUDGETS = {
     ("Acrobot-v1", "reinforce"): 500_000,
     ("Acrobot-v1", "ppo"): 200_000,
 }
-QUICK_BUDGETS = {key: 50_000 if key[1] == "ppo" else 60_000 for key in FULL_BUDGETS}
+# The quick run's budgets and seeds: the smallest at which every claim gets a verdict on most
+# seeds (each side reaches its threshold in more than half the seeds at its best lr);
+# benchmarks/quick_verdicts.py measures how often over many base seeds.
+QUICK_BUDGETS = {
+    ("CartPole-v1", "reinforce"): 150_000,
+    ("CartPole-v1", "ppo"): 100_000,
+    ("Acrobot-v1", "reinforce"): 200_000,
+    ("Acrobot-v1", "ppo"): 200_000,
+}
+QUICK_SEEDS = 3
 
 
 def make_config(algorithm: str, env_id: str, learning_rate: float, budget: int,
@@ -68,44 +77,100 @@ def make_config(algorithm: str, env_id: str, learning_rate: float, budget: int,
     )
 
 
-def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple[dict, float, float]:
-    """Train configs x seeds as ONE program; metrics [lrs, seeds, iterations, ...] as numpy,
-    compile seconds, run seconds. Every learning rate sees the same seed keys."""
+def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple:
+    """(compiled grid program, seed keys [num_seeds], stacked configs, compile seconds): configs x
+    seeds as ONE program, every learning rate seeing the same seed keys."""
     seeds = jax.random.split(key, num_seeds)
     over_seeds = jax.vmap(module.train, in_axes=(0, None))
     grid = jax.jit(jax.vmap(over_seeds, in_axes=(None, 0)))
     stacked = stack(configs)
     start = time.perf_counter()
     compiled = grid.lower(seeds, stacked).compile()
-    compile_s = time.perf_counter() - start
+    return compiled, seeds, stacked, time.perf_counter() - start
+
+
+def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple[dict, float, float]:
+    """Train configs x seeds as ONE program; metrics [lrs, seeds, iterations, ...] as numpy,
+    compile seconds, run seconds. Every learning rate sees the same seed keys."""
+    compiled, seeds, stacked, compile_s = compile_grid(module, configs, key, num_seeds)
     start = time.perf_counter()
     _, metrics = compiled(seeds, stacked)
     metrics = jax.tree.map(np.asarray, jax.block_until_ready(metrics))
     return metrics, compile_s, time.perf_counter() - start
 
 
-def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
-    """`run_grid`, or its stored result for exactly these configs, seeds and seed."""
+def _grid_store(module, configs, num_seeds, seed, cache_dir) -> tuple[str, str] | None:
+    """(file stem, spec JSON) of a grid's stored result under `cache_dir`, or None without one."""
     if cache_dir is None:
-        return (*run_grid(module, configs, key, num_seeds), False)
+        return None
     import hashlib
 
     spec = json.dumps({"module": module.__name__, "configs": [to_dict(c) for c in configs],
                        "num_seeds": num_seeds, "seed": seed}, sort_keys=True)
-    name = os.path.join(cache_dir, hashlib.sha256(spec.encode()).hexdigest()[:16])
-    if os.path.exists(name + ".npz") and os.path.exists(name + ".json"):
-        with open(name + ".json") as f:
-            info = json.load(f)
-        with np.load(name + ".npz", allow_pickle=False) as data:
-            metrics = {k: data[k] for k in data.files}
-        log(f"reusing {name}.npz")
-        return metrics, info["compile_s"], info["run_s"], True
-    metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
-    os.makedirs(cache_dir, exist_ok=True)
+    return os.path.join(cache_dir, hashlib.sha256(spec.encode()).hexdigest()[:16]), spec
+
+
+def _load_grid(store, log):
+    """(metrics, compile_s, run_s) stored under `store`, or None if it is not there."""
+    if store is None:
+        return None
+    name = store[0]
+    if not (os.path.exists(name + ".npz") and os.path.exists(name + ".json")):
+        return None
+    with open(name + ".json") as f:
+        info = json.load(f)
+    with np.load(name + ".npz", allow_pickle=False) as data:
+        metrics = {k: data[k] for k in data.files}
+    log(f"reusing {name}.npz")
+    return metrics, info["compile_s"], info["run_s"]
+
+
+def _save_grid(store, metrics, compile_s, run_s) -> None:
+    if store is None:
+        return
+    name, spec = store
+    os.makedirs(os.path.dirname(name), exist_ok=True)
     np.savez(name + ".npz", **metrics)
     with open(name + ".json", "w") as f:
         json.dump({"spec": json.loads(spec), "compile_s": compile_s, "run_s": run_s}, f)
+
+
+def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
+    """`run_grid`, or its stored result for exactly these configs, seeds and seed."""
+    store = _grid_store(module, configs, num_seeds, seed, cache_dir)
+    stored = _load_grid(store, log)
+    if stored is not None:
+        return (*stored, True)
+    metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
+    _save_grid(store, metrics, compile_s, run_s)
     return metrics, compile_s, run_s, False
+
+
+def _overlapped_grids(cells, key, num_seeds, seed, cache_dir, log):
+    """`_cached_grid` for every (module, configs) of `cells`, each program dispatched as soon as
+    it is compiled: jax runs it asynchronously, so it runs on one core while the next one is
+    traced and compiled on the other. Run seconds are from dispatch to results, so they overlap
+    (and share the cores with) the next grids' compiles."""
+    launched = []
+    for module, configs in cells:
+        store = _grid_store(module, configs, num_seeds, seed, cache_dir)
+        stored = _load_grid(store, log)
+        if stored is not None:
+            launched.append((store, stored, True))
+            continue
+        compiled, seeds, stacked, compile_s = compile_grid(module, configs, key, num_seeds)
+        start = time.perf_counter()
+        _, metrics = compiled(seeds, stacked)  # asynchronous: returns before the run ends
+        launched.append((store, (metrics, compile_s, start), False))
+    out = []
+    for store, result, from_store in launched:
+        if not from_store:
+            metrics, compile_s, start = result
+            metrics = jax.tree.map(np.asarray, jax.block_until_ready(metrics))
+            result = (metrics, compile_s, time.perf_counter() - start)
+            _save_grid(store, *result)
+        out.append((*result, from_store))
+    return out
 
 
 def episode_sequences(algorithm: str, metrics: dict, config: Any) -> list[list[tuple]]:
@@ -223,6 +288,17 @@ def _band(curves: list[np.ndarray], points: int = 200) -> dict:
             "hi": (mean + half).tolist()}
 
 
+def summarise_grid(algorithm: str, env_id: str, configs: list, metrics: dict) -> list[dict]:
+    """`summarise` for each learning rate of one grid (metrics [lrs, seeds, iterations, ...])."""
+    seqs = episode_sequences(algorithm, metrics, configs[0])
+    cells = []
+    for i, lr in enumerate(LEARNING_RATES):
+        cell = summarise(algorithm, env_id, lr, seqs[i], {k: v[i] for k, v in metrics.items()})
+        cell["config"] = to_dict(configs[i])
+        cells.append(cell)
+    return cells
+
+
 def _best(cells: list[dict], key: str) -> dict | None:
     """The lr whose median `key` is smallest among those where more than half the seeds
     reached (the others' median is None)."""
@@ -239,7 +315,8 @@ def _censored_verdict(ppo: dict | None, ref: dict | None, ppo_cells: list, ref_c
     median is at least the smallest bound. That bounds the ratio PPO / REINFORCE from one side,
     which decides the claim whenever the whole bounded range gets one verdict:
     REINFORCE censored: ratio <= upper; upper <= 2 x claimed -> held (as strong as claimed or
-    stronger; below claimed / 2 -> stronger than claimed). PPO censored: ratio >= lower;
+    stronger; below claimed / 2 -> stronger than claimed); upper < 0.8 -> held in direction
+    (every ratio it allows is one of the "held" verdicts). PPO censored: ratio >= lower;
     lower > 2 x claimed -> did not hold as claimed (>= 0.8: did not hold at all). Else undecided.
     Returns (verdict, {"upper" or "lower": bound} or None).
     """
@@ -255,6 +332,9 @@ def _censored_verdict(ppo: dict | None, ref: dict | None, ppo_cells: list, ref_c
             return f"held in direction, stronger than claimed (ratio below {upper:.3g}; {why})", {"upper": upper}
         if upper <= claimed * 2:
             return f"held (ratio at most {upper:.3g}; {why})", {"upper": upper}
+        if upper < 0.8:  # every ratio below it is held in direction, as strong as claimed or not
+            return (f"held in direction, as strong as claimed or weaker (ratio at most "
+                    f"{upper:.3g}; {why})"), {"upper": upper}
         return f"undecided: the ratio is at most {upper:.3g}, which allows any verdict ({why})", {"upper": upper}
     if ref is not None:
         lower = at_least(ppo_cells) / ref[key]
@@ -391,6 +471,17 @@ def report_markdown(results: dict) -> str:
         "",
         table_markdown(results["summary"]),
         "",
+    ]
+    if results.get("quick"):
+        full = ", ".join(f"{e}/{a}: {b:,}" for (e, a), b in FULL_BUDGETS.items())
+        lines += [
+            f"This is the quick run: {results['num_seeds']} seeds per cell instead of 8, and "
+            f"smaller budgets than the full grid's ({full}). A median needs more than half the "
+            "seeds to reach the threshold, so each verdict rests on a few runs and can differ "
+            "from the full grid's (`rljax reproduce`, results/seed_experiment.json).",
+            "",
+        ]
+    lines += [
         "Claims of the notes, checked on these runs:",
         "",
     ]
@@ -452,45 +543,49 @@ def run_experiment(
     reinforce_optimizer: str = "adam",
     log: Any = print,
     cache_dir: str | None = None,
+    overlap: bool | None = None,
 ) -> dict:
     """Run the grid, write `seed_experiment.json` and one figure per env under `out_dir`.
 
     `budgets` maps (env_id, "reinforce" | "ppo") to steps per run (REINFORCE's budget is shared
     by both variants). With `cache_dir`, each algorithm's grid is stored there (npz + json,
-    no pickle) and reused when the same configs, seeds and seed come again. Returns the results
-    dict, with "markdown" the report text.
+    no pickle) and reused when the same configs, seeds and seed come again. `overlap` (default:
+    on for the quick run) dispatches each grid as soon as it is compiled, so it runs while the
+    next compiles (`_overlapped_grids`); results are the same either way, only the timing
+    differs. Returns the results dict, with "markdown" the report text.
     """
-    num_seeds = num_seeds or (2 if quick else 8)
+    num_seeds = num_seeds or (QUICK_SEEDS if quick else 8)
+    overlap = quick if overlap is None else overlap
     budgets = {**(QUICK_BUDGETS if quick else FULL_BUDGETS), **(budgets or {})}
     os.makedirs(out_dir, exist_ok=True)
     provenance = machine.provenance()
     key = jax.random.key(seed)
     summary, timings, reused = {}, {}, False
     start = time.perf_counter()
+    cells = []
     for env_id in envs:
-        summary[env_id] = []
         for algorithm in algorithms:
             budget = budgets[(env_id, "ppo" if algorithm == "ppo" else "reinforce")]
             made = [make_config(algorithm, env_id, lr, budget, reinforce_optimizer)
                     for lr in LEARNING_RATES]
-            module, configs = made[0][0], [c for _, c in made]
-            metrics, compile_s, run_s, from_cache = _cached_grid(
-                module, configs, key, num_seeds, seed, cache_dir, log
-            )
-            reused = reused or from_cache
-            real = metrics["env_steps"][..., -1]
-            timings[f"{env_id}/{algorithm}"] = {
-                "compile_s": compile_s, "run_s": run_s,
-                "env_steps_per_s": float(real.sum() / run_s),
-            }
-            log(f"{env_id} {LABELS[algorithm]}: compile {compile_s:.0f} s, run {run_s:.0f} s, "
-                f"{real.sum() / run_s:,.0f} real env steps/s over {real.size} runs")
-            seqs = episode_sequences(algorithm, metrics, configs[0])
-            for i, lr in enumerate(LEARNING_RATES):
-                metrics_lr = {k: v[i] for k, v in metrics.items()}
-                cell = summarise(algorithm, env_id, lr, seqs[i], metrics_lr)
-                cell["config"] = to_dict(configs[i])
-                summary[env_id].append(cell)
+            cells.append((env_id, algorithm, made[0][0], [c for _, c in made]))
+    if overlap:
+        grids = _overlapped_grids([(m, c) for _, _, m, c in cells], key, num_seeds, seed,
+                                  cache_dir, log)
+    else:
+        grids = (_cached_grid(module, configs, key, num_seeds, seed, cache_dir, log)
+                 for _, _, module, configs in cells)
+    for (env_id, algorithm, module, configs), grid in zip(cells, grids):
+        metrics, compile_s, run_s, from_cache = grid
+        reused = reused or from_cache
+        real = metrics["env_steps"][..., -1]
+        timings[f"{env_id}/{algorithm}"] = {
+            "compile_s": compile_s, "run_s": run_s,
+            "env_steps_per_s": float(real.sum() / run_s),
+        }
+        log(f"{env_id} {LABELS[algorithm]}: compile {compile_s:.0f} s, run {run_s:.0f} s, "
+            f"{real.sum() / run_s:,.0f} real env steps/s over {real.size} runs")
+        summary.setdefault(env_id, []).extend(summarise_grid(algorithm, env_id, configs, metrics))
     wall = time.perf_counter() - start
     results = {
         "quick": quick,

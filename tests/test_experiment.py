@@ -157,7 +157,9 @@ def test_ratio_claim_at_exactly_half_the_seeds_is_bounded_by_the_budget_and_just
     [
         ([20] * 4, [NEVER] * 4, 300, "held in direction, stronger than claimed", {"upper": 20 / 301}),
         ([20] * 4, [NEVER] * 4, 80, "held (ratio at most", {"upper": 20 / 81}),
-        ([60] * 4, [NEVER] * 4, 80, "undecided: the ratio is at most", {"upper": 60 / 81}),
+        ([60] * 4, [NEVER] * 4, 80, "held in direction, as strong as claimed or weaker",
+         {"upper": 60 / 81}),
+        ([70] * 4, [NEVER] * 4, 80, "undecided: the ratio is at most", {"upper": 70 / 81}),
         ([NEVER] * 4, [90] * 4, 80, "did not hold (ratio at least", {"lower": 81 / 90}),
         ([NEVER] * 4, [200] * 4, 80, "did not hold as claimed", {"lower": 81 / 200}),
         ([NEVER] * 4, [300] * 4, 80, "undecided: the ratio is at least", {"lower": 81 / 300}),
@@ -252,7 +254,13 @@ def censored_claim(ppo_at, reinforce_at, ppo_episodes=80, reinforce_episodes=80)
         ([20] * 4, [NEVER] * 4, 80, 259, "held in direction, stronger than claimed (ratio below "
          "0.0769; " + WHY.format("REINFORCE") + ")"),
         ([80] * 4, [NEVER] * 4, 80, 239, "held (ratio at most 0.333; " + WHY.format("REINFORCE") + ")"),
-        ([100] * 4, [NEVER] * 4, 80, 239, "undecided: the ratio is at most 0.417, which allows any "
+        # above 2 x claimed and below 0.8: every ratio it allows is held in direction
+        ([100] * 4, [NEVER] * 4, 80, 239, "held in direction, as strong as claimed or weaker "
+         "(ratio at most 0.417; " + WHY.format("REINFORCE") + ")"),
+        ([191] * 4, [NEVER] * 4, 80, 239, "held in direction, as strong as claimed or weaker "
+         "(ratio at most 0.796; " + WHY.format("REINFORCE") + ")"),
+        # 192 / 240 = 0.8 allows 'did not hold'
+        ([192] * 4, [NEVER] * 4, 80, 239, "undecided: the ratio is at most 0.8, which allows any "
          "verdict (" + WHY.format("REINFORCE") + ")"),
         # PPO censored: its median is at least episodes + 1.
         ([NEVER] * 4, [100] * 4, 79, 80, "did not hold (ratio at least 0.8; " + WHY.format("PPO") + ")"),
@@ -267,7 +275,8 @@ def censored_claim(ppo_at, reinforce_at, ppo_episodes=80, reinforce_episodes=80)
 def test_censored_verdicts_are_these_sentences_with_their_boundaries(
         ppo_at, reinforce_at, ppo_episodes, reinforce_episodes, expected):
     """Boundaries by hand: 20/240 = 1/12 = claimed/2 is not 'stronger'; 80/240 = 1/3 = 2 x
-    claimed still held; 80/100 = 0.8 is 'did not hold'; 40/120 = 2 x claimed is undecided."""
+    claimed still held; 191/240 < 0.8 is held in direction and 192/240 = 0.8 undecided; 80/100 =
+    0.8 is 'did not hold'; 40/120 = 2 x claimed is undecided."""
     claim = censored_claim(ppo_at, reinforce_at, ppo_episodes, reinforce_episodes)
     assert claim["verdict"] == expected
 
@@ -401,3 +410,44 @@ def test_summarise_reports_each_seeds_divergence_flag_and_the_curve_band():
     # the first episode, 500 at the last (each window of 20 is all 500s by then)
     assert c["curve"]["episodes"] == list(range(1, 92))
     assert c["curve"]["mean"][0] == 0.0 and c["curve"]["mean"][-1] == 500.0
+
+
+@pytest.mark.timeout(300)
+def test_overlapped_grids_give_the_serial_results_and_reuse_stored_ones(tmp_path):
+    """The quick run dispatches each grid as soon as it is compiled (jax runs it asynchronously);
+    its metrics must be the serial run's bit for bit, in the cells' order, and a stored grid
+    is loaded, not run again."""
+    import jax
+
+    from rljax.algos import ppo
+    from tests.tiny import tiny_config
+
+    # one program shape for both cells: compiled once, then loaded from the suite's cache
+    cells = [(ppo, [tiny_config("ppo", learning_rate=lr) for lr in (1e-3, 3e-4)]),
+             (ppo, [tiny_config("ppo", learning_rate=lr) for lr in (1e-2, 1e-1)])]
+    key = jax.random.key(3)
+    serial = [experiment._cached_grid(m, c, key, 2, 3, None, print) for m, c in cells]
+    overlapped = experiment._overlapped_grids(cells, key, 2, 3, str(tmp_path), print)
+    assert [len(g) for g in overlapped] == [4, 4] and not any(g[3] for g in overlapped)
+    for (want, *_), (got, compile_s, run_s, _) in zip(serial, overlapped):
+        assert want.keys() == got.keys() and compile_s > 0 and run_s > 0
+        for name in want:
+            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    logged = []
+    again = experiment._overlapped_grids(cells, key, 2, 3, str(tmp_path), logged.append)
+    assert all(g[3] for g in again) and len(logged) == 2 and all("reusing" in m for m in logged)
+    for (want, *_), (got, *_) in zip(serial, again):
+        for name in want:
+            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+
+
+def test_the_quick_report_says_how_it_differs_from_the_full_grid():
+    summary = {"CartPole-v1": [cell("ppo", [30, 40, 50]), cell("reinforce", [60, 70, NEVER])]}
+    results = {"num_seeds": 3, "budgets": {"CartPole-v1/ppo": 100_000}, "summary": summary,
+               "claims": experiment.claims(summary), "grid_s": 1.0, "compile_s": 0.5,
+               "run_s": 0.5, "machine": "m", "wall_s": 1.0, "reused": False}
+    quick = experiment.report_markdown({**results, "quick": True})
+    full = experiment.report_markdown({**results, "quick": False})
+    assert "This is the quick run: 3 seeds per cell instead of 8" in quick
+    assert "CartPole-v1/reinforce: 400,000" in quick and "Acrobot-v1/ppo: 200,000" in quick
+    assert "quick run" not in full
