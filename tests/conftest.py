@@ -7,6 +7,11 @@
   build in their last bits (vectorised reductions), so every test compares runs made under the
   same flags: subprocesses inherit XLA_FLAGS. `RLJAX_TEST_XLA_OPT=default pytest` runs the suite
   with XLA's default optimisation instead.
+- Tried and not kept: `--xla_cpu_use_fusion_emitters=false` as well halves each compile again
+  (the suite: 7 min 12 s -> 4 min 37 s on the 2-core EPYC), but at -O0 the legacy emitters make
+  floats depend on a program's structure: a DQN run with and without a progress callback ended
+  one parameter apart by 1 ulp, and six bitwise tests (chunked = whole, callback = none,
+  sharded = one device) failed. Under the flags users run, they hold.
 """
 
 import os
