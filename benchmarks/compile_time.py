@@ -189,16 +189,22 @@ def main() -> None:
                   f"({row['warm_over_cold']:.2f}x)", flush=True)
 
     if not args.skip_sweep:
-        sweeps = [_run_worker(["sweep", str(devices)]) for devices in (1, 2)]
-        one, two = sweeps
+        # alternating 1- and 2-device processes, `repeats` of each: one process's second call
+        # varies by up to 40% between runs on this machine
+        sweeps = [_run_worker(["sweep", str(devices)])
+                  for _ in range(args.repeats) for devices in (1, 2)]
+        second = {d: statistics.median(s["calls"][1]["wall_s"] for s in sweeps if s["devices"] == d)
+                  for d in (1, 2)}
         result["sweep"] = {
             "config": "ppo.Config(env_id='CartPole-v1', total_timesteps=125_000), num_seeds=8",
             "runs": sweeps,
-            "second_call_speedup_2_devices": one["calls"][1]["wall_s"] / two["calls"][1]["wall_s"],
-            "same_results_on_1_and_2_devices": one["results_sha256"] == two["results_sha256"],
+            "median_second_call_wall_s": {str(d): v for d, v in second.items()},
+            "second_call_speedup_2_devices": second[1] / second[2],
+            "same_results_on_1_and_2_devices": len({s["results_sha256"] for s in sweeps}) == 1,
             # the program's run time with 100 evaluation episodes per member against 1
             "evaluation_share_of_run": {
-                str(s["devices"]): 1 - s["calls"][2]["run_s"] / s["calls"][1]["run_s"] for s in sweeps},
+                str(d): statistics.median(1 - s["calls"][2]["run_s"] / s["calls"][1]["run_s"]
+                                          for s in sweeps if s["devices"] == d) for d in (1, 2)},
         }
         print(json.dumps(result["sweep"], indent=1, default=str), flush=True)
 

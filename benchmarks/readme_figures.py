@@ -888,6 +888,13 @@ def sweep_figures(results: Path) -> list[Figure]:
     return figures
 
 
+def _sweep_spread(runs: list[dict]) -> list[Any]:
+    """One device's second-call times, and the lowest and highest 1-device / 2-device ratio."""
+    walls = {d: [r["calls"][1]["wall_s"] for r in runs if r["devices"] == d] for d in (1, 2)}
+    return [", ".join(f"{w:.2f}" for w in walls[1]), min(walls[1]) / max(walls[2]),
+            max(walls[1]) / min(walls[2])]
+
+
 def compile_time_figures(results: Path) -> list[Figure]:
     c = "compile_time.json:"
     ppo = lambda seeds: f"{c}compile[program=ppo,seeds={seeds}].median_total_s"  # noqa: E731
@@ -904,6 +911,12 @@ def compile_time_figures(results: Path) -> list[Figure]:
         Figure(Phrase("takes {:.1f} s for 1 seed"), (ppo(1),)),
         Figure(Phrase("and {:.1f} s for 8 vmapped seeds here, {:.2f}x and {:.2f}x PureJaxRL's"),
                (ppo(8), ratio(1), ratio(8))),
+        Figure(Phrase("runs in {:.2f} s on one\nCPU device and {:.2f} s on two, {:.2f}x (median of {} alternating"),
+               (c + "sweep.median_second_call_wall_s.1", c + "sweep.median_second_call_wall_s.2",
+                c + "sweep.second_call_speedup_2_devices", c + "sweep.runs"),
+               lambda one, two, speedup, runs: [one, two, speedup, len(runs) // 2]),
+        Figure(Phrase("one device's second calls took {} s, so the speed-up lies between\n{:.1f}x "
+                      "and {:.1f}x from run to run"), (c + "sweep.runs",), _sweep_spread),
     ]
 
 
