@@ -419,12 +419,13 @@ def test_overlapped_grids_give_the_serial_results_and_reuse_stored_ones(tmp_path
     is loaded, not run again."""
     import jax
 
-    from rljax.algos import ppo
+    from rljax.algos import q_learning
     from tests.tiny import tiny_config
 
-    # one program shape for both cells: compiled once, then loaded from the suite's cache
-    cells = [(ppo, [tiny_config("ppo", learning_rate=lr) for lr in (1e-3, 3e-4)]),
-             (ppo, [tiny_config("ppo", learning_rate=lr) for lr in (1e-2, 1e-1)])]
+    # the cheapest program to build; one shape for both cells (compiled once, then loaded from
+    # the suite's cache)
+    cells = [(q_learning, [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]),
+             (q_learning, [tiny_config("q_learning", learning_rate=lr) for lr in (0.2, 0.9)])]
     key = jax.random.key(3)
     serial = [experiment._cached_grid(m, c, key, 2, 3, None, print) for m, c in cells]
     overlapped = experiment._overlapped_grids(cells, key, 2, 3, str(tmp_path), print)
