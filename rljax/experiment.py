@@ -490,10 +490,15 @@ def report_markdown(results: dict) -> str:
         if c.get("measured_ratio") is not None:
             extra = f" measured ratio {c['measured_ratio']:.3f} (claimed {c['claimed_ratio']:.3f});"
         lines.append(f"- {c['claim']}:{extra} **{c['verdict']}**")
-    lines += ["", f"Time of the whole grid: {results['grid_s']:.0f} s "
-              f"(compile {results['compile_s']:.0f} s, run {results['run_s']:.0f} s) on "
-              f"{results['machine']}; this invocation took {results['wall_s']:.0f} s"
-              + (" (some grids reused from the cache)." if results["reused"] else ".")]
+    if results.get("overlap"):
+        timing = (f"Time of the whole grid: {results['grid_s']:.0f} s on {results['machine']} "
+                  f"(compiling {results['compile_s']:.0f} s on one thread; each grid ran while the "
+                  "next compiled, so their run times overlap)")
+    else:
+        timing = (f"Time of the whole grid: {results['grid_s']:.0f} s "
+                  f"(compile {results['compile_s']:.0f} s, run {results['run_s']:.0f} s) on "
+                  f"{results['machine']}; this invocation took {results['wall_s']:.0f} s")
+    lines += ["", timing + (" (some grids reused from the cache)." if results["reused"] else ".")]
     return "\n".join(lines)
 
 
@@ -599,7 +604,9 @@ def run_experiment(
         "wall_s": wall,
         "compile_s": sum(t["compile_s"] for t in timings.values()),
         "run_s": sum(t["run_s"] for t in timings.values()),
-        "grid_s": sum(t["compile_s"] + t["run_s"] for t in timings.values()),
+        # overlapped grids: compile and run times overlap, so the grid's time is the wall time
+        "grid_s": wall if overlap else sum(t["compile_s"] + t["run_s"] for t in timings.values()),
+        "overlap": overlap,
         "reused": reused,
         "machine": f"{provenance['cpu']} ({provenance['cores']} cores, "
                    f"{jax.devices()[0].platform}), jax {jax.__version__}",

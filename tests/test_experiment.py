@@ -452,3 +452,7 @@ def test_the_quick_report_says_how_it_differs_from_the_full_grid():
     assert "This is the quick run: 3 seeds per cell instead of 8" in quick
     assert "CartPole-v1/reinforce: 400,000" in quick and "Acrobot-v1/ppo: 200,000" in quick
     assert "quick run" not in full
+    assert "compile 0 s, run 0 s" in full and "overlap" not in full
+    overlapped = experiment.report_markdown({**results, "quick": True, "overlap": True})
+    assert "each grid ran while the next compiled, so their run times overlap" in overlapped
+    assert "run 0 s" not in overlapped
