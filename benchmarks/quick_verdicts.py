@@ -36,16 +36,12 @@ def main() -> None:
     num_seeds = args.groups * per_group
     start = time.perf_counter()
     grids = {}
-    for env_id in experiment.ENVS:
-        for algorithm in experiment.ALGORITHMS:
-            budget = experiment.QUICK_BUDGETS[(env_id, "ppo" if algorithm == "ppo" else "reinforce")]
-            made = [experiment.make_config(algorithm, env_id, lr, budget)
-                    for lr in experiment.LEARNING_RATES]
-            module, configs = made[0][0], [c for _, c in made]
-            metrics, compile_s, run_s = experiment.run_grid(
-                module, configs, jax.random.key(args.seed), num_seeds)
-            print(f"{env_id} {algorithm}: compile {compile_s:.0f} s, run {run_s:.0f} s", flush=True)
-            grids[(env_id, algorithm)] = (configs, metrics)
+    for env_id, algorithm, module, configs in experiment.grid_cells(
+            tuple(experiment.ENVS), experiment.ALGORITHMS, experiment.QUICK_BUDGETS):
+        metrics, compile_s, run_s = experiment.run_grid(
+            module, configs, jax.random.key(args.seed), num_seeds)
+        print(f"{env_id} {algorithm}: compile {compile_s:.0f} s, run {run_s:.0f} s", flush=True)
+        grids[(env_id, algorithm)] = (configs, metrics)
     groups = []
     for g in range(args.groups):
         members = slice(g * per_group, (g + 1) * per_group)
@@ -54,8 +50,9 @@ def main() -> None:
             part = {k: v[:, members] for k, v in metrics.items()}
             summary.setdefault(env_id, []).extend(
                 experiment.summarise_grid(algorithm, env_id, configs, part))
-        groups.append([c["verdict"] for c in experiment.claims(summary)])
-        claim_names = [c["claim"] for c in experiment.claims(summary)]
+        judged = experiment.claims(summary)
+        groups.append([c["verdict"] for c in judged])
+        claim_names = [c["claim"] for c in judged]
     per_claim = []
     for i, name in enumerate(claim_names):
         verdicts = [group[i] for group in groups]

@@ -14,6 +14,7 @@ steps holds on average). Each of those episodes is given the iteration's mean re
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -77,6 +78,20 @@ def make_config(algorithm: str, env_id: str, learning_rate: float, budget: int,
     )
 
 
+def grid_cells(envs: tuple[str, ...], algorithms: tuple[str, ...], budgets: dict,
+               reinforce_optimizer: str = "adam") -> list[tuple]:
+    """(env_id, algorithm, module, configs over LEARNING_RATES) for each grid of the experiment;
+    `budgets` maps (env_id, "reinforce" | "ppo") to steps per run."""
+    cells = []
+    for env_id in envs:
+        for algorithm in algorithms:
+            budget = budgets[(env_id, "ppo" if algorithm == "ppo" else "reinforce")]
+            made = [make_config(algorithm, env_id, lr, budget, reinforce_optimizer)
+                    for lr in LEARNING_RATES]
+            cells.append((env_id, algorithm, made[0][0], [c for _, c in made]))
+    return cells
+
+
 def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple:
     """(compiled grid program, seed keys [num_seeds], stacked configs, compile seconds): configs x
     seeds as ONE program, every learning rate seeing the same seed keys."""
@@ -92,11 +107,8 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> 
 def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple[dict, float, float]:
     """Train configs x seeds as ONE program; metrics [lrs, seeds, iterations, ...] as numpy,
     compile seconds, run seconds. Every learning rate sees the same seed keys."""
-    compiled, seeds, stacked, compile_s = compile_grid(module, configs, key, num_seeds)
-    start = time.perf_counter()
-    _, metrics = compiled(seeds, stacked)
-    metrics = jax.tree.map(np.asarray, jax.block_until_ready(metrics))
-    return metrics, compile_s, time.perf_counter() - start
+    (metrics, compile_s, run_s, _), = run_grids([(module, configs)], key, num_seeds)
+    return metrics, compile_s, run_s
 
 
 def _grid_store(module, configs, num_seeds, seed, cache_dir) -> tuple[str, str] | None:
@@ -135,42 +147,37 @@ def _save_grid(store, metrics, compile_s, run_s) -> None:
         json.dump({"spec": json.loads(spec), "compile_s": compile_s, "run_s": run_s}, f)
 
 
-def _cached_grid(module, configs, key, num_seeds, seed, cache_dir, log):
-    """`run_grid`, or its stored result for exactly these configs, seeds and seed."""
-    store = _grid_store(module, configs, num_seeds, seed, cache_dir)
-    stored = _load_grid(store, log)
-    if stored is not None:
-        return (*stored, True)
-    metrics, compile_s, run_s = run_grid(module, configs, key, num_seeds)
-    _save_grid(store, metrics, compile_s, run_s)
-    return metrics, compile_s, run_s, False
+def run_grids(cells: list, key: jax.Array, num_seeds: int, seed: int = 0,
+              cache_dir: str | None = None, log: Any = print, overlap: bool = False) -> list:
+    """`run_grid` for every (module, configs) of `cells`, in order: (metrics, compile seconds,
+    run seconds, whether it came from `cache_dir`) each. With `cache_dir` a grid's result is
+    stored there and reused when the same configs, seeds and seed come again.
 
+    With `overlap`, each program is dispatched as soon as it is compiled and not waited for:
+    jax runs it asynchronously, so it runs on one core while the next one is traced and compiled
+    on the other. Run seconds are from dispatch to results either way; overlapped, they overlap
+    (and share the cores with) the next grids' compiles. Results do not depend on `overlap`.
+    """
 
-def _overlapped_grids(cells, key, num_seeds, seed, cache_dir, log):
-    """`_cached_grid` for every (module, configs) of `cells`, each program dispatched as soon as
-    it is compiled: jax runs it asynchronously, so it runs on one core while the next one is
-    traced and compiled on the other. Run seconds are from dispatch to results, so they overlap
-    (and share the cores with) the next grids' compiles."""
-    launched = []
+    def finish(store, metrics, compile_s, start):
+        metrics = jax.tree.map(np.asarray, jax.block_until_ready(metrics))
+        result = (metrics, compile_s, time.perf_counter() - start)
+        _save_grid(store, *result)
+        return (*result, False)
+
+    results: list = []
     for module, configs in cells:
         store = _grid_store(module, configs, num_seeds, seed, cache_dir)
         stored = _load_grid(store, log)
         if stored is not None:
-            launched.append((store, stored, True))
+            results.append((*stored, True))
             continue
         compiled, seeds, stacked, compile_s = compile_grid(module, configs, key, num_seeds)
         start = time.perf_counter()
         _, metrics = compiled(seeds, stacked)  # asynchronous: returns before the run ends
-        launched.append((store, (metrics, compile_s, start), False))
-    out = []
-    for store, result, from_store in launched:
-        if not from_store:
-            metrics, compile_s, start = result
-            metrics = jax.tree.map(np.asarray, jax.block_until_ready(metrics))
-            result = (metrics, compile_s, time.perf_counter() - start)
-            _save_grid(store, *result)
-        out.append((*result, from_store))
-    return out
+        pending = functools.partial(finish, store, metrics, compile_s, start)
+        results.append(pending if overlap else pending())
+    return [r() if callable(r) else r for r in results]
 
 
 def episode_sequences(algorithm: str, metrics: dict, config: Any) -> list[list[tuple]]:
@@ -556,7 +563,7 @@ def run_experiment(
     by both variants). With `cache_dir`, each algorithm's grid is stored there (npz + json,
     no pickle) and reused when the same configs, seeds and seed come again. `overlap` (default:
     on for the quick run) dispatches each grid as soon as it is compiled, so it runs while the
-    next compiles (`_overlapped_grids`); results are the same either way, only the timing
+    next compiles (`run_grids`); results are the same either way, only the timing
     differs. Returns the results dict, with "markdown" the report text.
     """
     num_seeds = num_seeds or (QUICK_SEEDS if quick else 8)
@@ -567,19 +574,9 @@ def run_experiment(
     key = jax.random.key(seed)
     summary, timings, reused = {}, {}, False
     start = time.perf_counter()
-    cells = []
-    for env_id in envs:
-        for algorithm in algorithms:
-            budget = budgets[(env_id, "ppo" if algorithm == "ppo" else "reinforce")]
-            made = [make_config(algorithm, env_id, lr, budget, reinforce_optimizer)
-                    for lr in LEARNING_RATES]
-            cells.append((env_id, algorithm, made[0][0], [c for _, c in made]))
-    if overlap:
-        grids = _overlapped_grids([(m, c) for _, _, m, c in cells], key, num_seeds, seed,
-                                  cache_dir, log)
-    else:
-        grids = (_cached_grid(module, configs, key, num_seeds, seed, cache_dir, log)
-                 for _, _, module, configs in cells)
+    cells = grid_cells(envs, algorithms, budgets, reinforce_optimizer)
+    grids = run_grids([(m, c) for _, _, m, c in cells], key, num_seeds, seed, cache_dir, log,
+                      overlap)
     for (env_id, algorithm, module, configs), grid in zip(cells, grids):
         metrics, compile_s, run_s, from_cache = grid
         reused = reused or from_cache

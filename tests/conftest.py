@@ -15,6 +15,8 @@
 """
 
 import os
+import shutil
+import tempfile
 
 # The CLI turns the persistent compilation cache on by default; tests that want it set their own.
 os.environ["RLJAX_CACHE_DIR"] = ""
@@ -28,9 +30,6 @@ if os.environ.get("RLJAX_TEST_XLA_OPT") != "default" and _OPT_FLAG not in os.env
 # program compiled once is loaded from then on. The process that starts the run makes the folder
 # (workers inherit the variable) and deletes it at the end; `RLJAX_TEST_SUITE_CACHE=` turns it
 # off. Results are bitwise the same with and without the cache (tests/test_cache.py).
-import shutil
-import tempfile
-
 _SUITE_CACHE_VAR = "RLJAX_TEST_SUITE_CACHE"
 _OWNED_CACHE = None
 if _SUITE_CACHE_VAR not in os.environ:

@@ -427,15 +427,15 @@ def test_overlapped_grids_give_the_serial_results_and_reuse_stored_ones(tmp_path
     cells = [(q_learning, [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]),
              (q_learning, [tiny_config("q_learning", learning_rate=lr) for lr in (0.2, 0.9)])]
     key = jax.random.key(3)
-    serial = [experiment._cached_grid(m, c, key, 2, 3, None, print) for m, c in cells]
-    overlapped = experiment._overlapped_grids(cells, key, 2, 3, str(tmp_path), print)
+    serial = [experiment.run_grid(m, c, key, 2) for m, c in cells]  # one grid at a time
+    overlapped = experiment.run_grids(cells, key, 2, 3, str(tmp_path), print, overlap=True)
     assert [len(g) for g in overlapped] == [4, 4] and not any(g[3] for g in overlapped)
     for (want, *_), (got, compile_s, run_s, _) in zip(serial, overlapped):
         assert want.keys() == got.keys() and compile_s > 0 and run_s > 0
         for name in want:
             np.testing.assert_array_equal(got[name], want[name], err_msg=name)
     logged = []
-    again = experiment._overlapped_grids(cells, key, 2, 3, str(tmp_path), logged.append)
+    again = experiment.run_grids(cells, key, 2, 3, str(tmp_path), logged.append, overlap=True)
     assert all(g[3] for g in again) and len(logged) == 2 and all("reusing" in m for m in logged)
     for (want, *_), (got, *_) in zip(serial, again):
         for name in want:
