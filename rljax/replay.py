@@ -29,17 +29,34 @@ class Experience(NamedTuple):
     reward: jax.Array  # [...] float
     terminated: jax.Array  # [...] bool: a true end, no bootstrap (a truncation is not one)
     next_obs: jax.Array  # [..., *obs_shape] the real next obs (final_observation at a reset)
+    # [...] bool: the episode ended here (terminated or truncated), for n-step windows; None (no
+    # leaf, nothing stored) where only one-step targets are taken
+    done: jax.Array | None = None
 
 
-def experience_from_transition(transition: Any) -> Experience:
-    """The `Experience` fields of a `rljax.rollout.Transition` (any leading shape)."""
+def experience_from_transition(transition: Any, keep_done: bool = False) -> Experience:
+    """The `Experience` fields of a `rljax.rollout.Transition` (any leading shape).
+
+    keep_done: also store `done` = terminated | truncated, which `n_step_at` needs.
+    """
     return Experience(
         obs=transition.obs,
         action=transition.action,
         reward=transition.reward,
         terminated=transition.terminated,
         next_obs=transition.next_obs,
+        done=jnp.logical_or(transition.terminated, transition.truncated) if keep_done else None,
     )
+
+
+class NStepExperience(NamedTuple):
+    """A batch of n-step transitions: y = reward + discount * max_a Q(next_obs, a)."""
+
+    obs: jax.Array  # [B, *obs_shape] the observation the first action was chosen in
+    action: jax.Array  # [B] int32: that action
+    reward: jax.Array  # [B] float: sum over the window of gamma^k r_k
+    discount: jax.Array  # [B] float: gamma^k after k steps, 0 where the window ends terminated
+    next_obs: jax.Array  # [B, *obs_shape] the real observation after the window's last step
 
 
 @flax.struct.dataclass
@@ -134,3 +151,42 @@ def sample_at(buffer: ReplayBuffer, indices: jax.Array) -> Any:
     # mode="clip": jnp.take's default ("fill") masks every gathered row against the bounds
     return jax.tree.map(lambda x: jnp.take(x, indices, axis=0, mode="clip"), buffer.storage)
 
+
+
+def n_step_at(
+    buffer: ReplayBuffer, indices: jax.Array, n: int, stride: int, gamma: jax.Array
+) -> NStepExperience:
+    """n-step transitions from slot `indices` int[B] of a buffer written `stride` items per
+    step, step-major (one item per environment: an env's next step is `stride` slots on).
+
+    The window from slot i takes k <= n steps: it ends with a step that ended the episode
+    (`done`) or with the newest step its environment has stored, so it never crosses into
+    another episode or into slots not yet (re)written; a window cut short is a k-step return
+    with its own gamma^k bootstrap. Needs `Experience.done` stored (`keep_done=True`).
+    """
+    capacity = buffer.capacity
+    storage = buffer.storage
+    indices = indices.astype(jnp.int32)
+    offsets = stride * jnp.arange(n, dtype=jnp.int32)  # [n]
+    slots = (indices[:, None] + offsets[None, :]) % capacity  # [B, n]
+    take = lambda x, at: jnp.take(x, at, axis=0, mode="clip")  # noqa: E731
+    reward, done = take(storage.reward, slots), take(storage.done, slots).astype(jnp.int32)
+    # how many slots were written after slot i: the window may not reach past the newest
+    age = jnp.mod(buffer.position - 1 - indices, capacity)  # [B]
+    stored = offsets[None, :] <= age[:, None]
+    ended_before = (jnp.cumsum(done, axis=1) - done) > 0
+    include = jnp.logical_and(stored, jnp.logical_not(ended_before))  # a prefix of each row
+    dtype = reward.dtype
+    gamma = jnp.asarray(gamma, dtype)
+    powers = gamma ** jnp.arange(n, dtype=dtype)  # [n]
+    window_return = jnp.sum(jnp.where(include, reward * powers, 0.0), axis=1)
+    steps = jnp.sum(include, axis=1)  # [B]: k, the window's length
+    last = jnp.take_along_axis(slots, (steps - 1)[:, None], axis=1)[:, 0]  # its last slot
+    not_terminated = 1.0 - take(storage.terminated, last).astype(dtype)
+    return NStepExperience(
+        obs=take(storage.obs, indices),
+        action=take(storage.action, indices),
+        reward=window_return,
+        discount=gamma ** steps.astype(dtype) * not_terminated,
+        next_obs=take(storage.next_obs, last),
+    )

@@ -588,3 +588,81 @@ def test_a_run_does_not_depend_on_how_many_iterations_draw_at_once(monkeypatch, 
     other = jax.jit(dqn.train)(jax.random.key(4), TINY)
     assert _bitwise_equal(other[1], whole[1])
     assert _bitwise_equal(jax.random.key_data(other[0].rng), jax.random.key_data(whole[0].rng))
+
+
+# --- n-step returns -----------------------------------------------------------------------
+
+
+def test_n_step_td_loss_bootstraps_with_the_windows_discount():
+    network = dqn.make_network(TINY, 2)
+    params = network.init(jax.random.key(0), jnp.zeros((4,)))
+    target_params = network.init(jax.random.key(1), jnp.zeros((4,)))
+    batch = replay.NStepExperience(
+        obs=jax.random.normal(jax.random.key(2), (3, 4)),
+        action=jnp.array([0, 1, 1], jnp.int32),
+        reward=jnp.array([1.0, 2.5, -1.0]),
+        discount=jnp.array([0.0, 0.25, 0.125]),
+        next_obs=jax.random.normal(jax.random.key(3), (3, 4)),
+    )
+    loss, _ = dqn.td_loss(params, target_params, batch, network, TINY)
+    q = np.asarray(network.apply(params, batch.obs))[np.arange(3), np.asarray(batch.action)]
+    next_q = np.asarray(network.apply(target_params, batch.next_obs)).max(axis=-1)
+    y = np.asarray(batch.reward) + np.asarray(batch.discount) * next_q  # no second gamma
+    np.testing.assert_allclose(float(loss), np.mean((q - y) ** 2), rtol=1e-5)
+
+
+@pytest.mark.parametrize("n_step", [1, 2])
+def test_n_step_training_targets_on_the_two_step_probe_by_hand(n_step):
+    """The two-step probe, 1 env, epsilon 0, online Q = (2, 1), target Q = (0, 3) everywhere;
+    4 env steps stored: [0] -> r 0, [1] -> r 1 terminated, twice. The one gradient step's
+    targets, gamma 0.5: one-step y = 0 + 0.5 * 3 = 1.5 at the [0] steps; two-step y = 0 + 0.5 * 1
+    = 0.5 there (the window ends terminated: no bootstrap); both y = 1 at the [1] steps. The
+    loss is the mean of (2 - y)^2 over the slots the batch drew."""
+    config = dqn.Config(
+        env_id="dqn-probe-two-step", total_timesteps=4, num_envs=1, train_frequency=1,
+        buffer_size=16, batch_size=16, learning_starts=3, target_update_interval=1000,
+        hidden_sizes=(4,), learning_rate=0.01, gamma=0.5, epsilon_start=0.0, epsilon_end=0.0,
+        n_step=n_step,
+    )
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(params=_constant_q_params(config, [2.0, 1.0]),
+                          target_params=_constant_q_params(config, [0.0, 3.0]))
+    env, env_params = rljax.make(config.env_id)
+    # the 4th iteration's batch: its random words, drawn ahead as the run draws them
+    bits = dqn.draw_noise(state, 4, config, env, env_params).sample_bits[3, 0]
+    slots = np.asarray(replay.indices_from_bits(bits, jnp.int32(4)))
+    state, metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
+    np.testing.assert_array_equal(np.asarray(state.buffer.storage.obs[:4, 0]), [0, 1, 0, 1])
+    y = np.array([1.5, 1.0, 1.5, 1.0] if n_step == 1 else [0.5, 1.0, 0.5, 1.0])
+    assert (slots % 2 == 0).any()  # the batch holds a [0] step, where the two differ
+    np.testing.assert_allclose(float(metrics["q_loss"][3]), np.mean((2.0 - y[slots]) ** 2), rtol=1e-6)
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("kind, expected", [("two-step", [0.5, 1.0]), ("truncated", [2.0, 2.0])])
+def test_three_step_targets_keep_the_probes_q_functions(kind, expected):
+    """n-step targets have the same fixed point on the probes: gamma at [0] of the two-step
+    probe, and 1 / (1 - gamma) on the truncated one, whose windows must still bootstrap after a
+    truncation (a zero discount there would give 1). Where windows stop is tested by hand in
+    test_replay.py."""
+    config = dqn.Config(
+        env_id=f"dqn-probe-{kind}", total_timesteps=4000, num_envs=4, train_frequency=4,
+        buffer_size=512, batch_size=32, learning_starts=200, target_update_interval=40,
+        hidden_sizes=(16,), learning_rate=3e-3, gamma=0.5, epsilon_decay_steps=1000, n_step=3,
+    )
+    state, _ = jax.jit(dqn.train)(jax.random.key(0), config)
+    q = np.asarray(dqn.make_network(config, 2).apply(state.params, jnp.array([[0.0], [1.0]])))
+    observed = [q[0].mean(), q[1].mean()] if kind == "two-step" else [q[1].mean(), q[1].mean()]
+    np.testing.assert_allclose(observed, expected, atol=0.05)
+
+
+def test_one_step_dqn_stores_no_episode_ends_and_n_step_does():
+    assert dqn.init(jax.random.key(0), TINY).buffer.storage.done is None
+    storage = dqn.init(jax.random.key(0), dataclasses.replace(TINY, n_step=3)).buffer.storage
+    chex.assert_shape(storage.done, (TINY.buffer_size,))
+
+
+@pytest.mark.parametrize("value", [0, -1, 1.5, True])
+def test_n_step_refuses_what_is_not_a_positive_integer(value):
+    with pytest.raises(ValueError, match="n_step"):
+        dqn.Config(n_step=value)

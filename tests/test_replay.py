@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rljax import replay
+from rljax import replay, rollout
 
 
 def _items(start: int, count: int) -> replay.Experience:
@@ -195,3 +195,83 @@ def test_sample_at_takes_the_given_slots():
     buffer = replay.init(jnp.zeros((2,)), 4)
     buffer = replay.add(buffer, jnp.arange(8.0).reshape(4, 2))
     np.testing.assert_array_equal(replay.sample_at(buffer, jnp.array([3, 0, 3])), [[6, 7], [0, 1], [6, 7]])
+
+
+# --- n-step windows -----------------------------------------------------------------------
+
+
+def _two_env_steps(rewards, terminated, done) -> replay.Experience:
+    """Vector steps of 2 envs as added by DQN (step-major: slot 2t + env); obs encode the step
+    index s (0, 1, ... in add order) as [s], next_obs as [s + 0.5]."""
+    rewards = jnp.asarray(rewards, jnp.float32).reshape(-1)
+    index = jnp.arange(rewards.shape[0], dtype=jnp.float32)
+    return replay.Experience(
+        obs=index[:, None],
+        action=jnp.arange(rewards.shape[0], dtype=jnp.int32) % 3,
+        reward=rewards,
+        terminated=jnp.asarray(terminated, bool).reshape(-1),
+        next_obs=index[:, None] + 0.5,
+        done=jnp.asarray(done, bool).reshape(-1),
+    )
+
+
+def _n_step_rows(buffer, indices, n=3, gamma=0.5):
+    batch = jax.jit(replay.n_step_at, static_argnums=(2, 3))(
+        buffer, jnp.asarray(indices), n, 2, jnp.float32(gamma))
+    return (np.asarray(batch.reward), np.asarray(batch.discount), np.asarray(batch.next_obs[:, 0]),
+            np.asarray(batch.obs[:, 0]), np.asarray(batch.action))
+
+
+def test_n_step_windows_stop_at_episode_ends_and_at_the_newest_step_by_hand():
+    """Two envs, 4 vector steps, gamma 0.5, n 3. Env A (even slots): rewards 1, 2, 3, 4, its
+    step 1 terminates. Env B (odd slots): 10, 20, 30, 40, its step 2 is truncated."""
+    rewards = [[1, 10], [2, 20], [3, 30], [4, 40]]
+    terminated = [[0, 0], [1, 0], [0, 0], [0, 0]]
+    done = [[0, 0], [1, 0], [0, 1], [0, 0]]
+    buffer = replay.add(replay.init(jax.tree.map(lambda x: x[0], _two_env_steps(
+        rewards, terminated, done)), 12), _two_env_steps(rewards, terminated, done))
+    reward, discount, next_obs, obs, action = _n_step_rows(buffer, [0, 2, 4, 1, 5, 7])
+    np.testing.assert_allclose(reward, [
+        1 + 0.5 * 2,  # A0: A1 terminates the window after 2 steps
+        2,  # A1 terminates itself
+        3 + 0.5 * 4,  # A2: A3 is A's newest stored step
+        10 + 0.5 * 20 + 0.25 * 30,  # B0: three steps, B2 (truncated) the last
+        30,  # B2 is truncated itself
+        40,  # B3 is the newest
+    ])
+    np.testing.assert_allclose(discount, [0.0, 0.0, 0.25, 0.125, 0.5, 0.5])  # 0 after a termination
+    np.testing.assert_allclose(next_obs, [2.5, 2.5, 6.5, 5.5, 5.5, 7.5])  # the last step's next obs
+    np.testing.assert_allclose(obs, [0, 2, 4, 1, 5, 7])  # the first step's obs and action
+    np.testing.assert_array_equal(action, np.array([0, 2, 4, 1, 5, 7]) % 3)
+
+
+def test_n_step_windows_in_a_wrapped_buffer_never_reach_overwritten_slots_by_hand():
+    """Capacity 8, 6 vector steps of 2 envs: steps 4 and 5 overwrote slots 0-3, the write
+    position is 4. Env A's rewards are 1..6, no episode ends."""
+    rewards = [[t + 1, 0] for t in range(6)]
+    zeros = [[0, 0]] * 6
+    items = _two_env_steps(rewards, zeros, zeros)
+    buffer = replay.init(jax.tree.map(lambda x: x[0], items), 8)
+    for step in range(6):  # one vector step per add, as a training loop adds them
+        buffer = replay.add(buffer, jax.tree.map(lambda x: x[2 * step:2 * step + 2], items))
+    assert int(buffer.position) == 4 and int(buffer.size) == 8
+    reward, discount, next_obs, _, _ = _n_step_rows(buffer, [4, 0, 2])
+    np.testing.assert_allclose(reward, [
+        3 + 0.5 * 4 + 0.25 * 5,  # A's step 2 (slot 4): steps 2, 3, 4, wrapping to slot 0
+        5 + 0.5 * 6,  # step 4 (slot 0): steps 4, 5; slot 4 holds the old step 2, not step 6
+        6,  # step 5 (slot 2) is A's newest
+    ])
+    np.testing.assert_allclose(discount, [0.125, 0.25, 0.5])
+    np.testing.assert_allclose(next_obs, [8.5, 10.5, 10.5])  # add-order indices of steps 4, 5, 5
+
+
+def test_experience_keeps_done_only_when_asked():
+    transition = rollout.Transition(
+        obs=jnp.zeros((3, 1)), action=jnp.zeros(3, jnp.int32), reward=jnp.ones(3),
+        terminated=jnp.array([True, False, False]), truncated=jnp.array([False, True, False]),
+        next_obs=jnp.ones((3, 1)), extras=(),
+    )
+    assert replay.experience_from_transition(transition).done is None
+    np.testing.assert_array_equal(
+        np.asarray(replay.experience_from_transition(transition, keep_done=True).done),
+        [True, True, False])

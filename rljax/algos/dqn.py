@@ -84,6 +84,9 @@ class Config:
     )
     hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)")
     double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation")
+    n_step: int = static(
+        1, "n-step returns: up to n rewards, then gamma^k Q at the k-th next obs (1: one-step TD)"
+    )
     loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
     learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
     anneal_lr: bool = static(
@@ -111,6 +114,7 @@ class Config:
             "train_frequency",
             "target_update_interval",
             "gradient_steps",
+            "n_step",
         )
         if (
             isinstance(self.learning_starts, bool)
@@ -334,19 +338,24 @@ def td_target(
 def td_loss(
     params: Any,
     target_params: Any,
-    batch: replay.Experience,
+    batch: replay.Experience | replay.NStepExperience,
     network: QNetwork,
     config: Config,
 ) -> tuple[jax.Array, jax.Array]:
     """(loss float[], mean Q(s, a) float[]) on a batch [B]; targets carry no gradient.
 
     mse: mean (Q(s, a) - y)^2 (CleanRL/PureJaxRL); huber: mean of optax.huber_loss, delta 1.
+    An `NStepExperience` batch has y = reward + discount * Q_target(s', a*) (its discount is
+    gamma^k, 0 after a termination).
     """
     next_q_target = network.apply(target_params, batch.next_obs)
     next_q_online = network.apply(params, batch.next_obs) if config.double_dqn else None
-    target = jax.lax.stop_gradient(
-        td_target(batch.reward, batch.terminated, next_q_target, config.gamma, next_q_online)
-    )
+    if isinstance(batch, replay.NStepExperience):
+        not_terminated = jnp.zeros(batch.reward.shape, bool)  # already in the discount
+        target = td_target(batch.reward, not_terminated, next_q_target, batch.discount, next_q_online)
+    else:
+        target = td_target(batch.reward, batch.terminated, next_q_target, config.gamma, next_q_online)
+    target = jax.lax.stop_gradient(target)
     q_values = network.apply(params, batch.obs)
     chosen = jnp.take_along_axis(q_values, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
     if config.loss == "huber":
@@ -370,6 +379,7 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         reward=jnp.zeros((), jnp.result_type(float)),
         terminated=jnp.zeros((), bool),
         next_obs=runner.obs[0],
+        done=jnp.zeros((), bool) if config.n_step > 1 else None,
     )
     dtype = jnp.result_type(float)
     return TrainState(
@@ -440,7 +450,8 @@ def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: An
         runner, transition, completed = step_envs_drawn(
             step_keys, resets, runner, action, env, env_params
         )
-        return runner, (replay.experience_from_transition(transition), completed)
+        experience = replay.experience_from_transition(transition, keep_done=config.n_step > 1)
+        return runner, (experience, completed)
 
     num_vector_steps = config.vector_steps_per_iteration
     runner, (experience, completed) = jax.lax.scan(
@@ -460,7 +471,11 @@ def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: An
 
     def one_gradient_step(carry, batch_bits):
         params, opt_state, diverged = carry
-        batch = replay.sample_at(buffer, replay.indices_from_bits(batch_bits, buffer.size))
+        indices = replay.indices_from_bits(batch_bits, buffer.size)
+        if config.n_step == 1:
+            batch = replay.sample_at(buffer, indices)
+        else:  # the buffer holds num_envs items per vector step, step-major
+            batch = replay.n_step_at(buffer, indices, config.n_step, config.num_envs, config.gamma)
         (loss, q_mean), grads = jax.value_and_grad(td_loss, has_aux=True)(
             params, state.target_params, batch, network, config
         )
