@@ -197,9 +197,13 @@ PRESETS: dict[str, Preset] = {
         dict(total_timesteps=50_000, num_envs=4, learning_rate=2.3e-3, batch_size=64,
              buffer_size=100_000, learning_starts=1_000, gamma=0.99, train_frequency=256,
              gradient_steps=128, target_update_interval=256, epsilon_decay_steps=8_000,
-             epsilon_end=0.04, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0),
+             epsilon_end=0.04, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0,
+             n_step=5),
         f"{ZOO_DQN} CartPole-v1 (its target sync every 10 steps is, between training phases, "
-        "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults)",
+        "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults), with "
+        "5-step returns, which a sweep on other seeds chose (results/sweeps/dqn_cp_nstep, key "
+        "7: 5 steps 500.0 on 8 of 8, 3 steps 374.2, the zoo's one step 345.0); lr 1e-3, better "
+        "on key 9 (results/sweeps/dqn_cp_nstep_anneal), was worse on the presets' key 0",
     ),
     "Acrobot-v1": Preset(
         dict(total_timesteps=100_000, num_envs=4, learning_rate=6.3e-4, batch_size=128,
@@ -214,10 +218,13 @@ PRESETS: dict[str, Preset] = {
         dict(total_timesteps=120_000, num_envs=4, learning_rate=4e-3, batch_size=128,
              buffer_size=10_000, learning_starts=1_000, gamma=0.98, train_frequency=16,
              gradient_steps=8, target_update_interval=608, epsilon_decay_steps=24_000,
-             epsilon_end=0.07, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0),
+             epsilon_end=0.07, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0,
+             n_step=3),
         f"{ZOO_DQN} MountainCar-v0 with a 128-128 Q-network instead of 256-256 (8 other seeds: "
-        "-115.9; 64-64: -137.4), and target interval 608, the multiple of train_frequency "
-        "nearest its 600",
+        "-115.9; 64-64: -137.4), target interval 608, the multiple of train_frequency "
+        "nearest its 600, and 3-step returns, which a sweep on other seeds chose "
+        "(results/sweeps/dqn_mc_nstep: -111.3 on 16 seeds, against one-step's -122.1 and "
+        "5-step's -142.2)",
     ),
 }
 """Tuned Configs per environment (`tuned`); each says where its values come from."""
