@@ -6,7 +6,8 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
    alternating, median of `--repeats`;
 2. the CLI cold and warm: `rljax train ppo --env CartPole-v1 --seeds 8 --total-timesteps 40960`
    and `rljax reproduce --quick`, each twice in fresh processes with one fresh cache folder
-   (wall time of the whole command, and whether the two runs' metrics are identical);
+   (wall time of the whole command, and whether the two runs' results are identical: metrics.csv
+   byte for byte, seed_experiment.json's per-seed summary and claims);
 3. two `sweep.sweep` calls in one process (8 PPO seeds, CartPole, 125k steps each, 100
    evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the second
    call again with 1 evaluation episode).
@@ -109,6 +110,9 @@ def _run_worker(args: list[str], env: dict | None = None, timeout: int = 1800) -
 # the CLI, cold and warm
 
 
+OUTCOME_KEYS = ("summary", "claims")  # of seed_experiment.json: everything but times and provenance
+
+
 def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Path) -> dict:
     cache = workdir / f"cache-{name}"
     runs = []
@@ -122,7 +126,14 @@ def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Pat
         if done.returncode != 0:
             raise RuntimeError(f"{command} failed:\n{done.stderr[-3000:]}")
         runs.append({"attempt": attempt, "wall_s": wall, "out": out})
-    same = (runs[0]["out"] / metrics_file).read_bytes() == (runs[1]["out"] / metrics_file).read_bytes()
+    outputs = [run["out"] / metrics_file for run in runs]
+    if metrics_file.endswith(".json"):
+        # seed_experiment.json also holds wall times and provenance, which differ by design;
+        # the outcome is its per-seed summary and the claims' verdicts
+        outcomes = [{key: json.loads(path.read_text())[key] for key in OUTCOME_KEYS} for path in outputs]
+        same = outcomes[0] == outcomes[1]
+    else:
+        same = outputs[0].read_bytes() == outputs[1].read_bytes()
     cache_mb = sum(f.stat().st_size for f in cache.glob("*")) / 2**20
     return {
         "command": "rljax " + " ".join(command),
