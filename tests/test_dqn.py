@@ -121,10 +121,15 @@ def test_truncation_bootstraps_from_final_observation():
     np.testing.assert_allclose(np.asarray(target), [expected], rtol=1e-6)
 
 
-def test_td_loss_is_the_mean_squared_error_against_the_target_network():
+def _tiny_networks():
+    """TINY's Q-network for CartPole (4 obs, 2 actions) with online and target parameters."""
     network = dqn.make_network(TINY, 2)
-    params = network.init(jax.random.key(0), jnp.zeros((4,)))
-    target_params = network.init(jax.random.key(1), jnp.zeros((4,)))
+    return (network, network.init(jax.random.key(0), jnp.zeros((4,))),
+            network.init(jax.random.key(1), jnp.zeros((4,))))
+
+
+def test_td_loss_is_the_mean_squared_error_against_the_target_network():
+    network, params, target_params = _tiny_networks()
     batch = replay.Experience(
         obs=jax.random.normal(jax.random.key(2), (5, 4)),
         action=jnp.array([0, 1, 1, 0, 1], jnp.int32),
@@ -594,9 +599,7 @@ def test_a_run_does_not_depend_on_how_many_iterations_draw_at_once(monkeypatch, 
 
 
 def test_n_step_td_loss_bootstraps_with_the_windows_discount():
-    network = dqn.make_network(TINY, 2)
-    params = network.init(jax.random.key(0), jnp.zeros((4,)))
-    target_params = network.init(jax.random.key(1), jnp.zeros((4,)))
+    network, params, target_params = _tiny_networks()
     batch = replay.NStepExperience(
         obs=jax.random.normal(jax.random.key(2), (3, 4)),
         action=jnp.array([0, 1, 1], jnp.int32),
