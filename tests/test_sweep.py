@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rljax import sweep
-from rljax.algos import ppo
+from rljax.algos import ppo, q_learning
 from tests.tiny import tiny_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -20,18 +20,19 @@ WORKER = os.path.join(ROOT, "tests", "sweep_worker.py")
 
 
 def test_result_has_named_axes_and_a_summary_per_grid_point():
-    config = tiny_config("ppo")
-    result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=2,
-                         grid={"learning_rate": [1e-4, 1e-3], "clip_eps": [0.1, 0.2]}, num_eval_episodes=3)
+    config = tiny_config("q_learning")  # the cheapest programs; the layout is every algorithm's
+    result = sweep.sweep(q_learning, jax.random.key(0), config, num_seeds=2,
+                         grid={"learning_rate": [0.1, 0.5], "final_learning_rate": [0.01, 0.05]},
+                         num_eval_episodes=3)
     assert result["axes"] == ("grid_point", "seed")
-    assert result["grid"]["learning_rate"] == [1e-4, 1e-4, 1e-3, 1e-3]
-    assert result["grid"]["clip_eps"] == [0.1, 0.2, 0.1, 0.2]
+    assert result["grid"]["learning_rate"] == [0.1, 0.1, 0.5, 0.5]
+    assert result["grid"]["final_learning_rate"] == [0.01, 0.05, 0.01, 0.05]
     assert result["metrics"]["episode_return"].shape == (4, 2, config.num_iterations)
     assert result["eval_returns"].shape == (4, 2, 3)
     assert len(result["summary"]) == 4 and {"iqm", "iqm_ci95", "diverged"} <= set(result["summary"][0])
     # the same seed keys at every grid point, different runs for different seeds
-    assert not np.array_equal(result["metrics"]["policy_loss"][0, 0], result["metrics"]["policy_loss"][0, 1])
-    assert "| learning_rate | clip_eps |" in sweep.format_summary(result)
+    assert not np.array_equal(result["metrics"]["episode_length"][0, 0], result["metrics"]["episode_length"][0, 1])
+    assert "| learning_rate | final_learning_rate |" in sweep.format_summary(result)
 
 
 def test_static_field_cannot_be_vmapped_in_one_program():
@@ -40,14 +41,15 @@ def test_static_field_cannot_be_vmapped_in_one_program():
 
 
 def test_static_grid_runs_one_program_per_value():
-    config = tiny_config("ppo", total_timesteps=4 * 16 * 2)
-    result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=1,
+    # tabular Q-learning: the machinery is the same for every algorithm, its programs the cheapest
+    config = tiny_config("q_learning", total_timesteps=4 * 10 * 2)
+    result = sweep.sweep(q_learning, jax.random.key(0), config, num_seeds=1,
                          grid={"num_envs": [2, 4]}, num_eval_episodes=2)
     assert result["grid"]["num_envs"] == [2, 4]
     assert len(result["timing"]) == 2
     steps = result["metrics"]["env_steps"]
     assert steps.shape == (2, 1, 4)  # 2-env program runs 4 iterations, the 4-env one 2
-    assert np.isnan(steps[1, 0, 2:]).all() and steps[1, 0, 1] == 4 * 16 * 2
+    assert np.isnan(steps[1, 0, 2:]).all() and steps[1, 0, 1] == 4 * 10 * 2
 
 
 @pytest.mark.timeout(120)
@@ -136,11 +138,13 @@ def test_two_sweeps_of_the_same_kind_trace_and_compile_once():
 
     def train(rng, config):
         traced["train"] += 1
-        return ppo.train(rng, config)
+        return q_learning.train(rng, config)
 
-    # a stand-in algorithm module: ppo's functions, its train counted per trace
-    counted = types.SimpleNamespace(__name__="tests.counted_ppo", train=train, evaluate=ppo.evaluate)
-    config = tiny_config("ppo")
+    # a stand-in algorithm module: tabular Q-learning's functions (the cheapest programs; the
+    # sweep's caching is the same for every algorithm), its train counted per trace
+    counted = types.SimpleNamespace(__name__="tests.counted_q_learning", train=train,
+                                    evaluate=q_learning.evaluate)
+    config = tiny_config("q_learning")
     first = sweep.sweep(counted, jax.random.key(0), config, num_seeds=2, num_eval_episodes=2)
     after_first = traced["train"]
     second = sweep.sweep(counted, jax.random.key(0), config, num_seeds=2, num_eval_episodes=2,
