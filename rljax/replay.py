@@ -148,9 +148,13 @@ def indices_from_bits(bits: jax.Array, size: jax.Array) -> jax.Array:
 
 def sample_at(buffer: ReplayBuffer, indices: jax.Array) -> Any:
     """The items at slot `indices` int[B] (clipped into the capacity); leaves [B, ...]."""
-    # mode="clip": jnp.take's default ("fill") masks every gathered row against the bounds
-    return jax.tree.map(lambda x: jnp.take(x, indices, axis=0, mode="clip"), buffer.storage)
+    return jax.tree.map(lambda x: _take(x, indices), buffer.storage)
 
+
+def _take(array: jax.Array, slots: jax.Array) -> jax.Array:
+    """array[slots] along axis 0, any index shape, slots clipped into the capacity."""
+    # mode="clip": jnp.take's default ("fill") masks every gathered row against the bounds
+    return jnp.take(array, slots, axis=0, mode="clip")
 
 
 def n_step_at(
@@ -169,8 +173,7 @@ def n_step_at(
     indices = indices.astype(jnp.int32)
     offsets = stride * jnp.arange(n, dtype=jnp.int32)  # [n]
     slots = (indices[:, None] + offsets[None, :]) % capacity  # [B, n]
-    take = lambda x, at: jnp.take(x, at, axis=0, mode="clip")  # noqa: E731
-    reward, done = take(storage.reward, slots), take(storage.done, slots).astype(jnp.int32)
+    reward, done = _take(storage.reward, slots), _take(storage.done, slots).astype(jnp.int32)
     # how many slots were written after slot i: the window may not reach past the newest
     age = jnp.mod(buffer.position - 1 - indices, capacity)  # [B]
     stored = offsets[None, :] <= age[:, None]
@@ -182,11 +185,11 @@ def n_step_at(
     window_return = jnp.sum(jnp.where(include, reward * powers, 0.0), axis=1)
     steps = jnp.sum(include, axis=1)  # [B]: k, the window's length
     last = jnp.take_along_axis(slots, (steps - 1)[:, None], axis=1)[:, 0]  # its last slot
-    not_terminated = 1.0 - take(storage.terminated, last).astype(dtype)
+    not_terminated = 1.0 - _take(storage.terminated, last).astype(dtype)
     return NStepExperience(
-        obs=take(storage.obs, indices),
-        action=take(storage.action, indices),
+        obs=_take(storage.obs, indices),
+        action=_take(storage.action, indices),
         reward=window_return,
         discount=gamma ** steps.astype(dtype) * not_terminated,
-        next_obs=take(storage.next_obs, last),
+        next_obs=_take(storage.next_obs, last),
     )

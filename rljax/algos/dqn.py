@@ -357,12 +357,13 @@ def td_loss(
     """
     next_q_target = network.apply(target_params, batch.next_obs)
     next_q_online = network.apply(params, batch.next_obs) if config.double_dqn else None
-    if isinstance(batch, replay.NStepExperience):
-        not_terminated = jnp.zeros(batch.reward.shape, bool)  # already in the discount
-        target = td_target(batch.reward, not_terminated, next_q_target, batch.discount, next_q_online)
+    if isinstance(batch, replay.NStepExperience):  # a termination is already in the discount
+        terminated, discount = jnp.zeros(batch.reward.shape, bool), batch.discount
     else:
-        target = td_target(batch.reward, batch.terminated, next_q_target, config.gamma, next_q_online)
-    target = jax.lax.stop_gradient(target)
+        terminated, discount = batch.terminated, config.gamma
+    target = jax.lax.stop_gradient(
+        td_target(batch.reward, terminated, next_q_target, discount, next_q_online)
+    )
     q_values = network.apply(params, batch.obs)
     chosen = jnp.take_along_axis(q_values, batch.action[:, None].astype(jnp.int32), axis=-1)[:, 0]
     if config.loss == "huber":
