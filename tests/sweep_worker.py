@@ -1,4 +1,4 @@
-"""Runs a tiny PPO sweep in a fresh process (device count and distributed setup fixed at start).
+"""Runs a tiny DQN sweep in a fresh process (device count and distributed setup fixed at start).
 
     python tests/sweep_worker.py MODE [PROCESS_ID PORT]
 
@@ -29,18 +29,19 @@ if MODE == "distributed":
 import numpy as np  # noqa: E402
 
 from rljax import sweep  # noqa: E402
-from rljax.algos import ppo  # noqa: E402
+from rljax.algos import dqn  # noqa: E402
 from tests.tiny import tiny_config  # noqa: E402
 
-# 3 points x 1 seed: 3 members, padded to 4 on 2 devices. 1e20 overflows float32 in two steps
-# (1e3 is ruinous but stays finite under Adam and the gradient clip: see tests/test_ppo.py).
+# DQN: a network (sharded dots must still give the one-device bits), at half PPO's compile time.
+# 3 points x 1 seed: 3 members, padded to 4 on 2 devices. A step size of 1e20 overflows float32
+# in Adam's first steps.
 GRID = {"learning_rate": [2.5e-4, 1e20, 2.5e-4]}
 
 
 def summary(result):
     return {
         "episode_return": np.asarray(result["metrics"]["episode_return"]).tolist(),
-        "policy_loss": np.asarray(result["metrics"]["policy_loss"]).tolist(),
+        "q_loss": np.asarray(result["metrics"]["q_loss"]).tolist(),
         "diverged": np.asarray(result["metrics"]["diverged"]).astype(int).tolist(),
         "eval_returns": np.asarray(result["eval_returns"]).tolist(),
         "padded": [t["padded_members"] for t in result["timing"]],
@@ -49,13 +50,13 @@ def summary(result):
     }
 
 
-config = tiny_config("ppo")
+config = tiny_config("dqn")
 key = jax.random.key(0)
 if MODE == "devices":
-    one = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices()[:1])
-    two = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices())
+    one = sweep.sweep(dqn, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices()[:1])
+    two = sweep.sweep(dqn, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3, devices=jax.devices())
     print(json.dumps({"one": summary(one), "two": summary(two)}))
 else:
-    result = sweep.sweep(ppo, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3)
+    result = sweep.sweep(dqn, key, config, num_seeds=1, grid=GRID, num_eval_episodes=3)
     print("RESULT " + json.dumps(summary(result)), flush=True)
     jax.distributed.shutdown()

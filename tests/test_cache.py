@@ -40,7 +40,8 @@ def _cli(args, cache_dir, tmp_path, name):
     return done.stderr, out
 
 
-TRAIN = ["train", "ppo", "--seeds", "2", "--eval-episodes", "2", *tiny_flags("ppo")]
+# tabular Q-learning: the cheapest programs to compile; the cache treats every program alike
+TRAIN = ["train", "q_learning", "--seeds", "2", "--eval-episodes", "2", *tiny_flags("q_learning")]
 
 
 @pytest.fixture(scope="module")

@@ -100,10 +100,11 @@ def test_resumed_run_continues_bit_identically(tmp_path):
     run = lambda n: jax.jit(jax.vmap(lambda s: ppo.run(s, config, n)))  # noqa: E731
     whole_state, whole_metrics = run(4)(init(keys, config))
 
-    half_state, first = run(2)(init(keys, config))
+    run_half = run(2)  # one program for both halves
+    half_state, first = run_half(init(keys, config))
     path = checkpoint.save(tmp_path / "half.msgpack", "ppo", config, half_state, first, num_seeds=NUM_SEEDS)
     resumed = checkpoint.load(path, expected_config=config)
-    final_state, second = run(2)(resumed.state)
+    final_state, second = run_half(resumed.state)
 
     for name in whole_metrics:
         np.testing.assert_array_equal(

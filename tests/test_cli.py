@@ -126,14 +126,17 @@ def test_bad_input_prints_one_line_and_exits_2(argv, message, capsys):
 def test_progress_reports_a_compiling_phase_then_plain_lines_and_leaves_results_unchanged():
     import io
 
-    config = tiny_config("ppo", total_timesteps=2 * 16 * 10)
+    # tabular Q-learning, the cheapest programs: the bar is the same for every algorithm, and
+    # each algorithm's own tests check that a progress callback changes none of its results
+    config = tiny_config("q_learning", total_timesteps=2 * 10 * 10)
+    assert config.num_iterations == 10
     keys = jax.random.split(jax.random.key(0), 2)
     stream = io.StringIO()  # not a terminal: plain lines, no carriage returns
     total = config.num_iterations * config.steps_per_iteration * 2
     progress = cli.Progress(total, 2, stream=stream)
-    _, with_bar, compile_s, run_s = cli.train_seeds(ppo, config, keys, progress=progress)
+    _, with_bar, compile_s, run_s = cli.train_seeds(q_learning, config, keys, progress=progress)
     progress.close()
-    _, without, _, _ = cli.train_seeds(ppo, config, keys, target_chunks=1)
+    _, without, _, _ = cli.train_seeds(q_learning, config, keys, target_chunks=1)
     lines = stream.getvalue().splitlines()
     assert lines[0] == "compiling..." and lines[1].startswith("compiled in ")
     assert "\r" not in stream.getvalue()
@@ -293,9 +296,12 @@ def test_default_chunk_count_is_about_ten_of_one_length():
 # so that SIGINT sent when the first checkpoint appears lands before the last chunk ends.
 # 40 iterations make 10 chunks of 4 (cli.auto_chunks), so 9 chunks of compute are left when the
 # first checkpoint appears; Python runs the signal handler as soon as the running chunk returns.
+# 16 envs: a chunk is 64k env steps, about 0.2 s here even at the suite's -O0, so the 9 chunks
+# left give the signal about 2 s to land against the test's 5 ms polling.
 INTERRUPT_ITERATIONS = 40
-INTERRUPT_FLAGS = ["--num-envs", "64", "--num-steps", "500",
-                   "--total-timesteps", str(64 * 500 * INTERRUPT_ITERATIONS),
+INTERRUPT_ENVS = 16
+INTERRUPT_FLAGS = ["--num-envs", str(INTERRUPT_ENVS), "--num-steps", "500",
+                   "--total-timesteps", str(INTERRUPT_ENVS * 500 * INTERRUPT_ITERATIONS),
                    "--seeds", "2", "--eval-episodes", "2", "--no-progress"]
 
 
@@ -310,8 +316,11 @@ def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_pat
     # one CPU device, as the uninterrupted run in this process: this test is about the signal
     command = [sys.executable, "-m", "rljax", "train", "q_learning", "--out", str(cut),
                "--cpu-devices", "1", *INTERRUPT_FLAGS]
+    # the suite's shared compilation cache (tests/conftest.py): the resume below loads the
+    # programs this run compiles instead of compiling them again
+    cached = {**SUBPROCESS_ENV, "RLJAX_CACHE_DIR": os.environ.get("RLJAX_TEST_SUITE_CACHE", "")}
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=SUBPROCESS_ENV)
+                               env=cached)
     deadline = time.monotonic() + 400
     while not (cut / "checkpoint.msgpack").exists():
         assert process.poll() is None, process.communicate()
@@ -327,8 +336,7 @@ def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_pat
     assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == status["iterations_done"]
 
     resumed = subprocess.run([sys.executable, "-m", "rljax", "resume", str(cut), "--no-progress"],
-                             capture_output=True, text=True, timeout=400,
-                             env=SUBPROCESS_ENV)
+                             capture_output=True, text=True, timeout=400, env=cached)
     assert resumed.returncode == 0, resumed.stderr
     assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
     assert json.loads((cut / "status.json").read_text())["complete"] is True

@@ -136,16 +136,21 @@ run_jit = jax.jit(reinforce.run, static_argnums=(1, 2))
 def policy_gradient(key, config, params, weights_fn):
     """The batch estimator's gradient (ascent direction) for the given choice of weights."""
     env, env_params = rljax.make(config.env_id)
-    batch = reinforce.collect_episodes(key, config, params, env, env_params)
     net = PolicyNetwork(env.num_actions, config.policy_hidden)
 
-    def loss(p):
-        log_probs = rljax.networks.categorical_log_prob(net.apply(p, batch.obs), batch.action)
-        return reinforce.policy_gradient_loss(
-            log_probs, weights_fn(batch), batch.mask, config.gamma, config.discount_weighting
-        )
+    @jax.jit  # one program, not one small compile per operation
+    def estimate(key, params):
+        batch = reinforce.collect_episodes(key, config, params, env, env_params)
 
-    return jax.tree.map(jnp.negative, jax.grad(loss)(params))
+        def loss(p):
+            log_probs = rljax.networks.categorical_log_prob(net.apply(p, batch.obs), batch.action)
+            return reinforce.policy_gradient_loss(
+                log_probs, weights_fn(batch), batch.mask, config.gamma, config.discount_weighting
+            )
+
+        return jax.tree.map(jnp.negative, jax.grad(loss)(params))
+
+    return estimate(key, params)
 
 
 # --- the estimator ----------------------------------------------------------------------------
@@ -449,11 +454,13 @@ def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_
     config = tiny("CartPole-v1", num_envs=3, baseline="value", ent_coef=0.0)
     env, env_params = rljax.make(config.env_id)
     state = reinforce.init(jax.random.key(0), config)
-    batch = reinforce.collect_episodes(jax.random.key(1), config, state.params["policy"], env, env_params)
+    batch = jax.jit(lambda key, policy: reinforce.collect_episodes(key, config, policy, env, env_params))(
+        jax.random.key(1), state.params["policy"])
     coef = 0.37
-    plain = reinforce.loss_gradients(state.params, batch, config, env, env_params)
-    bonus = reinforce.loss_gradients(state.params, batch, dataclasses.replace(config, ent_coef=coef),
-                                     env, env_params)
+    gradients = jax.jit(lambda params, batch, config: reinforce.loss_gradients(params, batch, config, env, env_params),
+                        static_argnums=2)
+    plain = gradients(state.params, batch, config)
+    bonus = gradients(state.params, batch, dataclasses.replace(config, ent_coef=coef))
     net = PolicyNetwork(env.num_actions, config.policy_hidden)
 
     def entropy_per_episode(params):

@@ -93,12 +93,12 @@ def test_sharded_over_two_devices_equals_one_device_and_isolates_divergence():
     one, two = result["one"], result["two"]
     assert one["devices"] == [1] and two["devices"] == [2]
     assert one["padded"] == [3] and two["padded"] == [4]  # 3 members padded to 4 on 2 devices
-    for name in ("episode_return", "policy_loss", "diverged", "eval_returns"):
+    for name in ("episode_return", "q_loss", "diverged", "eval_returns"):
         assert one[name] == two[name], name  # sharded == unsharded, bit for bit
     diverged = np.asarray(two["diverged"])[:, 0, -1]
     assert diverged.tolist() == [0, 1, 0]
     # the healthy members are unaffected by the diverged one between them
-    assert two["policy_loss"][0] == two["policy_loss"][2]
+    assert two["q_loss"][0] == two["q_loss"][2]
 
 
 def _free_port():

@@ -47,7 +47,8 @@ for name, module in [("ppo", ppo), ("reinforce", reinforce), ("dqn", dqn), ("q_l
         "episode_return": str(metrics["episode_return"].dtype),
     }
 
-result = sweep.sweep(ppo, jax.random.key(0), tiny_config("ppo"), num_seeds=2,
+# the sweep's own machinery (vmap over members, evaluation) in float64; PPO's program was above
+result = sweep.sweep(q_learning, jax.random.key(0), tiny_config("q_learning"), num_seeds=2,
                      grid={"learning_rate": [1e-3, 3e-4]}, num_eval_episodes=2)
 report["sweep"] = {"metric_dtypes": float_dtypes(result["metrics"]),
                    "eval_returns": str(result["eval_returns"].dtype),
