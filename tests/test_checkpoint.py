@@ -97,10 +97,14 @@ def test_resumed_run_continues_bit_identically(tmp_path):
     config = tiny_config("ppo", total_timesteps=2 * 16 * 4)
     keys = jax.random.split(jax.random.key(1), NUM_SEEDS)
     init = jax.jit(jax.vmap(ppo.init, in_axes=(0, None)))
-    run = lambda n: jax.jit(jax.vmap(lambda s: ppo.run(s, config, n)))  # noqa: E731
-    whole_state, whole_metrics = run(4)(init(keys, config))
+    # Two calls of the 2-iteration program without a checkpoint between them are the
+    # uninterrupted run: tests/test_ppo.py checks that chunks give bitwise the one-call run.
+    run_half = jax.jit(jax.vmap(lambda s: ppo.run(s, config, 2)))
+    whole_state, whole_metrics = run_half(init(keys, config))
+    whole_state, whole_second = run_half(whole_state)
+    whole_metrics = {name: np.concatenate([whole_metrics[name], whole_second[name]], axis=1)
+                     for name in whole_metrics}
 
-    run_half = run(2)  # one program for both halves
     half_state, first = run_half(init(keys, config))
     path = checkpoint.save(tmp_path / "half.msgpack", "ppo", config, half_state, first, num_seeds=NUM_SEEDS)
     resumed = checkpoint.load(path, expected_config=config)

@@ -283,9 +283,10 @@ def test_vmapped_seeds_differ_and_a_member_ignores_its_neighbours():
     )
     chex.assert_shape(returns, (2, 3))
     keys = jax.random.split(jax.random.key(8), 2)
+    evaluate_one = jax.jit(lambda k, s: dqn.evaluate(k, TINY, s, 3))  # one program for both members
     for i in range(2):
         member = jax.tree.map(lambda x: x[i], state_a)
-        np.testing.assert_array_equal(returns[i], dqn.evaluate(keys[i], TINY, member, 3))
+        np.testing.assert_array_equal(returns[i], evaluate_one(keys[i], member))
     _assert_cartpole_episode_returns(returns)
 
 
