@@ -198,12 +198,14 @@ PRESETS: dict[str, Preset] = {
              buffer_size=100_000, learning_starts=1_000, gamma=0.99, train_frequency=256,
              gradient_steps=128, target_update_interval=256, epsilon_decay_steps=8_000,
              epsilon_end=0.04, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0,
-             n_step=5),
+             n_step=5, anneal_lr=True),
         f"{ZOO_DQN} CartPole-v1 (its target sync every 10 steps is, between training phases, "
         "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults), with "
         "5-step returns, which a sweep on other seeds chose (results/sweeps/dqn_cp_nstep, key "
-        "7: 5 steps 500.0 on 8 of 8, 3 steps 374.2, the zoo's one step 345.0); lr 1e-3, better "
-        "on key 9 (results/sweeps/dqn_cp_nstep_anneal), was worse on the presets' key 0",
+        "7: 5 steps 500.0 on 8 of 8, 3 steps 374.2, the zoo's one step 345.0), and the step "
+        "size decayed linearly to 0, chosen over 24 seeds of keys 7, 9 and 11 "
+        "(results/sweeps/dqn_cp_nstep_anneal*: mean 497.2, lowest seed 449.0; constant 2.3e-3: "
+        "481.8, lowest 274.7; lr 1e-3 constant / decayed: 480.8 / 485.3)",
     ),
     "Acrobot-v1": Preset(
         dict(total_timesteps=100_000, num_envs=4, learning_rate=6.3e-4, batch_size=128,
