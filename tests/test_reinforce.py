@@ -4,6 +4,7 @@ variance reduction, the divergence rule, determinism, seeding, validation and ch
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import chex
 import jax
@@ -454,11 +455,17 @@ def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_
     config = tiny("CartPole-v1", num_envs=3, baseline="value", ent_coef=0.0)
     env, env_params = rljax.make(config.env_id)
     state = reinforce.init(jax.random.key(0), config)
-    batch = jax.jit(lambda key, policy: reinforce.collect_episodes(key, config, policy, env, env_params))(
-        jax.random.key(1), state.params["policy"])
+    # jitted: one program each, not one small compile per operation
+    @jax.jit
+    def collect(key, policy):
+        return reinforce.collect_episodes(key, config, policy, env, env_params)
+
+    @functools.partial(jax.jit, static_argnums=2)
+    def gradients(params, batch, config):
+        return reinforce.loss_gradients(params, batch, config, env, env_params)
+
+    batch = collect(jax.random.key(1), state.params["policy"])
     coef = 0.37
-    gradients = jax.jit(lambda params, batch, config: reinforce.loss_gradients(params, batch, config, env, env_params),
-                        static_argnums=2)
     plain = gradients(state.params, batch, config)
     bonus = gradients(state.params, batch, dataclasses.replace(config, ent_coef=coef))
     net = PolicyNetwork(env.num_actions, config.policy_hidden)
