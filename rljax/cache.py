@@ -11,15 +11,27 @@ Two details of jax 0.9 decide what is cached:
 - a program that contains a host callback (`jax.debug.callback`, e.g. the `progress` hook of
   `algo.run`) is never written to the cache. The command line therefore drives its progress bar
   from the host between chunks of iterations instead (`rljax.training.run_chunked`).
+
+The XLA cache only skips XLA's compile: jax still traces and lowers the program to find its
+entry, which for a vmapped grid of training runs is most of a warm start (about 1-6 s a grid).
+`compile_stored` keeps the lowered program too (`jax.export`'s StableHLO, about 0.1 MB), keyed
+on rljax's own source and the versions of everything it traces through, so a later process
+skips tracing as well.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
+import json
 import os
 import sys
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Any, Callable
+
+from rljax._atomic import atomic_write
 
 ENV_VAR = "RLJAX_CACHE_DIR"
 
@@ -111,6 +123,126 @@ def _route_cache_warnings() -> None:
     warnings.showwarning = show
     # "default" would show each distinct message once; rljax's router decides instead.
     warnings.filterwarnings("always", message=_CACHE_WARNING)
+
+
+LOWERED_FOLDER = "rljax-lowered"
+# What a traced program can depend on besides its own arguments.
+_TRACED_DISTRIBUTIONS = ("jax", "jaxlib", "flax", "optax", "chex", "gymnax", "numpy")
+_TRACING_FLAGS = ("jax_enable_x64", "jax_default_prng_impl", "jax_threefry_partitionable",
+                  "jax_default_matmul_precision", "jax_numpy_rank_promotion")
+_code_fingerprint: str | None = None
+
+
+def _source_fingerprint() -> str:
+    """sha256 of rljax's own source files and of the versions of the libraries it traces."""
+    global _code_fingerprint
+    if _code_fingerprint is None:
+        digest = hashlib.sha256()
+        root = Path(__file__).resolve().parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+            digest.update(path.read_bytes())
+        for name in _TRACED_DISTRIBUTIONS:
+            try:
+                version = importlib.metadata.version(name)
+            except importlib.metadata.PackageNotFoundError:
+                version = "absent"
+            digest.update(f"{name}={version}\0".encode())
+        _code_fingerprint = digest.hexdigest()
+    return _code_fingerprint
+
+
+def _avals(args) -> list:
+    """[shape, dtype] of each argument, dtypes as jax sees them (numpy float64 -> float32)."""
+    import jax
+
+    return [[list(a.shape), str(jax.dtypes.canonicalize_dtype(a.dtype))] for a in args]
+
+
+def stored_program_path(spec: Any, args: tuple) -> Path | None:
+    """Where `compile_stored` keeps the lowered program for `spec` and `args`; None when the
+    persistent compilation cache is off."""
+    import jax
+
+    folder = jax.config.jax_compilation_cache_dir
+    if not folder:
+        return None
+    key = json.dumps({
+        "spec": spec,
+        "code": _source_fingerprint(),
+        "flags": {name: str(getattr(jax.config, name, None)) for name in _TRACING_FLAGS},
+        "args": _avals(args),
+        "backend": jax.default_backend(),
+        "devices": jax.device_count(),
+    }, sort_keys=True, default=str)
+    return Path(folder) / LOWERED_FOLDER / (hashlib.sha256(key.encode()).hexdigest()[:32]
+                                            + ".jaxexport")
+
+
+def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
+    """`jax.jit(fn)` compiled for `args` (a tuple of arrays); `fn` returns dicts, lists or
+    tuples of arrays. `spec` (JSON-able) names the program: everything `fn` closes over that
+    changes what it traces.
+
+    With the persistent compilation cache off this is `jax.jit(fn).lower(*args).compile()`.
+    With it on, the lowered program is stored beside the cache (`jax.export`, keyed on `spec`,
+    the arguments' shapes and dtypes, rljax's source files, library versions and jax's tracing
+    flags) and a later process compiles the stored program without tracing `fn`; the XLA cache
+    then serves the compile itself. Both go through the stored program, so they run the same
+    executable. A stored program that cannot be read or written only costs one warning line and
+    a normal trace.
+    """
+    import jax
+
+    path = stored_program_path(spec, args)
+    if path is None:
+        return jax.jit(fn).lower(*args).compile()
+    exported = None
+    if path.exists():
+        try:
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+            if _avals(exported.in_avals) != _avals(args):
+                raise ValueError("its arguments do not match")
+        except Exception as error:  # corrupted or truncated: trace again, rewrite it
+            _warn_once(f"stored program {path} is not usable ({type(error).__name__}: "
+                       f"{str(error)[:120]}); tracing anew")
+            exported = None
+    if exported is None:
+        try:
+            blob = jax.export.export(jax.jit(fn))(*args).serialize()
+        except Exception as error:  # e.g. a custom call jax.export does not accept
+            _warn_once(f"cannot store a lowered program ({type(error).__name__}: "
+                       f"{str(error)[:120]}); compiling without it")
+            return jax.jit(fn).lower(*args).compile()
+        try:
+            atomic_write(path, lambda file: file.write(blob))
+        except OSError as error:
+            _warn_once(f"cannot write {path} ({error}); the next run traces again")
+        # The program a later process reads back, so both run the same executable.
+        exported = jax.export.deserialize(blob)
+    _load_lapack_kernels()
+    return jax.jit(exported.call).lower(*args).compile()
+
+
+_lapack_loaded = False
+
+
+def _load_lapack_kernels() -> None:
+    """Make XLA:CPU's LAPACK kernels callable, as lowering a linear-algebra op would.
+
+    jaxlib binds its LAPACK kernels (the QR of flax's orthogonal init) to scipy's routines when
+    it first lowers such an op. A stored program is not lowered op by op, so without this its
+    QR calls an unbound kernel and the process crashes (a segmentation fault, seen with jaxlib
+    0.9.2). Lowering one tiny QR binds them all; it is not compiled."""
+    global _lapack_loaded
+    import jax
+
+    if _lapack_loaded or jax.default_backend() != "cpu":
+        return
+    import numpy as np
+
+    jax.jit(jax.numpy.linalg.qr).lower(np.eye(2, dtype=np.float32))
+    _lapack_loaded = True
 
 
 def quiet_xla_cpu_cache_logs() -> None:

@@ -1031,8 +1031,9 @@ def _print_help() -> None:
 
 
 def _runs_several_members(argv: list[str]) -> bool:
-    """Whether the command runs several vmapped members: `sweep`, or `--seeds N` with N > 1."""
-    if argv and argv[0] == "sweep":
+    """Whether the command runs several vmapped members: `sweep`, `reproduce` (its grids run
+    side by side, one per device), or `--seeds N` with N > 1."""
+    if argv and argv[0] in ("sweep", "reproduce"):
         return True
     if "--seeds" in argv[:-1]:
         value = argv[argv.index("--seeds") + 1]
@@ -1044,8 +1045,8 @@ def _runs_several_members(argv: list[str]) -> bool:
 def _apply_cpu_devices(argv: list[str]) -> list[str]:
     """`--cpu-devices N` (any command) splits the CPU into N XLA devices before jax starts.
 
-    Without it, a command that runs several members (`sweep`, `--seeds N` > 1) gets one CPU
-    device per core, so its seeds are sharded over every core; the user's own XLA_FLAGS
+    Without it, a command that runs several members (`sweep`, `reproduce`, `--seeds N` > 1) gets
+    one CPU device per core, so its seeds (or grids) run on every core; the user's own XLA_FLAGS
     device count, or a jax that has already started (rljax called from Python), is kept.
     """
     if "--cpu-devices" not in argv:

@@ -92,16 +92,34 @@ def grid_cells(envs: tuple[str, ...], algorithms: tuple[str, ...], budgets: dict
     return cells
 
 
-def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple:
-    """(compiled grid program, seed keys [num_seeds], stacked configs, compile seconds): configs x
-    seeds as ONE program, every learning rate seeing the same seed keys."""
-    seeds = jax.random.split(key, num_seeds)
-    over_seeds = jax.vmap(module.train, in_axes=(0, None))
-    grid = jax.jit(jax.vmap(over_seeds, in_axes=(None, 0)))
-    stacked = stack(configs)
+def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
+                 device: Any = None) -> tuple:
+    """(compiled grid program, its arguments, compile seconds): configs x seeds as ONE program,
+    every learning rate seeing the same seed keys. The program takes the seed keys' raw data
+    [num_seeds, 2] and the stacked configs' leaves and returns the metrics
+    [len(configs), num_seeds, iterations, ...]. Compiled for `device` (default: jax's first),
+    through `cache.compile_stored`, so with the persistent cache on a later process does not
+    trace it again."""
+    from rljax import cache
+
+    seed_data = jax.random.key_data(jax.random.split(key, num_seeds))
+    config_leaves, config_tree = jax.tree.flatten(stack(configs))
+
+    def grid(seed_data, *config_leaves):
+        seeds = jax.random.wrap_key_data(seed_data, impl=jax.random.key_impl(key))
+        over_seeds = jax.vmap(module.train, in_axes=(0, None))
+        _, metrics = jax.vmap(over_seeds, in_axes=(None, 0))(
+            seeds, jax.tree.unflatten(config_tree, config_leaves))
+        return metrics
+
+    args = (seed_data, *config_leaves)
+    if device is not None:
+        args = jax.device_put(args, device)
+    spec = {"program": "rljax.experiment.grid", "module": module.__name__,
+            "configs": [to_dict(c) for c in configs], "key_impl": str(jax.random.key_impl(key))}
     start = time.perf_counter()
-    compiled = grid.lower(seeds, stacked).compile()
-    return compiled, seeds, stacked, time.perf_counter() - start
+    compiled = cache.compile_stored(grid, args, spec)
+    return compiled, args, time.perf_counter() - start
 
 
 def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple[dict, float, float]:
@@ -157,6 +175,10 @@ def run_grids(cells: list, key: jax.Array, num_seeds: int, seed: int = 0,
     jax runs it asynchronously, so it runs on one core while the next one is traced and compiled
     on the other. Run seconds are from dispatch to results either way; overlapped, they overlap
     (and share the cores with) the next grids' compiles. Results do not depend on `overlap`.
+
+    With several jax devices (a CPU split into one per core: `rljax.devices.use_cpu_cores`),
+    each grid goes to the device with the fewest env steps queued so far, so grids run side by
+    side, one per core; a grid's results do not depend on its device.
     """
 
     def finish(store, metrics, compile_s, start):
@@ -166,15 +188,19 @@ def run_grids(cells: list, key: jax.Array, num_seeds: int, seed: int = 0,
         return (*result, False)
 
     results: list = []
+    devices = jax.local_devices()
+    queued = [0] * len(devices)  # env steps per device, the grids' cost estimate
     for module, configs in cells:
         store = _grid_store(module, configs, num_seeds, seed, cache_dir)
         stored = _load_grid(store, log)
         if stored is not None:
             results.append((*stored, True))
             continue
-        compiled, seeds, stacked, compile_s = compile_grid(module, configs, key, num_seeds)
+        index = min(range(len(devices)), key=queued.__getitem__)
+        queued[index] += sum(c.total_timesteps for c in configs)
+        compiled, args, compile_s = compile_grid(module, configs, key, num_seeds, devices[index])
         start = time.perf_counter()
-        _, metrics = compiled(seeds, stacked)  # asynchronous: returns before the run ends
+        metrics = compiled(*args)  # asynchronous: returns before the run ends
         pending = functools.partial(finish, store, metrics, compile_s, start)
         results.append(pending if overlap else pending())
     return [r() if callable(r) else r for r in results]

@@ -111,3 +111,69 @@ def test_an_empty_rljax_cache_dir_turns_the_cli_cache_off(monkeypatch):
     monkeypatch.setenv("RLJAX_CACHE_DIR", "/nonexistent/rljax-cache")
     cli._apply_cache(["train", "ppo"])
     assert calls == [()]
+
+
+def _worker(mode, folder):
+    """tests/stored_program_worker.py in a fresh process: (traces, result digest, stderr)."""
+    import json
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-m", "tests.stored_program_worker", mode, str(folder)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]  # a crash (e.g. unbound LAPACK) fails here
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return result["traces"], result["digest"], done.stderr
+
+
+@pytest.mark.timeout(600)
+def test_a_stored_program_is_not_traced_again_and_gives_the_same_bytes(tmp_path):
+    """compile_stored: without a cache it traces; with one, the first process traces and stores
+    the lowered program, a second one does not trace at all (its QR, from the orthogonal init,
+    still runs); a corrupted stored program warns once and is traced and rewritten; every run
+    gives the same bytes."""
+    traces, uncached, _ = _worker("unit", "")
+    assert traces == 1
+    folder = tmp_path / "cache"
+    assert _worker("unit", folder)[:2] == (1, uncached)
+    stored = list((folder / cache.LOWERED_FOLDER).glob("*.jaxexport"))
+    assert len(stored) == 1
+    assert _worker("unit", folder)[:2] == (0, uncached)
+    stored[0].write_bytes(b"not a program")
+    traces, result, err = _worker("unit", folder)
+    warnings = [line for line in err.splitlines() if line.startswith("rljax: warning:")]
+    assert (traces, result) == (1, uncached)
+    assert len(warnings) == 1 and "is not usable" in warnings[0], err
+    assert _worker("unit", folder)[:2] == (0, uncached)  # rewritten
+
+
+@pytest.mark.timeout(600)
+def test_the_experiment_grid_is_traced_once_per_machine(tmp_path):
+    """`rljax reproduce`'s grids: a second process loads each one without tracing train."""
+    folder = tmp_path / "cache"
+    traces, cold, _ = _worker("grid", folder)
+    assert traces >= 1
+    assert _worker("grid", folder)[:2] == (0, cold)
+
+
+def test_the_stored_program_key_changes_with_what_the_program_depends_on(monkeypatch, tmp_path):
+    import jax
+    import numpy as np
+
+    args = (np.zeros((2, 3), np.float32),)
+    before = jax.config.jax_compilation_cache_dir
+    try:  # only reads the setting: nothing is compiled while it points at tmp_path
+        jax.config.update("jax_compilation_cache_dir", None)
+        assert cache.stored_program_path({"a": 1}, args) is None  # no cache, nothing stored
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+        base = cache.stored_program_path({"a": 1}, args)
+        assert base.parent == tmp_path / cache.LOWERED_FOLDER
+        assert cache.stored_program_path({"a": 1}, args) == base
+        assert cache.stored_program_path({"a": 2}, args) != base
+        assert cache.stored_program_path({"a": 1}, (np.zeros((2, 4), np.float32),)) != base
+        assert cache.stored_program_path({"a": 1}, (np.zeros((2, 3), np.int32),)) != base
+        # numpy float64 is float32 to jax (x64 off): the same program
+        assert cache.stored_program_path({"a": 1}, (np.zeros((2, 3)),)) == base
+        monkeypatch.setattr(cache, "_code_fingerprint", "edited source")
+        assert cache.stored_program_path({"a": 1}, args) != base
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)

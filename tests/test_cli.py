@@ -393,6 +393,16 @@ def test_several_seeds_are_sharded_over_the_cores_by_default_with_the_same_resul
     assert summaries["sharded"]["eval_return_per_seed"] == summaries["one"]["eval_return_per_seed"]
 
 
+def test_the_commands_that_run_several_programs_or_members_get_every_core():
+    assert cli._runs_several_members(["sweep", "ppo"])
+    assert cli._runs_several_members(["reproduce", "--quick"])  # grids side by side
+    assert cli._runs_several_members(["train", "ppo", "--seeds", "4"])
+    assert cli._runs_several_members(["train", "ppo", "--seeds=2"])
+    assert not cli._runs_several_members(["train", "ppo"])
+    assert not cli._runs_several_members(["train", "ppo", "--seeds", "1"])
+    assert not cli._runs_several_members(["evaluate", "run"])
+
+
 def test_seed_devices_divide_the_seeds():
     devices = jax.devices()
     for num_seeds in (1, 2, 3, 4, 6, 8):

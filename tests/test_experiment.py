@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -440,6 +442,26 @@ def test_overlapped_grids_give_the_serial_results_and_reuse_stored_ones(tmp_path
     for (want, *_), (got, *_) in zip(serial, again):
         for name in want:
             np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+
+
+@pytest.mark.timeout(300)
+def test_grids_run_side_by_side_on_two_devices_with_the_same_results():
+    """With 2 CPU devices each grid goes to the device with fewer env steps queued, and a
+    grid's metrics are the same bits on either device (a fresh process: the device count is
+    fixed when jax starts)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-m", "tests.grid_devices_worker"], cwd=root,
+                          env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
+                          text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["devices"] == [0, 1, 1, 1]
+    assert result["same_on_the_other_device"] == [True] * 4
 
 
 def test_the_quick_report_says_how_it_differs_from_the_full_grid():
