@@ -526,7 +526,9 @@ def report_markdown(results: dict) -> str:
     if results.get("overlap"):
         timing = (f"Time of the whole grid: {results['grid_s']:.0f} s on {results['machine']} "
                   f"(compiling {results['compile_s']:.0f} s on one thread; each grid ran while the "
-                  "next compiled, so their run times overlap)")
+                  "next compiled, so their run times overlap"
+                  + (f"; grids ran side by side on {results['devices']} devices"
+                     if results.get("devices", 1) > 1 else "") + ")")
     else:
         timing = (f"Time of the whole grid: {results['grid_s']:.0f} s "
                   f"(compile {results['compile_s']:.0f} s, run {results['run_s']:.0f} s) on "
@@ -630,6 +632,7 @@ def run_experiment(
         # overlapped grids: compile and run times overlap, so the grid's time is the wall time
         "grid_s": wall if overlap else sum(t["compile_s"] + t["run_s"] for t in timings.values()),
         "overlap": overlap,
+        "devices": jax.local_device_count(),
         "reused": reused,
         "machine": f"{provenance['cpu']} ({provenance['cores']} cores, "
                    f"{jax.devices()[0].platform}), jax {jax.__version__}",

@@ -51,22 +51,22 @@ def unit() -> dict:
 
 
 def grid() -> dict:
-    """experiment.run_grids on a tiny REINFORCE grid of two learning rates x two seeds."""
+    """experiment.run_grids on a tiny grid (tabular Q-learning, the cheapest program to build:
+    the path is the same for every algorithm) of two learning rates x two seeds."""
     from rljax import experiment
-    from rljax.algos import reinforce
+    from rljax.algos import q_learning
+    from tests.tiny import tiny_config
 
-    original = reinforce.train
+    original = q_learning.train
 
     def counted(*args, **kwargs):
         global traces
         traces += 1
         return original(*args, **kwargs)
 
-    reinforce.train = counted
-    configs = [reinforce.Config(env_id="CartPole-v1", num_envs=2, total_timesteps=2000,
-                                policy_hidden=(8,), value_hidden=(8,), learning_rate=lr)
-               for lr in (1e-3, 1e-2)]
-    (metrics, _, _, _), = experiment.run_grids([(reinforce, configs)], jax.random.key(0), 2)
+    q_learning.train = counted
+    configs = [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]
+    (metrics, _, _, _), = experiment.run_grids([(q_learning, configs)], jax.random.key(0), 2)
     return metrics
 
 

@@ -477,4 +477,6 @@ def test_the_quick_report_says_how_it_differs_from_the_full_grid():
     assert "compile 0 s, run 0 s" in full and "overlap" not in full
     overlapped = experiment.report_markdown({**results, "quick": True, "overlap": True})
     assert "each grid ran while the next compiled, so their run times overlap" in overlapped
-    assert "run 0 s" not in overlapped
+    assert "run 0 s" not in overlapped and "side by side" not in overlapped
+    two = experiment.report_markdown({**results, "quick": True, "overlap": True, "devices": 2})
+    assert "so their run times overlap; grids ran side by side on 2 devices)" in two
