@@ -58,7 +58,8 @@ def compile_worker(program: str, seeds: int, purejaxrl: str | None) -> dict:
         lower_s = time.perf_counter() - start
     else:
         algo = algos.get(program)
-        config = algo.Config(env_id="CartPole-v1")
+        # DQN at PureJaxRL's config (the one its figures were first measured at)
+        config = algo.Config(env_id="CartPole-v1", **getattr(algo, "REFERENCE_DEFAULTS", {}))
         train, example = algo.train, jax.random.key(0)
         if seeds > 1:
             train = jax.vmap(algo.train, in_axes=(0, None))

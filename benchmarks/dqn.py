@@ -197,7 +197,8 @@ def main() -> None:
     args = parser.parse_args()
 
     overrides = {} if args.total_timesteps is None else {"total_timesteps": args.total_timesteps}
-    config = dqn.Config(env_id=args.env, **overrides)
+    # PureJaxRL's config (rljax's default departs in lr and batch size): the peer comparison
+    config = dqn.Config(env_id=args.env, **dqn.REFERENCE_DEFAULTS, **overrides)
     out = Path(args.out) if args.out else ROOT / "results" / f"dqn_{args.env}.json"
     result = {
         "env_id": args.env,

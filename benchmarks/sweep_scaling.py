@@ -31,7 +31,9 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
     from rljax import algos, sweep
 
     algo = algos.get(algo_name)
-    config = dataclasses.replace(algo.Config(), total_timesteps=steps)
+    # DQN at PureJaxRL's config, as the speed comparisons use
+    reference = algo.REFERENCE_DEFAULTS if algo_name == "dqn" else {}
+    config = dataclasses.replace(algo.Config(**reference), total_timesteps=steps)
     if algo_name == "dqn":
         # keep the defaults' proportions inside the shorter budget
         config = dataclasses.replace(config, learning_starts=min(config.learning_starts, steps // 10))

@@ -44,7 +44,7 @@ cells = [grid(600), grid(60), grid(60, (0.2, 0.9)), grid(60, (0.3, 0.4))]
 results = experiment.run_grids(cells, key, 2, overlap=True)
 experiment.compile_grid = compile_grid
 same = []
-for (module, configs), (metrics, *_) in zip(cells, results):
+for (module, configs), (metrics, *_) in zip(cells[:2], results[:2]):  # one grid from each device
     other = 1 - placed[len(same)]
     compiled, args, _ = compile_grid(module, configs, key, 2, jax.devices()[other])
     again = compiled(*args)

@@ -169,6 +169,12 @@ def test_default_config_counts_match_cleanrl_and_purejaxrl():
         config.total_timesteps // config.target_update_interval
         - config.learning_starts // config.target_update_interval
     ) == 980
+    # CleanRL's dqn_jax.py / PureJaxRL's dqn.py: lr 2.5e-4, batch 128; rljax's default takes a
+    # smaller step on a larger batch, and REFERENCE_DEFAULTS gives theirs back
+    assert (config.learning_rate, config.batch_size) == (1e-4, 256)
+    reference = dqn.Config(**dqn.REFERENCE_DEFAULTS)
+    assert (reference.learning_rate, reference.batch_size) == (2.5e-4, 128)
+    assert set(dqn.REFERENCE_DEFAULTS) == {"learning_rate", "batch_size"}
 
 
 @pytest.mark.timeout(240)

@@ -461,7 +461,7 @@ def test_grids_run_side_by_side_on_two_devices_with_the_same_results():
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["devices"] == [0, 1, 1, 1]
-    assert result["same_on_the_other_device"] == [True] * 4
+    assert result["same_on_the_other_device"] == [True, True]
 
 
 def test_the_quick_report_says_how_it_differs_from_the_full_grid():

@@ -53,7 +53,11 @@ LOSSES = ("mse", "huber")
 
 @config_dataclass
 class Config:
-    """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting.
+    """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting, except a
+    smaller step (1e-4, theirs 2.5e-4) on twice their batch (256, theirs 128): with theirs, 4
+    of 32 seeds ended under 400 on CartPole (results/robustness.json of 2026-12-18); chosen on
+    seed keys 7, 8, 9 and 11 (results/sweeps/README.md). `REFERENCE_DEFAULTS` holds their
+    values, which the speed comparisons with PureJaxRL use.
 
     Counts (`total_timesteps`, `learning_starts`, `train_frequency`, `target_update_interval`,
     `epsilon_decay_steps`) are environment steps summed over all `num_envs` environments.
@@ -70,7 +74,7 @@ class Config:
     num_envs: int = static(10, "environments stepped together")
     buffer_size: int = static(10_000, "replay capacity in transitions")
     batch_size: int = static(
-        128, "transitions per gradient step, sampled uniformly with replacement"
+        256, "transitions per gradient step, sampled uniformly with replacement"
     )
     learning_starts: int = static(10_000, "no gradient step until more env steps than this")
     train_frequency: int = static(
@@ -88,7 +92,7 @@ class Config:
         1, "n-step returns: up to n rewards, then gamma^k Q at the k-th next obs (1: one-step TD)"
     )
     loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
-    learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
+    learning_rate: float = leaf(1e-4, "Adam step size (initial value when annealed)")
     anneal_lr: bool = static(
         False, "decay the step size linearly to 0 over the run's gradient steps"
     )
@@ -191,6 +195,10 @@ class Config:
 
 
 ZOO_DQN = "rl-baselines3-zoo hyperparams/dqn.yml"
+
+REFERENCE_DEFAULTS = dict(learning_rate=2.5e-4, batch_size=128)
+"""CleanRL's (`dqn_jax.py`) and PureJaxRL's (`dqn.py`) CartPole values of the fields where
+rljax's defaults depart from them: `Config(**REFERENCE_DEFAULTS)` is their configuration."""
 
 PRESETS: dict[str, Preset] = {
     "CartPole-v1": Preset(
