@@ -10,6 +10,7 @@ hyperparameters, 8 seeds one after another in one process (benchmarks/sb3_cartpo
 
     python benchmarks/presets.py                                  # every preset
     python benchmarks/presets.py --cells dqn/CartPole-v1 --sb3-python ../sb3/bin/python
+    python benchmarks/presets.py --figures-only                   # redraw the figures, no training
 
 Writes results/presets.json (cells given with --cells replace their entries) and
 results/presets_<env>.png (mean return against env steps with a 95% CI band over seeds, each
@@ -123,7 +124,15 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--sb3-python", help="a Python with stable-baselines3 (separate venv)")
     parser.add_argument("--out", type=Path, default=RESULTS_DIR / "presets.json")
+    parser.add_argument("--figures-only", action="store_true",
+                        help="redraw the figures from the results files (after a robustness.py "
+                             "re-run changed a default's curve); trains nothing")
     args = parser.parse_args()
+    if args.figures_only:
+        robustness = read_results(RESULTS_DIR / "robustness.json").get("cells", {})
+        for path in figures(read_results(args.out)["cells"], robustness, args.out.parent):
+            print(f"wrote {path}")
+        return
 
     run_block = provenance()
     previous = read_results(args.out)
