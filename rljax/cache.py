@@ -182,7 +182,8 @@ def stored_program_path(spec: Any, args: tuple) -> Path | None:
 def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
     """`jax.jit(fn)` compiled for `args` (a tuple of arrays); `fn` returns dicts, lists or
     tuples of arrays. `spec` (JSON-able) names the program: everything `fn` closes over that
-    changes what it traces.
+    changes what it traces. Only for programs built from rljax's own code: the key covers
+    rljax's source files, not a caller's, so a caller's edited function would be served stale.
 
     With the persistent compilation cache off this is `jax.jit(fn).lower(*args).compile()`.
     With it on, the lowered program is stored beside the cache (`jax.export`, keyed on `spec`,

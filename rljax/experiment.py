@@ -97,9 +97,10 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
     """(compiled grid program, its arguments, compile seconds): configs x seeds as ONE program,
     every learning rate seeing the same seed keys. The program takes the seed keys' raw data
     [num_seeds, 2] and the stacked configs' leaves and returns the metrics
-    [len(configs), num_seeds, iterations, ...]. Compiled for `device` (default: jax's first),
-    through `cache.compile_stored`, so with the persistent cache on a later process does not
-    trace it again."""
+    [len(configs), num_seeds, iterations, ...]. Compiled for `device` (default: jax's first);
+    an rljax algorithm's grid goes through `cache.compile_stored`, so with the persistent cache
+    on a later process does not trace it again (another module's is traced every time, since
+    the stored program's key covers only rljax's own source)."""
     from rljax import cache
 
     seed_data = jax.random.key_data(jax.random.split(key, num_seeds))
@@ -118,7 +119,10 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
     spec = {"program": "rljax.experiment.grid", "module": module.__name__,
             "configs": [to_dict(c) for c in configs], "key_impl": str(jax.random.key_impl(key))}
     start = time.perf_counter()
-    compiled = cache.compile_stored(grid, args, spec)
+    if module.__name__.startswith("rljax."):
+        compiled = cache.compile_stored(grid, args, spec)
+    else:  # a stored program's key covers rljax's source only, not another module's
+        compiled = jax.jit(grid).lower(*args).compile()
     return compiled, args, time.perf_counter() - start
 
 

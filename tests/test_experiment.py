@@ -480,3 +480,27 @@ def test_the_quick_report_says_how_it_differs_from_the_full_grid():
     assert "run 0 s" not in overlapped and "side by side" not in overlapped
     two = experiment.report_markdown({**results, "quick": True, "overlap": True, "devices": 2})
     assert "so their run times overlap; grids ran side by side on 2 devices)" in two
+
+
+def test_only_rljax_algorithms_get_stored_programs(monkeypatch):
+    """A stored program's key covers rljax's source only: a grid of another module's train
+    (a user's algorithm, which may change between runs) is compiled directly every time."""
+    import types
+
+    import jax
+
+    from rljax import cache
+    from rljax.algos import q_learning
+    from tests.tiny import tiny_config
+
+    stored = []
+    real = cache.compile_stored
+    monkeypatch.setattr(cache, "compile_stored",
+                        lambda fn, args, spec: stored.append(spec["module"]) or real(fn, args, spec))
+    user = types.ModuleType("user_algo")
+    user.train = q_learning.train
+    configs = [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]
+    for module in (q_learning, user):
+        compiled, args, _ = experiment.compile_grid(module, configs, jax.random.key(0), 2)
+        assert np.asarray(compiled(*args)["env_steps"]).shape[:2] == (2, 2)
+    assert stored == ["rljax.algos.q_learning"]
