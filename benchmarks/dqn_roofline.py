@@ -34,7 +34,6 @@ from rljax import replay  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
 from rljax.config import to_dict  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
 POOL = 64  # distinct batches the gradient-only loop cycles through
 
 
@@ -76,7 +75,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--total-timesteps", type=int, default=100_000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=ROOT / "results" / "dqn_roofline.json")
+    parser.add_argument("--out", type=Path, default=_common.RESULTS_DIR / "dqn_roofline.json")
     args = parser.parse_args()
 
     config = dqn.Config(env_id="CartPole-v1", total_timesteps=args.total_timesteps,

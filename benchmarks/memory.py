@@ -38,7 +38,7 @@ def child(algo_name: str, num_seeds: int) -> None:
 
     module = {"ppo": ppo, "dqn": dqn}[algo_name]
     # DQN at PureJaxRL's config, as the speed comparisons (and earlier memory figures) use
-    reference = module.REFERENCE_DEFAULTS if algo_name == "dqn" else {}
+    reference = getattr(module, "REFERENCE_DEFAULTS", {})
     config = module.Config(env_id="CartPole-v1", total_timesteps=BUDGETS[algo_name], **reference)
     keys = jax.random.split(jax.random.key(0), num_seeds)
     compiled = jax.jit(jax.vmap(lambda key: module.train(key, config))).lower(keys).compile()

@@ -83,7 +83,7 @@ def main() -> None:
     total = args.total_timesteps or DEFAULT_TIMESTEPS[args.algo]
     module = ppo if args.algo == "ppo" else dqn
     # PureJaxRL's own configs on both sides (DQN's rljax default departs in two fields)
-    reference = dqn.REFERENCE_DEFAULTS if args.algo == "dqn" else {}
+    reference = getattr(module, "REFERENCE_DEFAULTS", {})
     config = module.Config(env_id=args.env, total_timesteps=total, **reference)
     steps = config.num_iterations * config.steps_per_iteration
     provenance = _common.provenance(args.purejaxrl)

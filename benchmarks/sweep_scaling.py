@@ -32,7 +32,7 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
 
     algo = algos.get(algo_name)
     # DQN at PureJaxRL's config, as the speed comparisons use
-    reference = algo.REFERENCE_DEFAULTS if algo_name == "dqn" else {}
+    reference = getattr(algo, "REFERENCE_DEFAULTS", {})
     config = dataclasses.replace(algo.Config(**reference), total_timesteps=steps)
     if algo_name == "dqn":
         # keep the defaults' proportions inside the shorter budget

@@ -21,6 +21,7 @@ skips tracing as well.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.metadata
 import json
@@ -130,26 +131,24 @@ LOWERED_FOLDER = "rljax-lowered"
 _TRACED_DISTRIBUTIONS = ("jax", "jaxlib", "flax", "optax", "chex", "gymnax", "numpy")
 _TRACING_FLAGS = ("jax_enable_x64", "jax_default_prng_impl", "jax_threefry_partitionable",
                   "jax_default_matmul_precision", "jax_numpy_rank_promotion")
-_code_fingerprint: str | None = None
 
 
+@functools.cache
 def _source_fingerprint() -> str:
-    """sha256 of rljax's own source files and of the versions of the libraries it traces."""
-    global _code_fingerprint
-    if _code_fingerprint is None:
-        digest = hashlib.sha256()
-        root = Path(__file__).resolve().parent
-        for path in sorted(root.rglob("*.py")):
-            digest.update(path.relative_to(root).as_posix().encode() + b"\0")
-            digest.update(path.read_bytes())
-        for name in _TRACED_DISTRIBUTIONS:
-            try:
-                version = importlib.metadata.version(name)
-            except importlib.metadata.PackageNotFoundError:
-                version = "absent"
-            digest.update(f"{name}={version}\0".encode())
-        _code_fingerprint = digest.hexdigest()
-    return _code_fingerprint
+    """sha256 of rljax's own source files and of the versions of the libraries it traces
+    (read once per process)."""
+    digest = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes())
+    for name in _TRACED_DISTRIBUTIONS:
+        try:
+            version = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            version = "absent"
+        digest.update(f"{name}={version}\0".encode())
+    return digest.hexdigest()
 
 
 def _avals(args) -> list:
@@ -225,25 +224,21 @@ def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
     return jax.jit(exported.call).lower(*args).compile()
 
 
-_lapack_loaded = False
-
-
+@functools.cache
 def _load_lapack_kernels() -> None:
     """Make XLA:CPU's LAPACK kernels callable, as lowering a linear-algebra op would.
 
     jaxlib binds its LAPACK kernels (the QR of flax's orthogonal init) to scipy's routines when
     it first lowers such an op. A stored program is not lowered op by op, so without this its
     QR calls an unbound kernel and the process crashes (a segmentation fault, seen with jaxlib
-    0.9.2). Lowering one tiny QR binds them all; it is not compiled."""
-    global _lapack_loaded
+    0.9.2). Lowering one tiny QR binds them all; it is not compiled. Runs once per process."""
     import jax
 
-    if _lapack_loaded or jax.default_backend() != "cpu":
+    if jax.default_backend() != "cpu":
         return
     import numpy as np
 
     jax.jit(jax.numpy.linalg.qr).lower(np.eye(2, dtype=np.float32))
-    _lapack_loaded = True
 
 
 def quiet_xla_cpu_cache_logs() -> None:

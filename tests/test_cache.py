@@ -173,7 +173,7 @@ def test_the_stored_program_key_changes_with_what_the_program_depends_on(monkeyp
         assert cache.stored_program_path({"a": 1}, (np.zeros((2, 3), np.int32),)) != base
         # numpy float64 is float32 to jax (x64 off): the same program
         assert cache.stored_program_path({"a": 1}, (np.zeros((2, 3)),)) == base
-        monkeypatch.setattr(cache, "_code_fingerprint", "edited source")
+        monkeypatch.setattr(cache, "_source_fingerprint", lambda: "edited source")
         assert cache.stored_program_path({"a": 1}, args) != base
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
