@@ -920,6 +920,21 @@ def compile_time_figures(results: Path) -> list[Figure]:
     ]
 
 
+def compile_anatomy_figures(results: Path) -> list[Figure]:
+    if not (results / "compile_anatomy.json").exists():
+        return []
+    a = "compile_anatomy.json:programs[program={},variant=default].{}"
+    return [
+        Figure(Phrase("of PPO's {:.1f} s in XLA, {:.1f} s is generating\nthe kernels' machine code, against "
+                      "{:.1f} s of PureJaxRL's {:.1f} s;"),
+               (a.format("ppo", "median_total_xla_s"), a.format("ppo", "median_llvm_codegen_s"),
+                a.format("purejaxrl_ppo", "median_llvm_codegen_s"),
+                a.format("purejaxrl_ppo", "median_total_xla_s"))),
+        Figure(Phrase("and rljax's PPO has {} of them to PureJaxRL's {} (benchmarks/README.md"),
+               (a.format("ppo", "distinct_fusions"), a.format("purejaxrl_ppo", "distinct_fusions"))),
+    ]
+
+
 def target_text(target: float | None, floor: float | None) -> str:
     """A cell: the issue's target for a row ("mean >= 490, every seed >= 450"), or "reported"."""
     if target is None:
@@ -1054,7 +1069,8 @@ def figures(results: Path = RESULTS) -> list[Figure]:
         *ppo_figures(results), *reinforce_figures(results), *experiment_figures(results),
         *quick_verdict_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
-        *compile_time_figures(results), *robustness_figures(results), *preset_figures(results),
+        *compile_time_figures(results), *compile_anatomy_figures(results),
+        *robustness_figures(results), *preset_figures(results),
         *speed_figures(results),
     ]
 
