@@ -22,7 +22,8 @@ The programs alternate, `--repeats` rounds, medians. Writes results/compile_anat
 - `no-divergence-guard`: PPO without its divergence rule (no finiteness check of the
   parameters, no selection of the previous state).
 A variant is compiled beside the default in the same rounds and writes
-results/compile_anatomy_<variant>.json.
+results/compile_anatomy_<variant>.json; `--seeds N` (N > 1) compiles N vmapped seeds and adds
+`_N_seeds` to the file's name.
 
     python benchmarks/compile_anatomy.py --purejaxrl /path/to/purejaxrl [--repeats 3] [--seeds 1]
         [--variant unrolled-threefry|dense-layers|no-divergence-guard]
@@ -165,9 +166,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--variant", choices=VARIANTS, default="default")
-    parser.add_argument("--out", default=None, help="default: results/compile_anatomy[_VARIANT].json")
+    parser.add_argument("--out", default=None,
+                        help="default: results/compile_anatomy[_VARIANT][_N_seeds].json")
     args = parser.parse_args()
     suffix = "" if args.variant == "default" else "_" + args.variant.replace("-", "_")
+    suffix += "" if args.seeds == 1 else f"_{args.seeds}_seeds"
     out = Path(args.out or ROOT / "results" / f"compile_anatomy{suffix}.json")
 
     import _common
