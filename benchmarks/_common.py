@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -71,6 +74,17 @@ def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     start = time.perf_counter()
     out = jax.block_until_ready(fn())
     return out, time.perf_counter() - start
+
+
+def run_worker(script: str, args: Sequence[str], env: dict | None = None, timeout: int = 1800) -> dict:
+    """Run `python script --worker ARGS` in a fresh process (the repository on its path) and
+    return the JSON object its last stdout line holds; RuntimeError with its stderr if it fails."""
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run([sys.executable, script, "--worker", *args], capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {}), "PYTHONPATH": str(root)})
+    if done.returncode != 0:
+        raise RuntimeError(f"worker {list(args)} failed:\n{done.stderr[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:

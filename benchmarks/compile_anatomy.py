@@ -37,7 +37,6 @@ import json
 import os
 import re
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -152,14 +151,6 @@ def worker(program: str, seeds: int, purejaxrl: str | None, variant: str = "defa
     }
 
 
-def _run_worker(args: list[str]) -> dict:
-    done = subprocess.run([sys.executable, __file__, "--worker", *args], capture_output=True, text=True,
-                          timeout=1200, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    if done.returncode != 0:
-        raise RuntimeError(f"worker {args} failed:\n{done.stderr[-3000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--purejaxrl", default=None, help="path to a PureJaxRL checkout")
@@ -184,7 +175,8 @@ def main() -> None:
     samples: dict[tuple[str, str], list[dict]] = {case: [] for case in cases}
     for _ in range(args.repeats):
         for program, variant in cases:
-            row = _run_worker([program, str(args.seeds), args.purejaxrl or "", variant])
+            row = _common.run_worker(__file__, [program, str(args.seeds), args.purejaxrl or "", variant],
+                                     timeout=1200)
             samples[(program, variant)].append(row)
             print(f"{program} [{variant}]: XLA {row['total_xla_s']:.2f} s (HLO passes "
                   f"{row['hlo_passes_s']:.2f}, emitting {row['emit_kernels_s']:.2f}, LLVM "

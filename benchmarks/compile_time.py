@@ -99,14 +99,6 @@ def sweep_worker(devices: int) -> dict:
     return {"devices": len(jax.devices()), "calls": calls, "results_sha256": digest.hexdigest()}
 
 
-def _run_worker(args: list[str], env: dict | None = None, timeout: int = 1800) -> dict:
-    done = subprocess.run([sys.executable, __file__, "--worker", *args], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {}), "PYTHONPATH": str(ROOT)})
-    if done.returncode != 0:
-        raise RuntimeError(f"worker {args} failed:\n{done.stderr[-3000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 # ---------------------------------------------------------------------------------------------
 # the CLI, cold and warm
 
@@ -165,7 +157,7 @@ def main() -> None:
     for _ in range(args.repeats):
         for seeds in (1, 8):
             for program in programs:  # alternating: PPO, PureJaxRL, ... in each round
-                row = _run_worker(["compile", program, str(seeds), args.purejaxrl or ""])
+                row = _common.run_worker(__file__, ["compile", program, str(seeds), args.purejaxrl or ""])
                 samples.setdefault((program, seeds), []).append(row)
                 print(f"{program} x{seeds}: trace+lower {row['trace_lower_s']:.1f} s, "
                       f"XLA {row['xla_compile_s']:.1f} s", flush=True)
@@ -203,7 +195,7 @@ def main() -> None:
     if not args.skip_sweep:
         # alternating 1- and 2-device processes, `repeats` of each: one process's second call
         # varies by up to 40% between runs on this machine
-        sweeps = [_run_worker(["sweep", str(devices)])
+        sweeps = [_common.run_worker(__file__, ["sweep", str(devices)])
                   for _ in range(args.repeats) for devices in (1, 2)]
         second = {d: statistics.median(s["calls"][1]["wall_s"] for s in sweeps if s["devices"] == d)
                   for d in (1, 2)}
