@@ -10,7 +10,9 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
    byte for byte, seed_experiment.json's per-seed summary and claims);
 3. two `sweep.sweep` calls in one process (8 PPO seeds, CartPole, 125k steps each, 100
    evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the second
-   call again with 1 evaluation episode).
+   call again with 1 evaluation episode); beside them the per-core bound of the two-device
+   call: the same sweep of 4 seeds (one device's share) on one device in a process pinned to
+   one core. Each call records its process CPU time over its wall time (cores busy).
 Writes results/compile_time.json with the provenance block.
 
     python benchmarks/compile_time.py --purejaxrl /path/to/purejaxrl [--repeats 3] [--skip-cli]
@@ -50,8 +52,12 @@ def compile_worker(program: str, seeds: int, purejaxrl: str | None) -> dict:
             "total_s": lower_s + compile_s}
 
 
-def sweep_worker(devices: int) -> dict:
+def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
+    """Two (then a 1-episode third) sweep calls; `one_core` pins this process to one core first."""
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    if one_core:
+        # before jax starts: XLA sizes its thread pools from the cores this process may use
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     import hashlib
 
     import jax
@@ -62,17 +68,21 @@ def sweep_worker(devices: int) -> dict:
 
     config = ppo.Config(env_id="CartPole-v1", total_timesteps=125_000)
     calls = []
-    for episodes in (100, 100, 1):
-        start = time.perf_counter()
-        result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=8, num_eval_episodes=episodes)
-        calls.append({"eval_episodes": episodes, "wall_s": time.perf_counter() - start,
+    for episodes in (100, 100) if one_core else (100, 100, 1):
+        start, cpu_start = time.perf_counter(), time.process_time()
+        result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=seeds, num_eval_episodes=episodes)
+        wall = time.perf_counter() - start
+        calls.append({"eval_episodes": episodes, "wall_s": wall,
+                      "cores_busy": (time.process_time() - cpu_start) / wall,
                       "compile_s": result["timing"][0]["compile_s"], "run_s": result["timing"][0]["run_s"]})
         if len(calls) == 2:
             digest = hashlib.sha256()
             for name in sorted(result["metrics"]):
                 digest.update(np.ascontiguousarray(result["metrics"][name]).tobytes())
             digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
-    return {"devices": len(jax.devices()), "calls": calls, "results_sha256": digest.hexdigest()}
+    return {"devices": len(jax.devices()), "seeds": seeds, "one_core": one_core,
+            "cores_available": len(os.sched_getaffinity(0)), "calls": calls,
+            "results_sha256": digest.hexdigest()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -171,10 +181,13 @@ def main() -> None:
     if not args.skip_sweep:
         # alternating 1- and 2-device processes, `repeats` of each: one process's second call
         # varies by up to 40% between runs on this machine
-        sweeps = [_common.run_worker(__file__, ["sweep", str(devices)])
-                  for _ in range(args.repeats) for devices in (1, 2)]
+        sweeps, bounds = [], []
+        for _ in range(args.repeats):
+            sweeps += [_common.run_worker(__file__, ["sweep", str(devices)]) for devices in (1, 2)]
+            bounds.append(_common.run_worker(__file__, ["sweep", "1", "4", "one-core"]))
         second = {d: statistics.median(s["calls"][1]["wall_s"] for s in sweeps if s["devices"] == d)
                   for d in (1, 2)}
+        bound = statistics.median(b["calls"][1]["wall_s"] for b in bounds)
         result["sweep"] = {
             "config": "ppo.Config(env_id='CartPole-v1', total_timesteps=125_000), num_seeds=8",
             "runs": sweeps,
@@ -185,6 +198,14 @@ def main() -> None:
             "evaluation_share_of_run": {
                 str(d): statistics.median(1 - s["calls"][2]["run_s"] / s["calls"][1]["run_s"]
                                           for s in sweeps if s["devices"] == d) for d in (1, 2)},
+            "median_second_call_cores_busy": {
+                str(d): statistics.median(s["calls"][1]["cores_busy"] for s in sweeps if s["devices"] == d)
+                for d in (1, 2)},
+            # what each of the two devices does (4 of the 8 seeds) alone on one core: the most
+            # a second device can make of a second core
+            "per_core_bound": {"runs": bounds, "median_second_call_wall_s": bound,
+                               "two_devices_over_bound": second[2] / bound,
+                               "one_device_over_bound": second[1] / bound},
         }
         print(json.dumps(result["sweep"], indent=1, default=str), flush=True)
 
@@ -199,7 +220,8 @@ if __name__ == "__main__":
         if kind == "compile":
             out = compile_worker(sys.argv[3], int(sys.argv[4]), sys.argv[5] or None)
         else:
-            out = sweep_worker(int(sys.argv[3]))
+            out = sweep_worker(int(sys.argv[3]), *(int(a) for a in sys.argv[4:5]),
+                               one_core=sys.argv[5:6] == ["one-core"])
         print(json.dumps(out))
     else:
         main()

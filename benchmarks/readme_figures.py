@@ -917,6 +917,11 @@ def compile_time_figures(results: Path) -> list[Figure]:
                lambda one, two, speedup, runs: [one, two, speedup, len(runs) // 2]),
         Figure(Phrase("one device's second calls took {} s, so the speed-up lies between\n{:.1f}x "
                       "and {:.1f}x from run to run"), (c + "sweep.runs",), _sweep_spread),
+        Figure(Phrase("in a process pinned to one core, takes {:.2f} s, and the two-device\ncall {:.2f}x "
+                      "that; one device alone already keeps {:.2f} cores busy"),
+               (c + "sweep.per_core_bound.median_second_call_wall_s",
+                c + "sweep.per_core_bound.two_devices_over_bound",
+                c + "sweep.median_second_call_cores_busy.1")),
     ]
 
 
