@@ -3,6 +3,7 @@
 
     python benchmarks/profile_thunks.py --algo ppo                 # 1 seed, CartPole-v1
     python benchmarks/profile_thunks.py --algo dqn --seeds 8 --top 30
+    python benchmarks/profile_thunks.py --algo dqn --reference      # at PureJaxRL's DQN config
 
 XLA's CPU runtime executes a compiled program as a sequence of "thunks" (a fusion, a dot, a
 copy, a loop); the profiler records each one. This compiles `train` (vmapped over `--seeds`
@@ -49,15 +50,19 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--top", type=int, default=20)
+    parser.add_argument("--reference", action="store_true",
+                        help="the algorithm's REFERENCE_DEFAULTS (DQN: PureJaxRL's config, as the speed "
+                             "comparisons use) instead of rljax's defaults")
     args = parser.parse_args()
 
     from jax._src.profiler import ProfileData  # reads the trace's XSpace (no public reader yet)
 
     module = ALGOS[args.algo]
-    probe = module.Config(env_id=args.env)
+    reference = getattr(module, "REFERENCE_DEFAULTS", {}) if args.reference else {}
+    probe = module.Config(env_id=args.env, **reference)
     total = args.iterations * probe.steps_per_iteration
     overrides = {"learning_starts": 0} if args.algo == "dqn" else {}  # every iteration learns
-    config = module.Config(env_id=args.env, total_timesteps=total, **overrides)
+    config = module.Config(env_id=args.env, total_timesteps=total, **reference, **overrides)
     train = lambda key: module.train(key, config)  # noqa: E731
     keys = jax.random.key(0)
     if args.seeds > 1:

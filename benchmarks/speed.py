@@ -87,7 +87,9 @@ def main() -> None:
     config = module.Config(env_id=args.env, total_timesteps=total, **reference)
     steps = config.num_iterations * config.steps_per_iteration
     provenance = _common.provenance(args.purejaxrl)
-    settings = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count()}
+    # cores this process may run on: `taskset -c 0 python benchmarks/speed.py ...` gives 1
+    settings = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count(),
+                "cpu_affinity": len(os.sched_getaffinity(0))}
     programs = programs_for(args.algo, config, args.seeds, args.purejaxrl)
 
     compiled, compile_s = {}, {}
