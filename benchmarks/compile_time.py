@@ -9,8 +9,10 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
    (wall time of the whole command, and whether the two runs' results are identical: metrics.csv
    byte for byte, seed_experiment.json's per-seed summary and claims);
 3. two `sweep.sweep` calls in one process (8 PPO seeds, CartPole, 125k steps each, 100
-   evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the second
-   call again with 1 evaluation episode); beside them the per-core bound of the two-device
+   evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the members'
+   100-episode evaluation alone, compiled apart and sharded as in the sweep, timed after
+   it: it always plays the time limit's 500 steps, so fresh parameters cost what trained ones
+   do); beside them the per-core bound of the two-device
    call: the same sweep of 4 seeds (one device's share) on one device in a process pinned to
    one core. Each call records its process CPU time over its wall time (cores busy).
 Writes results/compile_time.json with the provenance block.
@@ -53,7 +55,7 @@ def compile_worker(program: str, seeds: int, purejaxrl: str | None) -> dict:
 
 
 def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
-    """Two (then a 1-episode third) sweep calls; `one_core` pins this process to one core first."""
+    """Two sweep calls, then the evaluation alone; `one_core` pins this process to one core first."""
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
     if one_core:
         # before jax starts: XLA sizes its thread pools from the cores this process may use
@@ -68,7 +70,7 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
 
     config = ppo.Config(env_id="CartPole-v1", total_timesteps=125_000)
     calls = []
-    for episodes in (100, 100) if one_core else (100, 100, 1):
+    for episodes in (100, 100):
         start, cpu_start = time.perf_counter(), time.process_time()
         result = sweep.sweep(ppo, jax.random.key(0), config, num_seeds=seeds, num_eval_episodes=episodes)
         wall = time.perf_counter() - start
@@ -82,7 +84,32 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
             digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
     return {"devices": len(jax.devices()), "seeds": seeds, "one_core": one_core,
             "cores_available": len(os.sched_getaffinity(0)), "calls": calls,
+            "evaluation_alone_s": _evaluation_alone(config, seeds, 100),
             "results_sha256": digest.hexdigest()}
+
+
+def _evaluation_alone(config, members: int, episodes: int) -> float:
+    """Seconds of `members` greedy evaluations of `episodes` episodes each, one vmapped program
+    sharded over every device as `sweep` shards its members (median of 3 runs after a warm-up)."""
+    import jax
+    import numpy as np
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    from rljax.algos import ppo
+
+    sharding = NamedSharding(Mesh(np.asarray(jax.devices()), ("members",)), PartitionSpec("members"))
+    keys = jax.random.split(jax.random.key(1), members)
+    states = jax.device_put(jax.vmap(ppo.init, in_axes=(0, None))(keys, config), sharding)
+    keys = jax.device_put(keys, sharding)
+    program = jax.jit(jax.vmap(lambda key, state: ppo.evaluate(key, config, state, episodes)),
+                      out_shardings=sharding).lower(keys, states).compile()
+    jax.block_until_ready(program(keys, states))
+    walls = []
+    for _ in range(3):
+        start = time.perf_counter()
+        jax.block_until_ready(program(keys, states))
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -194,9 +221,12 @@ def main() -> None:
             "median_second_call_wall_s": {str(d): v for d, v in second.items()},
             "second_call_speedup_2_devices": second[1] / second[2],
             "same_results_on_1_and_2_devices": len({s["results_sha256"] for s in sweeps}) == 1,
-            # the program's run time with 100 evaluation episodes per member against 1
-            "evaluation_share_of_run": {
-                str(d): statistics.median(1 - s["calls"][2]["run_s"] / s["calls"][1]["run_s"]
+            # the 8 x 100-episode evaluation timed alone, and as a share of the second call
+            "evaluation_alone_s": {
+                str(d): statistics.median(s["evaluation_alone_s"] for s in sweeps if s["devices"] == d)
+                for d in (1, 2)},
+            "evaluation_share_of_second_call": {
+                str(d): statistics.median(s["evaluation_alone_s"] / s["calls"][1]["wall_s"]
                                           for s in sweeps if s["devices"] == d) for d in (1, 2)},
             "median_second_call_cores_busy": {
                 str(d): statistics.median(s["calls"][1]["cores_busy"] for s in sweeps if s["devices"] == d)

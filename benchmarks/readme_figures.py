@@ -922,6 +922,11 @@ def compile_time_figures(results: Path) -> list[Figure]:
                (c + "sweep.per_core_bound.median_second_call_wall_s",
                 c + "sweep.per_core_bound.two_devices_over_bound",
                 c + "sweep.median_second_call_cores_busy.1")),
+        Figure(Phrase("8 x 100 greedy episodes timed alone take {:.3f} s\non one device and {:.3f} s on two, "
+                      "{:.1f}% and {:.1f}% of the call."),
+               (c + "sweep.evaluation_alone_s.1", c + "sweep.evaluation_alone_s.2",
+                c + "sweep.evaluation_share_of_second_call.1", c + "sweep.evaluation_share_of_second_call.2"),
+               lambda one, two, share_one, share_two: [one, two, 100 * share_one, 100 * share_two]),
     ]
 
 
