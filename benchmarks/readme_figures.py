@@ -800,9 +800,10 @@ def dqn_figures(results: Path) -> list[Figure]:
                                      "`results/dqn_*.json`"), load_keys(acrobot, results)))
     speed = "dqn_speed_CartPole-v1.json"
     figures.append(Figure(
-        Phrase("(alternating, median\nof {} rounds, {}-core Xeon, 1-minute load average {:.1f} before "
+        Phrase("(alternating, median\nof {} rounds, {}-core {}, 1-minute load average {:.1f} before "
                "and {:.1f} after;\n`results/dqn_speed_CartPole-v1.json`)"),
-        (f"{speed}:rounds", f"{speed}:provenance.cores", *load_keys(speed, results))))
+        (f"{speed}:rounds", f"{speed}:provenance.cores", f"{speed}:provenance.cpu", *load_keys(speed, results)),
+        lambda rounds, cores, cpu, *loads: [rounds, cores, cpu_label(cpu), *loads]))
     for name, label in (("rljax", "rljax"), ("purejaxrl", "PureJaxRL")):
         p = f"dqn_speed_CartPole-v1.json:programs.{name}_"
         figures.append(Figure(Cell(DQN_SPEED, (label,), "1 seed"),
@@ -945,6 +946,13 @@ def compile_anatomy_figures(results: Path) -> list[Figure]:
     ]
 
 
+def cpu_label(cpu: str) -> str:
+    """A results file's CPU model as README names it: "Intel Xeon", "AMD EPYC"."""
+    if "Xeon" in cpu:
+        return "Intel Xeon"
+    return cpu.replace("(R)", "").replace("(TM)", "").strip()
+
+
 def target_text(target: float | None, floor: float | None) -> str:
     """A cell: the issue's target for a row ("mean >= 490, every seed >= 450"), or "reported"."""
     if target is None:
@@ -1046,12 +1054,13 @@ def speed_figures(results: Path) -> list[Figure]:
     first = files[0][2]
     loads = [key for _, _, name in files for key in load_keys(name, results)]
     figures.append(Figure(
-        Phrase("<checkout>`: {} PPO and {} DQN env steps per seed; {}-core Xeon, one CPU device, jax\n"
+        Phrase("<checkout>`: {} PPO and {} DQN env steps per seed; {}-core {}, one CPU device, jax\n"
                "{}, 1-minute load average between {:.1f} and {:.1f};"),
         (f"{first}:env_steps_per_seed", f"{files[2][2]}:env_steps_per_seed",
-         f"{first}:provenance.cores", f"{first}:provenance.versions.jax", *loads),
-        lambda ppo_steps, dqn_steps, cores, jax_version, *values: [
-            f"{ppo_steps:,}", f"{dqn_steps:,}", cores, jax_version, min(values), max(values)]))
+         f"{first}:provenance.cores", f"{first}:provenance.cpu", f"{first}:provenance.versions.jax", *loads),
+        lambda ppo_steps, dqn_steps, cores, cpu, jax_version, *values: [
+            f"{ppo_steps:,}", f"{dqn_steps:,}", cores, cpu_label(cpu), jax_version, min(values),
+            max(values)]))
     figures.append(Figure(
         Phrase("runs, median of {} rounds"), (f"{first}:rounds",)))
     m = "memory.json:"
