@@ -67,6 +67,13 @@ def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
 finish = machine.finish
 
 
+def usable_cores() -> int:
+    """How many cores this process may run on (its affinity where the OS has one: `taskset`)."""
+    if hasattr(os, "sched_getaffinity"):  # Linux
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
     """(fn(), wall seconds) with every output array ready."""
     import jax

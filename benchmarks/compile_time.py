@@ -59,8 +59,11 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
     if one_core:
         # before jax starts: XLA sizes its thread pools from the cores this process may use
+        # (Linux only, as `taskset` is)
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     import hashlib
+
+    from _common import usable_cores
 
     import jax
     import numpy as np
@@ -83,7 +86,7 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
                 digest.update(np.ascontiguousarray(result["metrics"][name]).tobytes())
             digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
     return {"devices": len(jax.devices()), "seeds": seeds, "one_core": one_core,
-            "cores_available": len(os.sched_getaffinity(0)), "calls": calls,
+            "cores_available": usable_cores(), "calls": calls,
             "evaluation_alone_s": _evaluation_alone(config, seeds, 100),
             "results_sha256": digest.hexdigest()}
 
@@ -250,8 +253,9 @@ if __name__ == "__main__":
         if kind == "compile":
             out = compile_worker(sys.argv[3], int(sys.argv[4]), sys.argv[5] or None)
         else:
-            out = sweep_worker(int(sys.argv[3]), *(int(a) for a in sys.argv[4:5]),
-                               one_core=sys.argv[5:6] == ["one-core"])
+            # sweep DEVICES [SEEDS [one-core]]
+            devices, seeds = int(sys.argv[3]), int(sys.argv[4]) if len(sys.argv) > 4 else 8
+            out = sweep_worker(devices, seeds, one_core=sys.argv[5:6] == ["one-core"])
         print(json.dumps(out))
     else:
         main()

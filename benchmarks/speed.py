@@ -89,7 +89,7 @@ def main() -> None:
     provenance = _common.provenance(args.purejaxrl)
     # cores this process may run on: `taskset -c 0 python benchmarks/speed.py ...` gives 1
     settings = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count(),
-                "cpu_affinity": len(os.sched_getaffinity(0))}
+                "cpu_affinity": _common.usable_cores()}
     programs = programs_for(args.algo, config, args.seeds, args.purejaxrl)
 
     compiled, compile_s = {}, {}
