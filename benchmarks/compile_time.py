@@ -80,11 +80,10 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
         calls.append({"eval_episodes": episodes, "wall_s": wall,
                       "cores_busy": (time.process_time() - cpu_start) / wall,
                       "compile_s": result["timing"][0]["compile_s"], "run_s": result["timing"][0]["run_s"]})
-        if len(calls) == 2:
-            digest = hashlib.sha256()
-            for name in sorted(result["metrics"]):
-                digest.update(np.ascontiguousarray(result["metrics"][name]).tobytes())
-            digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
+    digest = hashlib.sha256()  # of the second call's results
+    for name in sorted(result["metrics"]):
+        digest.update(np.ascontiguousarray(result["metrics"][name]).tobytes())
+    digest.update(np.ascontiguousarray(result["eval_returns"]).tobytes())
     return {"devices": len(jax.devices()), "seeds": seeds, "one_core": one_core,
             "cores_available": usable_cores(), "calls": calls,
             "evaluation_alone_s": _evaluation_alone(config, seeds, 100),
@@ -98,9 +97,11 @@ def _evaluation_alone(config, members: int, episodes: int) -> float:
     import numpy as np
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+    from rljax import sweep
     from rljax.algos import ppo
 
-    sharding = NamedSharding(Mesh(np.asarray(jax.devices()), ("members",)), PartitionSpec("members"))
+    mesh = Mesh(np.asarray(jax.devices()), (sweep.MEMBER_AXIS,))
+    sharding = NamedSharding(mesh, PartitionSpec(sweep.MEMBER_AXIS))
     keys = jax.random.split(jax.random.key(1), members)
     states = jax.device_put(jax.vmap(ppo.init, in_axes=(0, None))(keys, config), sharding)
     keys = jax.device_put(keys, sharding)
