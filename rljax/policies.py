@@ -31,7 +31,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from gymnax.environments import spaces
+
+from rljax.envs._gymnax import spaces
 
 _LOG_2PI = math.log(2.0 * math.pi)
 

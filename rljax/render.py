@@ -377,7 +377,7 @@ def random_act(space: Any) -> Act:
     `space`: a number of actions n or a gymnax `Discrete(n)` (int32[N] actions in 0..n-1), or
     a 1-D gymnax `Box` with finite bounds (float[N, d] actions uniform between them).
     """
-    from gymnax.environments import spaces
+    from rljax.envs._gymnax import spaces
 
     if isinstance(space, spaces.Box):
         if len(space.shape) != 1:

@@ -140,3 +140,45 @@ def test_gymnax_transition_gradients_flow_through_the_action(env_id, field, d_fi
         d_field_d_action, rel=1e-5
     )
     assert float(jax.grad(lambda a: next_value(env, a))(0.1)) == 0.0  # stopped by default
+
+
+_FRESH_IMPORT = """
+import os, sys, types
+os.environ["MPLBACKEND"] = "Agg"
+{before}
+import jax
+import rljax.envs
+plotting = ("seaborn", "scipy.stats", "pandas", "matplotlib.pyplot")
+print(sorted(m for m in plotting if m in sys.modules))
+import gymnax
+from gymnax.environments.misc import pong
+env, params = gymnax.make("Pong-misc")
+_, state = env.reset(jax.random.key(0), params)
+image = env.render(state, params)                  # plt.subplots and sns.color_palette
+import seaborn, matplotlib.pyplot as plt
+assert type(seaborn) is types.ModuleType and type(plt) is types.ModuleType
+assert pong.sns.color_palette is seaborn.color_palette and pong.plt.subplots is plt.subplots
+assert image.axes.figure in [plt.figure(n) for n in plt.get_fignums()]
+"""
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("before", ["", "import seaborn"])
+def test_rljax_envs_import_gymnax_without_its_plotting_libraries_and_its_renderers_still_draw(before):
+    """In a fresh process: `import rljax.envs` leaves seaborn (scipy.stats, pandas) and pyplot
+    unimported; gymnax's own renderer then imports and uses the real modules. With seaborn
+    imported first, gymnax gets that module itself."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = _FRESH_IMPORT.format(before=before)
+    if before:
+        code += "assert pong.sns is seaborn\n"
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=110,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    imported = done.stdout.strip().splitlines()[0]
+    assert imported == ("['matplotlib.pyplot', 'pandas', 'scipy.stats', 'seaborn']" if before else "[]"), imported

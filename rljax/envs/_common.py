@@ -9,7 +9,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from gymnax.environments import environment, spaces
+
+from rljax.envs._gymnax import environment, spaces
 
 
 def float_dtype() -> jnp.dtype:

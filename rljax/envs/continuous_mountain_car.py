@@ -8,9 +8,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from flax import struct
-from gymnax.environments import environment, spaces
 
 from rljax.envs._common import BoxEnvironment, float_dtype
+from rljax.envs._gymnax import environment, spaces
 from rljax.envs.mountain_car import hill_dynamics
 
 

@@ -13,9 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from gymnax.environments import environment, spaces
 
 from rljax.envs._common import DiscreteEnvironment, float_dtype
+from rljax.envs._gymnax import environment, spaces
 
 # Tile codes of `EnvParams.desc`.
 START, FROZEN, HOLE, GOAL = 0, 1, 2, 3
