@@ -150,8 +150,11 @@ import jax
 import rljax.envs
 plotting = ("seaborn", "scipy.stats", "pandas", "matplotlib.pyplot")
 print(sorted(m for m in plotting if m in sys.modules))
-import gymnax
 from gymnax.environments.misc import pong
+"""
+
+_RENDER_PONG = """
+import gymnax
 env, params = gymnax.make("Pong-misc")
 _, state = env.reset(jax.random.key(0), params)
 image = env.render(state, params)                  # plt.subplots and sns.color_palette
@@ -174,8 +177,7 @@ def test_rljax_envs_import_gymnax_without_its_plotting_libraries_and_its_rendere
     from pathlib import Path
 
     code = _FRESH_IMPORT.format(before=before)
-    if before:
-        code += "assert pong.sns is seaborn\n"
+    code += "assert pong.sns is seaborn\n" if before else _RENDER_PONG
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=110,
                           env={**os.environ, "PYTHONPATH": str(root)})
