@@ -178,10 +178,11 @@ def stored_program_path(spec: Any, args: tuple) -> Path | None:
                                             + ".jaxexport")
 
 
-def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
-    """`jax.jit(fn)` compiled for `args` (a tuple of arrays); `fn` returns dicts, lists or
-    tuples of arrays. `spec` (JSON-able) names the program: everything `fn` closes over that
-    changes what it traces. Only for programs built from rljax's own code: the key covers
+def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[int, ...] = ()) -> Callable:
+    """`jax.jit(fn, donate_argnums=donate_argnums)` compiled for `args` (a tuple of arrays);
+    `fn` returns dicts, lists or tuples of arrays. `spec` (JSON-able) names the program:
+    everything `fn` closes over that changes what it traces, and the arguments' layout over
+    devices where it varies. Only for programs built from rljax's own code: the key covers
     rljax's source files, not a caller's, so a caller's edited function would be served stale.
 
     With the persistent compilation cache off this is `jax.jit(fn).lower(*args).compile()`.
@@ -196,7 +197,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
 
     path = stored_program_path(spec, args)
     if path is None:
-        return jax.jit(fn).lower(*args).compile()
+        return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile()
     exported = None
     if path.exists():
         try:
@@ -213,7 +214,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
         except Exception as error:  # e.g. a custom call jax.export does not accept
             _warn_once(f"cannot store a lowered program ({type(error).__name__}: "
                        f"{str(error)[:120]}); compiling without it")
-            return jax.jit(fn).lower(*args).compile()
+            return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile()
         try:
             atomic_write(path, lambda file: file.write(blob))
         except OSError as error:
@@ -221,7 +222,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any) -> Callable:
         # The program a later process reads back, so both run the same executable.
         exported = jax.export.deserialize(blob)
     _load_lapack_kernels()
-    return jax.jit(exported.call).lower(*args).compile()
+    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*args).compile()
 
 
 @functools.cache

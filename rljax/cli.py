@@ -395,20 +395,6 @@ class Progress:
 PROGRESS_CHUNKS = 50
 
 
-def _seed_program(algo: Any, num_iterations: int) -> Any:
-    """jit(vmap(run)) over seeds for chunks of `num_iterations`: one function per (algo, size),
-    so jax's caches serve every later chunk, and no host callback keeps it from the persistent
-    cache."""
-    import jax
-
-    key = (algo.__name__, num_iterations)
-    if key not in _SEED_PROGRAMS:
-        run = jax.vmap(lambda state, config: algo.run(state, config, num_iterations), in_axes=(0, None))
-        _SEED_PROGRAMS[key] = jax.jit(run, donate_argnums=0)
-    return _SEED_PROGRAMS[key]
-
-
-_SEED_PROGRAMS: dict[tuple, Any] = {}
 _COMPILED: dict[tuple, Any] = {}
 
 
@@ -421,8 +407,7 @@ def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Pro
     key = (algo.__name__, size, jax.tree.structure(config), shapes, layout)
     if key in _COMPILED:
         return _COMPILED[key], 0.0
-    program = _seed_program(algo, size)
-    compile_call = lambda: program.lower(state, config).compile()  # noqa: E731
+    compile_call = lambda: _compile_chunk(algo, config, state, size, layout)  # noqa: E731
     if progress is None:
         start = time.perf_counter()
         compiled = compile_call()
@@ -431,6 +416,64 @@ def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Pro
         compiled, seconds, _ = progress.compiling(compile_call)
     _COMPILED[key] = compiled
     return compiled, seconds
+
+
+def _compile_chunk(algo: Any, config: Any, state: Any, size: int, layout: str) -> Callable:
+    """`(state [S, ...], config) -> (state, metrics [S, size])`: `algo.run` of `size`
+    iterations vmapped over seeds, compiled for these shapes and this layout, the state donated.
+
+    It goes through `cache.compile_stored`, so with the persistent cache on a later process
+    loads the lowered program instead of tracing `run` again (most of a warm start). The stored
+    program takes flat arrays, the PRNG keys as their raw data: jax.export stores neither
+    optax's nor flax's state classes, nor typed keys. No host callback is in it, so the
+    persistent cache keeps it.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from rljax import cache
+    from rljax.config import to_dict
+
+    state_leaves, state_tree = jax.tree.flatten(state)
+    config_tree = jax.tree.structure(config)
+    impls = [jax.random.key_impl(leaf) if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key) else None
+             for leaf in state_leaves]
+    num_state = len(state_leaves)
+
+    def to_raw(leaves):
+        return [leaf if impl is None else jax.random.key_data(leaf) for leaf, impl in zip(leaves, impls)]
+
+    def to_keys(leaves):
+        return [leaf if impl is None else jax.random.wrap_key_data(leaf, impl=impl)
+                for leaf, impl in zip(leaves, impls)]
+
+    def flat_chunk(*leaves):
+        chunk_state = jax.tree.unflatten(state_tree, to_keys(leaves[:num_state]))
+        chunk_config = jax.tree.unflatten(config_tree, leaves[num_state:])
+        chunk_state, metrics = jax.vmap(lambda s, c: algo.run(s, c, size), in_axes=(0, None))(
+            chunk_state, chunk_config)
+        return to_raw(jax.tree.leaves(chunk_state)), metrics
+
+    config_args: dict[int, tuple] = {}  # by id: train_seeds passes one config to every chunk
+
+    def flat_args(state, config):
+        if id(config) not in config_args:
+            # jnp.asarray keeps a Python number weakly typed, as jit traces the config itself
+            config_args.clear()
+            config_args[id(config)] = (config, tuple(jnp.asarray(x) for x in jax.tree.leaves(config)))
+        return (*to_raw(jax.tree.leaves(state)), *config_args[id(config)][1])
+
+    spec = {"program": "rljax.cli.chunk", "algo": algo.__name__, "iterations": size,
+            "config": to_dict(config), "state": str(state_tree), "layout": layout,
+            "key_impls": [None if impl is None else str(impl) for impl in impls]}
+    compiled = cache.compile_stored(flat_chunk, flat_args(state, config), spec,
+                                    donate_argnums=tuple(range(num_state)))
+
+    def chunk(state, config):
+        state_leaves, metrics = compiled(*flat_args(state, config))
+        return jax.tree.unflatten(state_tree, to_keys(state_leaves)), metrics
+
+    return chunk
 
 
 def seed_devices(num_seeds: int) -> list:

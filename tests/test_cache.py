@@ -28,16 +28,27 @@ def test_cache_folder_follows_rljax_cache_dir_then_xdg_then_home(monkeypatch, tm
 
 
 def _cli(args, cache_dir, tmp_path, name):
-    """`python -m rljax ARGS` in a fresh process with RLJAX_CACHE_DIR=cache_dir; (stderr, run dir)."""
+    """`python -m rljax ARGS` in a fresh process with RLJAX_CACHE_DIR=cache_dir, counting how
+    many times the algorithm's `run` is traced (tests/cli_trace_worker.py); (stderr, run dir,
+    traces)."""
     out = tmp_path / name
     env = {**os.environ, "RLJAX_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
     # `import jax` in this (test) process set TF_CPP_MIN_LOG_LEVEL=1 for its children; a user's
     # shell has no such value, and one the user sets is kept
     env.pop("TF_CPP_MIN_LOG_LEVEL", None)
-    done = subprocess.run([sys.executable, "-m", "rljax", *args, "--out", str(out)], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=240)
+    done = subprocess.run([sys.executable, "-m", "tests.cli_trace_worker", *args, "--out", str(out)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, done.stderr[-2000:]
-    return done.stderr, out
+    *lines, count = done.stderr.rstrip().splitlines()
+    assert count.startswith("rljax-test: run traced "), count
+    return "\n".join(lines), out, int(count.rsplit(" ", 1)[1])
+
+
+def _entries(folder):
+    """The cache folder's XLA entries and stored lowered programs, by name."""
+    stored = folder / cache.LOWERED_FOLDER
+    return (sorted(n for n in os.listdir(folder) if n.endswith("-cache")),
+            sorted(os.listdir(stored)) if stored.exists() else [])
 
 
 # tabular Q-learning: the cheapest programs to compile; the cache treats every program alike
@@ -46,11 +57,11 @@ TRAIN = ["train", "q_learning", "--seeds", "2", "--eval-episodes", "2", *tiny_fl
 
 @pytest.fixture(scope="module")
 def cold_run(tmp_path_factory):  # module scope: the no-cache test compares against it too
-    """One run with an empty cache folder: (cache folder, its entries, stderr, run folder)."""
+    """One run with an empty cache folder: (cache folder, its entries, stderr, run folder, traces)."""
     tmp_path = tmp_path_factory.mktemp("cold")
     folder = tmp_path / "cache"
-    err, out = _cli(TRAIN, str(folder), tmp_path, "cold")
-    return folder, sorted(n for n in os.listdir(folder) if n.endswith("-cache")), err, out
+    err, out, traces = _cli(TRAIN, str(folder), tmp_path, "cold")
+    return folder, _entries(folder), err, out, traces
 
 
 pytestmark = pytest.mark.xdist_group("cache")  # the cold run, once, on one worker
@@ -58,25 +69,29 @@ pytestmark = pytest.mark.xdist_group("cache")  # the cold run, once, on one work
 
 @pytest.mark.timeout(600)
 def test_a_second_process_loads_every_program_then_a_corrupted_cache_warns_once(cold_run, tmp_path):
-    """Warm: every program loaded, no entry written, the same bytes. Then every entry corrupted:
-    one warning line and a normal compile, still the same bytes. (One folder for both: the cache
-    key holds the folder's path, so a copied cache would not be read at all.)"""
-    folder, entries, cold_err, cold = cold_run
-    assert any(name.startswith("jit__lambda") for name in entries), entries  # the training chunks
+    """Warm: every program loaded, the training chunks not even traced, no entry written, the
+    same bytes. Then every XLA entry corrupted: one warning line and a normal compile of the
+    stored chunks (still not traced), the same bytes. (One folder for both: the cache key holds
+    the folder's path, so a copied cache would not be read at all.)"""
+    folder, (entries, stored), cold_err, cold, cold_traces = cold_run
+    assert any(name.startswith("jit_call") for name in entries), entries  # the training chunks
+    # one stored lowered program per chunk size (3 iterations in 3 chunks: one size)
+    assert cold_traces == 1 and len(stored) == 1 and stored[0].endswith(".jaxexport"), stored
     assert "compiled in" in cold_err and "loaded from the compilation cache" not in cold_err
-    warm_err, warm = _cli(TRAIN, str(folder), tmp_path, "warm")
-    assert "loaded from the compilation cache" in warm_err
-    # nothing compiled anew, so no entry written
-    assert sorted(n for n in os.listdir(folder) if n.endswith("-cache")) == entries
+    warm_err, warm, warm_traces = _cli(TRAIN, str(folder), tmp_path, "warm")
+    assert "loaded from the compilation cache" in warm_err and warm_traces == 0
+    # nothing traced or compiled anew, so no entry written
+    assert _entries(folder) == (entries, stored)
     # XLA:CPU's harmless per-load log lines stay hidden
     assert "cpu_aot_loader" not in warm_err and "Traceback" not in warm_err
     assert (cold / "metrics.csv").read_bytes() == (warm / "metrics.csv").read_bytes()
 
     for entry in folder.glob("*-cache"):
         entry.write_bytes(b"not an executable")
-    err, second = _cli(TRAIN, str(folder), tmp_path, "corrupted")
+    err, second, traces = _cli(TRAIN, str(folder), tmp_path, "corrupted")
     warnings = [line for line in err.splitlines() if line.startswith("rljax: warning:")]
     assert len(warnings) == 1 and "compilation cache error" in warnings[0], err
+    assert traces == 0
     assert (cold / "metrics.csv").read_bytes() == (second / "metrics.csv").read_bytes()
 
 
@@ -94,8 +109,8 @@ def test_an_unusable_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsy
 @pytest.mark.timeout(300)
 def test_no_cache_flag_writes_nothing_and_gives_the_cached_runs_result(cold_run, tmp_path):
     folder = tmp_path / "cache"
-    err, out = _cli(["--no-cache", *TRAIN], str(folder), tmp_path, "run")
-    assert not folder.exists() and "loaded from the compilation cache" not in err
+    err, out, traces = _cli(["--no-cache", *TRAIN], str(folder), tmp_path, "run")
+    assert not folder.exists() and "loaded from the compilation cache" not in err and traces == 1
     assert (out / "metrics.csv").read_bytes() == (cold_run[3] / "metrics.csv").read_bytes()
 
 
