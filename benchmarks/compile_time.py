@@ -5,9 +5,10 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
    of PureJaxRL's PPO on the same config, 1 seed and 8 vmapped seeds, the two libraries
    alternating, median of `--repeats`;
 2. the CLI cold and warm: `rljax train ppo --env CartPole-v1 --seeds 8 --total-timesteps 40960`
-   and `rljax reproduce --quick`, each twice in fresh processes with one fresh cache folder
-   (wall time of the whole command, and whether the two runs' results are identical: metrics.csv
-   byte for byte, seed_experiment.json's per-seed summary and claims);
+   and `rljax reproduce --quick`, each in fresh processes with one fresh cache folder, once cold
+   and then `--repeats` times warm (wall time of the whole command, warm: the median, and whether
+   every run's result is the cold run's: metrics.csv byte for byte, seed_experiment.json's
+   per-seed summary and claims);
 3. two `sweep.sweep` calls in one process (8 PPO seeds, CartPole, 125k steps each, 100
    evaluation episodes) on 1 and on 2 CPU devices, and what the evaluation costs (the members'
    100-episode evaluation alone, compiled apart and sharded as in the sweep, timed after
@@ -123,10 +124,13 @@ def _evaluation_alone(config, members: int, episodes: int) -> float:
 OUTCOME_KEYS = ("summary", "claims")  # of seed_experiment.json: everything but times and provenance
 
 
-def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Path) -> dict:
+def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Path, warm_runs: int) -> dict:
+    """`rljax COMMAND` once with an empty cache folder, then `warm_runs` times with the cache it
+    filled, each in a fresh process: wall times (warm: their median) and whether every run's
+    outcome is the cold run's."""
     cache = workdir / f"cache-{name}"
     runs = []
-    for attempt in ("cold", "warm"):
+    for attempt in ["cold"] + [f"warm{i}" for i in range(warm_runs)]:
         out = workdir / f"{name}-{attempt}"
         env = {**os.environ, "RLJAX_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
         start = time.perf_counter()
@@ -141,15 +145,17 @@ def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Pat
         # seed_experiment.json also holds wall times and provenance, which differ by design;
         # the outcome is its per-seed summary and the claims' verdicts
         outcomes = [{key: json.loads(path.read_text())[key] for key in OUTCOME_KEYS} for path in outputs]
-        same = outcomes[0] == outcomes[1]
     else:
-        same = outputs[0].read_bytes() == outputs[1].read_bytes()
-    cache_mb = sum(f.stat().st_size for f in cache.glob("*")) / 2**20
+        outcomes = [path.read_bytes() for path in outputs]
+    same = all(outcome == outcomes[0] for outcome in outcomes[1:])
+    cache_mb = sum(f.stat().st_size for f in cache.rglob("*") if f.is_file()) / 2**20
+    warm = statistics.median(run["wall_s"] for run in runs[1:])
     return {
         "command": "rljax " + " ".join(command),
         "cold_wall_s": runs[0]["wall_s"],
-        "warm_wall_s": runs[1]["wall_s"],
-        "warm_over_cold": runs[1]["wall_s"] / runs[0]["wall_s"],
+        "warm_wall_s": warm,
+        "warm_samples_s": [run["wall_s"] for run in runs[1:]],
+        "warm_over_cold": warm / runs[0]["wall_s"],
         "identical_" + metrics_file.replace(".", "_"): same,
         "cache_mb": cache_mb,
     }
@@ -200,8 +206,9 @@ def main() -> None:
             result["cli"] = [
                 cli_cold_warm("train", ["train", "ppo", "--env", "CartPole-v1", "--seeds", "8",
                                         "--total-timesteps", "40960", "--no-progress"],
-                              "metrics.csv", workdir),
-                cli_cold_warm("reproduce", ["reproduce", "--quick"], "seed_experiment.json", workdir),
+                              "metrics.csv", workdir, args.repeats),
+                cli_cold_warm("reproduce", ["reproduce", "--quick"], "seed_experiment.json", workdir,
+                              args.repeats),
             ]
         finally:
             shutil.rmtree(workdir, ignore_errors=True)
