@@ -916,6 +916,8 @@ def compile_time_figures(results: Path) -> list[Figure]:
                (c + "sweep.median_second_call_wall_s.1", c + "sweep.median_second_call_wall_s.2",
                 c + "sweep.second_call_speedup_2_devices", c + "sweep.runs"),
                lambda one, two, speedup, runs: [one, two, speedup, len(runs) // 2]),
+        Figure(Phrase("(two devices' second calls took {} s)"), (c + "sweep.runs",),
+               lambda runs: [", ".join(f"{r['calls'][1]['wall_s']:.2f}" for r in runs if r["devices"] == 2)]),
         Figure(Phrase("one device's second calls took {} s, so the speed-up lies between\n{:.1f}x "
                       "and {:.1f}x from run to run"), (c + "sweep.runs",), _sweep_spread),
         Figure(Phrase("in a process pinned to one core, takes {:.2f} s, and the two-device\ncall {:.2f}x "
