@@ -7,25 +7,12 @@
 import sys
 
 from rljax import algos, cli
-
-traces = 0
-
-
-def _counting(module) -> None:
-    original = module.run
-
-    def run(*args, **kwargs):
-        global traces
-        traces += 1
-        return original(*args, **kwargs)
-
-    module.run = run
-
+from tests import stored_program_worker as worker
 
 if __name__ == "__main__":
     argv = sys.argv[1:]
     if "train" in argv:
-        _counting(algos.get(argv[argv.index("train") + 1]))
+        worker.count_traces(algos.get(argv[argv.index("train") + 1]), "run")
     status = cli.main(argv)
-    print(f"rljax-test: run traced {traces}", file=sys.stderr)
+    print(f"rljax-test: run traced {worker.traces}", file=sys.stderr)
     sys.exit(status)

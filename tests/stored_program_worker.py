@@ -19,6 +19,18 @@ from rljax import cache
 traces = 0
 
 
+def count_traces(module, name: str) -> None:
+    """Replace `module.name` by a wrapper that adds one to `traces` per call: under jit, per trace."""
+    original = getattr(module, name)
+
+    def counted(*args, **kwargs):
+        global traces
+        traces += 1
+        return original(*args, **kwargs)
+
+    setattr(module, name, counted)
+
+
 def digest(tree) -> str:
     hasher = hashlib.sha256()
     for leaf in jax.tree.leaves(tree):
@@ -57,14 +69,7 @@ def grid() -> dict:
     from rljax.algos import q_learning
     from tests.tiny import tiny_config
 
-    original = q_learning.train
-
-    def counted(*args, **kwargs):
-        global traces
-        traces += 1
-        return original(*args, **kwargs)
-
-    q_learning.train = counted
+    count_traces(q_learning, "train")
     configs = [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]
     (metrics, _, _, _), = experiment.run_grids([(q_learning, configs)], jax.random.key(0), 2)
     return metrics
