@@ -933,6 +933,19 @@ def compile_time_figures(results: Path) -> list[Figure]:
     ]
 
 
+def import_time_figures(results: Path) -> list[Figure]:
+    if not (results / "import_time.json").exists():
+        return []
+    i = "import_time.json:"
+    return [
+        Figure(Phrase("`import rljax.envs` takes {:.2f} s after jax, against {:.2f} s with gymnax"),
+               (i + "cases.rljax_envs.after_jax_s", i + "cases.gymnax_first.after_jax_s")),
+        Figure(Phrase("median of {} fresh processes each;"), (i + "rounds",)),
+        Figure(Phrase("import_time: 1-minute load average {:.1f} at the start, {:.1f} at the end)"),
+               load_keys("import_time.json", results)),
+    ]
+
+
 def compile_anatomy_figures(results: Path) -> list[Figure]:
     if not (results / "compile_anatomy.json").exists():
         return []
@@ -1091,6 +1104,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
         *quick_verdict_figures(results),
         *dqn_figures(results), *q_learning_figures(results), *sweep_figures(results),
         *compile_time_figures(results), *compile_anatomy_figures(results),
+        *import_time_figures(results),
         *robustness_figures(results), *preset_figures(results),
         *speed_figures(results),
     ]
