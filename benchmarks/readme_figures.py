@@ -889,11 +889,15 @@ def sweep_figures(results: Path) -> list[Figure]:
     return figures
 
 
+def _second_calls(runs: list[dict], devices: int) -> list[float]:
+    """The second sweep call's wall seconds of each compile_time sweep run on `devices` devices."""
+    return [r["calls"][1]["wall_s"] for r in runs if r["devices"] == devices]
+
+
 def _sweep_spread(runs: list[dict]) -> list[Any]:
     """One device's second-call times, and the lowest and highest 1-device / 2-device ratio."""
-    walls = {d: [r["calls"][1]["wall_s"] for r in runs if r["devices"] == d] for d in (1, 2)}
-    return [", ".join(f"{w:.2f}" for w in walls[1]), min(walls[1]) / max(walls[2]),
-            max(walls[1]) / min(walls[2])]
+    one, two = _second_calls(runs, 1), _second_calls(runs, 2)
+    return [", ".join(f"{w:.2f}" for w in one), min(one) / max(two), max(one) / min(two)]
 
 
 def compile_time_figures(results: Path) -> list[Figure]:
@@ -917,7 +921,7 @@ def compile_time_figures(results: Path) -> list[Figure]:
                 c + "sweep.second_call_speedup_2_devices", c + "sweep.runs"),
                lambda one, two, speedup, runs: [one, two, speedup, len(runs) // 2]),
         Figure(Phrase("(two devices' second calls took {} s)"), (c + "sweep.runs",),
-               lambda runs: [", ".join(f"{r['calls'][1]['wall_s']:.2f}" for r in runs if r["devices"] == 2)]),
+               lambda runs: [", ".join(f"{w:.2f}" for w in _second_calls(runs, 2))]),
         Figure(Phrase("one device's second calls took {} s, so the speed-up lies between\n{:.1f}x "
                       "and {:.1f}x from run to run"), (c + "sweep.runs",), _sweep_spread),
         Figure(Phrase("in a process pinned to one core, takes {:.2f} s, and the two-device\ncall {:.2f}x "

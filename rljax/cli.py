@@ -454,14 +454,9 @@ def _compile_chunk(algo: Any, config: Any, state: Any, size: int, layout: str) -
             chunk_state, chunk_config)
         return to_raw(jax.tree.leaves(chunk_state)), metrics
 
-    config_args: dict[int, tuple] = {}  # by id: train_seeds passes one config to every chunk
-
     def flat_args(state, config):
-        if id(config) not in config_args:
-            # jnp.asarray keeps a Python number weakly typed, as jit traces the config itself
-            config_args.clear()
-            config_args[id(config)] = (config, tuple(jnp.asarray(x) for x in jax.tree.leaves(config)))
-        return (*to_raw(jax.tree.leaves(state)), *config_args[id(config)][1])
+        # jnp.asarray keeps a Python number weakly typed, as jit traces the config itself
+        return (*to_raw(jax.tree.leaves(state)), *(jnp.asarray(x) for x in jax.tree.leaves(config)))
 
     spec = {"program": "rljax.cli.chunk", "algo": algo.__name__, "iterations": size,
             "config": to_dict(config), "state": str(state_tree), "layout": layout,
