@@ -3,7 +3,9 @@
 Every measurement runs in a fresh process, so no in-memory cache of jax serves it:
 1. per-program compile time (trace + lower + XLA compile) of rljax's PPO, DQN and REINFORCE and
    of PureJaxRL's PPO on the same config, 1 seed and 8 vmapped seeds, the two libraries
-   alternating, median of `--repeats`;
+   alternating, median of `--repeats`; each program twice: with XLA's default compile options
+   (a plain `jax.jit(train)`) and with `rljax.cache.compiler_options()` (LLVM -O2, as rljax's
+   command line, sweeps and grids compile), PureJaxRL's too, so the same knob is on both sides;
 2. the CLI cold and warm: `rljax train ppo --env CartPole-v1 --seeds 8 --total-timesteps 40960`
    and `rljax reproduce --quick`, each in fresh processes with one fresh cache folder, once cold
    and then `--repeats` times warm (wall time of the whole command, warm: the median, and whether
@@ -43,16 +45,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # workers (each in its own process)
 
 
-def compile_worker(program: str, seeds: int, purejaxrl: str | None) -> dict:
+OPTIONS = ("xla_default", "rljax")
+
+
+def compile_worker(program: str, seeds: int, purejaxrl: str | None, options: str) -> dict:
     from _common import lowered_train
 
+    from rljax import cache
+
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
+    compiler_options = cache.compiler_options() if options == "rljax" else {}
     lowered, lower_s = lowered_train(program, seeds, purejaxrl)
     start = time.perf_counter()
-    lowered.compile()
+    lowered.compile(compiler_options or None)
     compile_s = time.perf_counter() - start
-    return {"program": program, "seeds": seeds, "trace_lower_s": lower_s, "xla_compile_s": compile_s,
-            "total_s": lower_s + compile_s}
+    return {"program": program, "seeds": seeds, "options": options,
+            "compiler_options": compiler_options, "trace_lower_s": lower_s,
+            "xla_compile_s": compile_s, "total_s": lower_s + compile_s}
 
 
 def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
@@ -179,15 +188,18 @@ def main() -> None:
     samples: dict[tuple, list] = {}
     for _ in range(args.repeats):
         for seeds in (1, 8):
-            for program in programs:  # alternating: PPO, PureJaxRL, ... in each round
-                row = _common.run_worker(__file__, ["compile", program, str(seeds), args.purejaxrl or ""])
-                samples.setdefault((program, seeds), []).append(row)
-                print(f"{program} x{seeds}: trace+lower {row['trace_lower_s']:.1f} s, "
-                      f"XLA {row['xla_compile_s']:.1f} s", flush=True)
+            for options in OPTIONS:
+                for program in programs:  # alternating: PPO, PureJaxRL, ... in each round
+                    row = _common.run_worker(__file__, ["compile", program, str(seeds),
+                                                        args.purejaxrl or "", options])
+                    samples.setdefault((program, seeds, options), []).append(row)
+                    print(f"{program} x{seeds} ({options} options): trace+lower "
+                          f"{row['trace_lower_s']:.1f} s, XLA {row['xla_compile_s']:.1f} s", flush=True)
     compile_rows = []
-    for (program, seeds), rows in samples.items():
+    for (program, seeds, options), rows in samples.items():
         compile_rows.append({
-            "program": program, "seeds": seeds,
+            "program": program, "seeds": seeds, "options": options,
+            "compiler_options": rows[0]["compiler_options"],
             "median_total_s": statistics.median(r["total_s"] for r in rows),
             "median_trace_lower_s": statistics.median(r["trace_lower_s"] for r in rows),
             "median_xla_compile_s": statistics.median(r["xla_compile_s"] for r in rows),
@@ -195,10 +207,21 @@ def main() -> None:
         })
     result["compile"] = compile_rows
     if args.purejaxrl:
-        by = {(r["program"], r["seeds"]): r["median_total_s"] for r in compile_rows}
-        result["ppo_compile_over_purejaxrl"] = {
-            str(s): by[("ppo", s)] / by[("purejaxrl_ppo", s)] for s in (1, 8)}
-        print("rljax PPO compile / PureJaxRL's:", result["ppo_compile_over_purejaxrl"], flush=True)
+        by = {(r["program"], r["seeds"], r["options"]): r["median_total_s"] for r in compile_rows}
+        ratio = lambda ours, theirs: {  # noqa: E731
+            str(s): by[("ppo", s, ours)] / by[("purejaxrl_ppo", s, theirs)] for s in (1, 8)}
+        # both with XLA's defaults: the programs alone
+        result["ppo_compile_over_purejaxrl"] = ratio("xla_default", "xla_default")
+        # rljax as its own entry points compile it, PureJaxRL as its users run it
+        result["ppo_compile_rljax_options_over_purejaxrl_default"] = ratio("rljax", "xla_default")
+        # both with rljax's options
+        result["ppo_compile_over_purejaxrl_both_rljax_options"] = ratio("rljax", "rljax")
+        result["compile_rljax_options_over_xla_default"] = {
+            f"{program}_{s}": by[(program, s, "rljax")] / by[(program, s, "xla_default")]
+            for program in programs for s in (1, 8)}
+        for name in ("ppo_compile_over_purejaxrl", "ppo_compile_rljax_options_over_purejaxrl_default",
+                     "ppo_compile_over_purejaxrl_both_rljax_options", "compile_rljax_options_over_xla_default"):
+            print(name, result[name], flush=True)
 
     if not args.skip_cli:
         workdir = Path(tempfile.mkdtemp(prefix="rljax-compile-time-"))
@@ -259,7 +282,7 @@ if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
         kind = sys.argv[2]
         if kind == "compile":
-            out = compile_worker(sys.argv[3], int(sys.argv[4]), sys.argv[5] or None)
+            out = compile_worker(sys.argv[3], int(sys.argv[4]), sys.argv[5] or None, sys.argv[6])
         else:
             # sweep DEVICES [SEEDS [one-core]]
             devices, seeds = int(sys.argv[3]), int(sys.argv[4]) if len(sys.argv) > 4 else 8

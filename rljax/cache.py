@@ -17,6 +17,10 @@ entry, which for a vmapped grid of training runs is most of a warm start (about 
 `compile_stored` keeps the lowered program too (`jax.export`'s StableHLO, about 0.1 MB), keyed
 on rljax's own source and the versions of everything it traces through, so a later process
 skips tracing as well.
+
+rljax compiles its own programs (`compile_stored`, `sweep`, `experiment`'s grids) with
+`compiler_options()`: LLVM at -O2 rather than XLA's default -O3, which on a CPU fully unrolls
+the loops of jax's random-number kernels and so spends most of a compile on them.
 """
 
 from __future__ import annotations
@@ -36,6 +40,10 @@ from rljax._atomic import atomic_write
 
 ENV_VAR = "RLJAX_CACHE_DIR"
 
+OPTIMIZATION_LEVEL = 2
+"""XLA's LLVM optimisation level for rljax's own programs (XLA's default is 3)."""
+_LEVEL_FLAG = "--xla_backend_optimization_level"
+
 _CACHE_WARNING = r"Error (reading|writing) persistent compilation cache"
 _warned = False
 
@@ -47,6 +55,23 @@ def default_cache_dir() -> str | None:
         return os.environ[ENV_VAR] or None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return os.path.join(base, "rljax")
+
+
+def compiler_options() -> dict[str, Any]:
+    """The XLA compile options rljax compiles its own programs with; pass them on to compile
+    yours the same way: `jax.jit(ppo.train, compiler_options=rljax.cache.compiler_options())`.
+
+    `{"xla_backend_optimization_level": 2}`: LLVM -O2 instead of -O3. On XLA:CPU -O3 fully
+    unrolls the small loops of jax's threefry kernels (their optimised LLVM IR is about 100x
+    larger), which makes most of a training program's compile; at -O2 compiles are about 1.3x to
+    2.5x shorter and the programs run as fast (`python benchmarks/compile_time.py`).
+    PPO's and REINFORCE's results were the same bits at both levels in rljax's checks; vmapped
+    DQN's differ in the last bits (LLVM places fused multiply-adds differently). Empty when
+    `XLA_FLAGS` sets the level itself: the user's choice is kept.
+    """
+    if _LEVEL_FLAG in os.environ.get("XLA_FLAGS", ""):
+        return {}
+    return {"xla_backend_optimization_level": OPTIMIZATION_LEVEL}
 
 
 def _warn_once(message: str) -> None:
@@ -185,7 +210,8 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
     devices where it varies. Only for programs built from rljax's own code: the key covers
     rljax's source files, not a caller's, so a caller's edited function would be served stale.
 
-    With the persistent compilation cache off this is `jax.jit(fn).lower(*args).compile()`.
+    With the persistent compilation cache off this is `jax.jit(fn).lower(*args).compile()`
+    (with `compiler_options()`, as every path here).
     With it on, the lowered program is stored beside the cache (`jax.export`, keyed on `spec`,
     the arguments' shapes and dtypes, rljax's source files, library versions and jax's tracing
     flags) and a later process compiles the stored program without tracing `fn`; the XLA cache
@@ -197,7 +223,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
 
     path = stored_program_path(spec, args)
     if path is None:
-        return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile()
+        return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
     exported = None
     if path.exists():
         try:
@@ -214,7 +240,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
         except Exception as error:  # e.g. a custom call jax.export does not accept
             _warn_once(f"cannot store a lowered program ({type(error).__name__}: "
                        f"{str(error)[:120]}); compiling without it")
-            return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile()
+            return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
         try:
             atomic_write(path, lambda file: file.write(blob))
         except OSError as error:
@@ -222,7 +248,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
         # The program a later process reads back, so both run the same executable.
         exported = jax.export.deserialize(blob)
     _load_lapack_kernels()
-    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*args).compile()
+    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
 
 
 @functools.cache

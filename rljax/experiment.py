@@ -122,7 +122,7 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
     if module.__name__.startswith("rljax."):
         compiled = cache.compile_stored(grid, args, spec)
     else:  # a stored program's key covers rljax's source only, not another module's
-        compiled = jax.jit(grid).lower(*args).compile()
+        compiled = jax.jit(grid).lower(*args).compile(cache.compiler_options())
     return compiled, args, time.perf_counter() - start
 
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from rljax import cache
 from rljax import config as config_lib
 from rljax import stats
 
@@ -184,8 +185,10 @@ _PROGRAMS: dict[tuple, Any] = {}
 def _compiled_program(algo: ModuleType, num_eval_episodes: int, sharding: NamedSharding,
                       key_data: jax.Array, configs: Any) -> Any:
     inputs = (key_data, configs)
+    options = cache.compiler_options()
     key = (
         algo.__name__,
+        tuple(sorted(options.items())),
         num_eval_episodes,
         tuple(sharding.mesh.devices.flat),
         jax.tree.structure(inputs),
@@ -197,7 +200,7 @@ def _compiled_program(algo: ModuleType, num_eval_episodes: int, sharding: NamedS
             return _train_and_evaluate(algo, key, config, num_eval_episodes)
 
         program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
-        _PROGRAMS[key] = program.lower(key_data, configs).compile()
+        _PROGRAMS[key] = program.lower(key_data, configs).compile(options)
     return _PROGRAMS[key]
 
 

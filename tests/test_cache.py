@@ -192,3 +192,40 @@ def test_the_stored_program_key_changes_with_what_the_program_depends_on(monkeyp
         assert cache.stored_program_path({"a": 1}, args) != base
     finally:
         jax.config.update("jax_compilation_cache_dir", before)
+
+
+def test_rljax_compiles_at_llvm_o2_unless_xla_flags_sets_the_level(monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+    assert cache.compiler_options() == {"xla_backend_optimization_level": 2}
+    monkeypatch.delenv("XLA_FLAGS")
+    assert cache.compiler_options() == {"xla_backend_optimization_level": 2}
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=3 --xla_cpu_use_thunk_runtime=true")
+    assert cache.compiler_options() == {}
+
+
+_NOT_AN_OPTION = {"xla_rljax_test_no_such_option": True}
+
+
+def test_compile_stored_compiles_with_rljax_compiler_options(monkeypatch, tmp_path):
+    """Every path of compile_stored hands `compiler_options()` to XLA: an option XLA does not
+    know must reach it and be refused, with the cache off and on."""
+    import jax
+    import jax.numpy as jnp
+
+    def double(x):
+        return {"y": x * 2}
+
+    args, spec = (jnp.arange(3.0),), {"program": "tests.test_cache.double"}
+    previous = jax.config.jax_compilation_cache_dir
+    monkeypatch.setattr(cache, "compiler_options", lambda: dict(_NOT_AN_OPTION))
+    try:
+        for folder in (None, str(tmp_path)):  # cache off, then on (the stored program's path)
+            jax.config.update("jax_compilation_cache_dir", folder)
+            with pytest.raises(Exception, match="xla_rljax_test_no_such_option"):
+                cache.compile_stored(double, args, spec)
+        monkeypatch.undo()
+        compiled = cache.compile_stored(double, args, spec)  # the stored program, real options
+        assert (tmp_path / cache.LOWERED_FOLDER).is_dir()
+        assert jax.device_get(compiled(*args))["y"].tolist() == [0.0, 2.0, 4.0]
+    finally:
+        jax.config.update("jax_compilation_cache_dir", previous)

@@ -156,3 +156,14 @@ def test_two_sweeps_of_the_same_kind_trace_and_compile_once():
     # another member count or episode count is another program
     sweep.sweep(counted, jax.random.key(0), config, num_seeds=3, num_eval_episodes=2)
     assert traced["train"] == 3
+
+
+def test_a_sweep_compiles_with_rljax_compiler_options(monkeypatch):
+    """sweep's program goes to XLA with `cache.compiler_options()`: one XLA does not know is
+    refused, and it is part of the compiled program's key."""
+    from rljax import cache
+
+    monkeypatch.setattr(cache, "compiler_options", lambda: {"xla_rljax_test_no_such_option": True})
+    with pytest.raises(Exception, match="xla_rljax_test_no_such_option"):
+        sweep.sweep(q_learning, jax.random.key(0), tiny_config("q_learning"), num_seeds=2,
+                    num_eval_episodes=2)
