@@ -1,0 +1,116 @@
+#!/usr/bin/env python
+"""rljax's training programs compiled with XLA's default options and with rljax's own
+(`rljax.cache.compiler_options()`: LLVM -O2 instead of -O3): compile time, run time, same bits?
+
+    python benchmarks/opt_level.py [--repeats 3] [--seeds 1 8]
+
+PPO and DQN at PureJaxRL's CartPole-v1 configs as benchmarks/speed.py runs them (PPO 204,800 and
+DQN 100,000 env steps per seed), REINFORCE at its defaults for 102,400 env steps; 1 and 8
+vmapped seeds. All programs are compiled ahead of time in this one process, then run in turn,
+round after round (alternating), and each one's median wall time is kept. Whether the two
+option sets give the same bits is decided on every output leaf of the run. Writes
+results/opt_level.json with the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import _common  # noqa: E402
+from rljax import cache  # noqa: E402
+from rljax.algos import dqn, ppo, reinforce  # noqa: E402
+
+CONFIGS = {
+    "ppo": (ppo, dict(total_timesteps=204_800)),
+    "dqn": (dqn, dict(total_timesteps=100_000, **dqn.REFERENCE_DEFAULTS)),
+    "reinforce": (reinforce, dict(total_timesteps=102_400)),
+}
+
+
+def digest(tree) -> str:
+    """SHA-256 of every leaf's bytes (PRNG keys as their raw data)."""
+    h = hashlib.sha256()
+    for leaf in jax.tree.leaves(tree):
+        if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            leaf = jax.random.key_data(leaf)
+        h.update(np.asarray(leaf).tobytes())
+    return h.hexdigest()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
+    parser.add_argument("--algos", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    parser.add_argument("--out", default=str(_common.RESULTS_DIR / "opt_level.json"))
+    args = parser.parse_args()
+
+    provenance = _common.provenance()
+    option_sets = {"xla_default": {}, "rljax": cache.compiler_options()}
+    programs, steps = {}, {}
+    # XLA's one-time start-up costs (not any program's); then rljax's options compile first,
+    # so order can only favour XLA's defaults
+    jax.jit(lambda x: x + 1).lower(1.0).compile()
+    option_sets = {"rljax": option_sets["rljax"], "xla_default": {}}
+    for algo in args.algos:
+        module, fields = CONFIGS[algo]
+        config = module.Config(env_id="CartPole-v1", **fields)
+        steps[algo] = config.num_iterations * config.steps_per_iteration
+        train = lambda key, module=module, config=config: module.train(key, config)  # noqa: E731
+        for seeds in args.seeds:
+            fn, keys = ((train, jax.random.key(0)) if seeds == 1 else
+                        (jax.vmap(train), jax.random.split(jax.random.key(0), seeds)))
+            for name, options in option_sets.items():
+                start = time.perf_counter()
+                compiled = jax.jit(fn).lower(keys).compile(options or None)
+                compile_s = time.perf_counter() - start
+                programs[(algo, seeds, name)] = {"compiled": compiled, "keys": keys, "compile_s": compile_s}
+                print(f"  {algo} x{seeds} {name:11s} compile {compile_s:6.2f} s", flush=True)
+    for program in programs.values():  # one untimed run each, which also gives the bits
+        program["digest"] = digest(jax.block_until_ready(program["compiled"](program["keys"])))
+        program["run_s"] = []
+    for _ in range(args.repeats):
+        for program in programs.values():
+            start = time.perf_counter()
+            jax.block_until_ready(program["compiled"](program["keys"]))
+            program["run_s"].append(time.perf_counter() - start)
+    _common.finish(provenance)
+
+    rows = []
+    for (algo, seeds, name), program in programs.items():
+        median = statistics.median(program["run_s"])
+        rows.append({"algo": algo, "seeds": seeds, "options": name, "compiler_options": option_sets[name],
+                     "compile_s": program["compile_s"], "run_s": program["run_s"], "median_run_s": median,
+                     "env_steps_per_s": seeds * steps[algo] / median, "digest": program["digest"]})
+    by = {(r["algo"], r["seeds"], r["options"]): r for r in rows}
+    comparison = {}
+    for algo in args.algos:
+        for seeds in args.seeds:
+            ours, default = by[(algo, seeds, "rljax")], by[(algo, seeds, "xla_default")]
+            comparison[f"{algo}_{seeds}"] = {
+                "compile_rljax_over_default": ours["compile_s"] / default["compile_s"],
+                "run_rljax_over_default": ours["median_run_s"] / default["median_run_s"],
+                "same_bits": ours["digest"] == default["digest"],
+            }
+            print(f"{algo} x{seeds}: compile {default['compile_s']:.2f} -> {ours['compile_s']:.2f} s, "
+                  f"run {default['median_run_s']:.2f} -> {ours['median_run_s']:.2f} s, "
+                  f"same bits {comparison[f'{algo}_{seeds}']['same_bits']}", flush=True)
+    _common.write_json(Path(args.out), {
+        "what": __doc__.split("\n\n")[0], "rounds": args.repeats, "env_steps_per_seed": steps,
+        "programs": rows, "comparison": comparison, "provenance": provenance})
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    main()
