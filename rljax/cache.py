@@ -62,12 +62,13 @@ def compiler_options() -> dict[str, Any]:
     yours the same way: `jax.jit(ppo.train, compiler_options=rljax.cache.compiler_options())`.
 
     `{"xla_backend_optimization_level": 2}`: LLVM -O2 instead of -O3. On XLA:CPU -O3 fully
-    unrolls the small loops of jax's threefry kernels (their optimised LLVM IR is about 100x
-    larger), which makes most of a training program's compile; at -O2 compiles are about 1.3x to
-    2.5x shorter and the programs run as fast (`python benchmarks/compile_time.py`).
-    PPO's and REINFORCE's results were the same bits at both levels in rljax's checks; vmapped
-    DQN's differ in the last bits (LLVM places fused multiply-adds differently). Empty when
-    `XLA_FLAGS` sets the level itself: the user's choice is kept.
+    unrolls the small loops of jax's threefry kernels, which takes much of a training program's
+    compile (`python benchmarks/opt_level.py --ir-sizes`); at -O2 compiles are shorter
+    (`python benchmarks/compile_time.py`) and the programs run as fast, within the host's
+    round-to-round spread (`python benchmarks/opt_level.py`). The HLO is the same; PPO's,
+    REINFORCE's and 1-seed DQN's results were the same bits at both levels there, 8 vmapped DQN
+    seeds' were not (LLVM's code differs, not the program). Empty when `XLA_FLAGS` sets the
+    level itself: the user's choice is kept.
     """
     if _LEVEL_FLAG in os.environ.get("XLA_FLAGS", ""):
         return {}
