@@ -139,7 +139,7 @@ def main() -> None:
                 "compile_rljax_over_default": ours["compile_s"] / default["compile_s"],
                 "run_rljax_over_default": ours["median_run_s"] / default["median_run_s"],
                 "same_bits": ours["digest"] == default["digest"],
-                "same_optimised_hlo": ours["hlo"] == default["hlo"],
+                "same_optimised_hlo": ours["optimised_hlo_sha256"] == default["optimised_hlo_sha256"],
             }
             print(f"{algo} x{seeds}: compile {default['compile_s']:.2f} -> {ours['compile_s']:.2f} s, "
                   f"run {default['median_run_s']:.2f} -> {ours['median_run_s']:.2f} s, "
