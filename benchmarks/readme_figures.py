@@ -902,8 +902,10 @@ def _sweep_spread(runs: list[dict]) -> list[Any]:
 
 def compile_time_figures(results: Path) -> list[Figure]:
     c = "compile_time.json:"
-    ppo = lambda seeds: f"{c}compile[program=ppo,seeds={seeds}].median_total_s"  # noqa: E731
-    ratio = lambda seeds: f"{c}ppo_compile_over_purejaxrl.{seeds}"  # noqa: E731
+    ppo = lambda seeds, options: f"{c}compile[program=ppo,seeds={seeds},options={options}].median_total_s"  # noqa: E731
+    ratio = lambda name, seeds: f"{c}{name}.{seeds}"  # noqa: E731
+    over_default = lambda program: f"{c}compile_rljax_options_over_xla_default.{program}"  # noqa: E731
+    ir = lambda options: f"opt_level_ir.json:programs.dqn_8_{options}.total_bytes"  # noqa: E731
     return [
         Figure(Phrase("compile_time: 1-minute load average {:.1f} at the start, {:.1f} at the end;"),
                load_keys("compile_time.json", results)),
@@ -913,9 +915,33 @@ def compile_time_figures(results: Path) -> list[Figure]:
                (c + "cli.1.cold_wall_s", c + "cli.1.warm_wall_s")),
         Figure(Phrase("train runs wrote {}\nmetrics.csv files."), (c + "cli.0.identical_metrics_csv",),
                lambda same: [holds(same, "byte-identical", "the cold and warm runs' metrics.csv match")]),
-        Figure(Phrase("takes {:.1f} s for 1 seed"), (ppo(1),)),
-        Figure(Phrase("and {:.1f} s for 8 vmapped seeds here, {:.2f}x and {:.2f}x PureJaxRL's"),
-               (ppo(8), ratio(1), ratio(8))),
+        Figure(Phrase("(a plain `jax.jit(ppo.train)`) takes {:.1f} s\nfor 1 seed and {:.1f} s for 8 vmapped "
+                      "seeds here, {:.2f}x and {:.2f}x PureJaxRL's"),
+               (ppo(1, "xla_default"), ppo(8, "xla_default"), ratio("ppo_compile_over_purejaxrl", 1),
+                ratio("ppo_compile_over_purejaxrl", 8))),
+        Figure(Phrase("(8 vmapped DQN seeds: {:.1f} MB of optimised\nLLVM IR at -O3, {:.1f} MB at -O2,"),
+               (ir("xla_default"), ir("rljax")), lambda *sizes: [size / 1e6 for size in sizes]),
+        Figure(Phrase("With them PPO compiles in {:.1f} s and {:.1f} s, {:.2f}x and {:.2f}x\nPureJaxRL's as "
+                      "its users compile it ({:.2f}x and {:.2f}x PureJaxRL's with the same options)"),
+               (ppo(1, "rljax"), ppo(8, "rljax"),
+                ratio("ppo_compile_rljax_options_over_purejaxrl_default", 1),
+                ratio("ppo_compile_rljax_options_over_purejaxrl_default", 8),
+                ratio("ppo_compile_over_purejaxrl_both_rljax_options", 1),
+                ratio("ppo_compile_over_purejaxrl_both_rljax_options", 8))),
+        Figure(Phrase("XLA's defaults they take PPO's compile to {:.2f}x and {:.2f}x, DQN's to {:.2f}x and "
+                      "{:.2f}x, REINFORCE's\nto {:.2f}x and {:.2f}x (1 and 8 seeds)"),
+               tuple(over_default(f"{program}_{seeds}") for program in ("ppo", "dqn", "reinforce")
+                     for seeds in (1, 8))),
+        Figure(Phrase("medians of 3 alternating rounds in one process): PPO {:.2f}x and {:.2f}x,\nREINFORCE "
+                      "{:.2f}x and {:.2f}x, DQN {:.2f}x and {:.2f}x; so"),
+               tuple(f"opt_level.json:comparison.{program}_{seeds}.run_rljax_over_default"
+                     for program in ("ppo", "reinforce", "dqn") for seeds in (1, 8))),
+        Figure(Phrase("They give the same bits, except {} vmapped DQN seeds, whose last bits differ (the same\n"
+                      "HLO;"), ("opt_level.json:comparison",),
+               lambda comparison: [holds(
+                   [k for k, v in comparison.items() if not v["same_bits"]] == ["dqn_8"]
+                   and all(v["same_optimised_hlo"] for v in comparison.values()), "8",
+                   "only 8-seed DQN's bits differ between the option sets, with the same HLO")]),
         Figure(Phrase("runs in {:.2f} s on one\nCPU device and {:.2f} s on two, {:.2f}x (median of {} alternating"),
                (c + "sweep.median_second_call_wall_s.1", c + "sweep.median_second_call_wall_s.2",
                 c + "sweep.second_call_speedup_2_devices", c + "sweep.runs"),

@@ -64,8 +64,9 @@ def compiler_options() -> dict[str, Any]:
     `{"xla_backend_optimization_level": 2}`: LLVM -O2 instead of -O3. On XLA:CPU -O3 fully
     unrolls the small loops of jax's threefry kernels, which takes much of a training program's
     compile (`python benchmarks/opt_level.py --ir-sizes`); at -O2 compiles are shorter
-    (`python benchmarks/compile_time.py`) and the programs run as fast, within the host's
-    round-to-round spread (`python benchmarks/opt_level.py`). The HLO is the same; PPO's,
+    (`python benchmarks/compile_time.py`). PPO and REINFORCE run as fast, within the host's
+    round-to-round spread, 1-seed DQN faster and 8 vmapped DQN seeds about a tenth slower
+    (`python benchmarks/opt_level.py`). The HLO is the same; PPO's,
     REINFORCE's and 1-seed DQN's results were the same bits at both levels there, 8 vmapped DQN
     seeds' were not (LLVM's code differs, not the program). Empty when `XLA_FLAGS` sets the
     level itself: the user's choice is kept.
