@@ -933,9 +933,11 @@ def compile_time_figures(results: Path) -> list[Figure]:
                tuple(over_default(f"{program}_{seeds}") for program in ("ppo", "dqn", "reinforce")
                      for seeds in (1, 8))),
         Figure(Phrase("medians of 3 alternating rounds in one process): PPO {:.2f}x and {:.2f}x,\nREINFORCE "
-                      "{:.2f}x and {:.2f}x, DQN {:.2f}x and {:.2f}x; so"),
+                      "{:.2f}x and {:.2f}x, DQN {:.2f}x and {:.2f}x. The 8-seed"),
                tuple(f"opt_level.json:comparison.{program}_{seeds}.run_rljax_over_default"
                      for program in ("ppo", "reinforce", "dqn") for seeds in (1, 8))),
+        Figure(Phrase("`results/opt_level_dqn_8_seeds.json`), gave {:.2f}x, and"),
+               ("opt_level_dqn_8_seeds.json:comparison.dqn_8.run_rljax_over_default",)),
         Figure(Phrase("They give the same bits, except {} vmapped DQN seeds, whose last bits differ (the same\n"
                       "HLO;"), ("opt_level.json:comparison",),
                lambda comparison: [holds(
