@@ -104,14 +104,11 @@ def _evaluation_alone(config, members: int, episodes: int) -> float:
     """Seconds of `members` greedy evaluations of `episodes` episodes each, one vmapped program
     sharded over every device as `sweep` shards its members (median of 3 runs after a warm-up)."""
     import jax
-    import numpy as np
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     from rljax import sweep
     from rljax.algos import ppo
 
-    mesh = Mesh(np.asarray(jax.devices()), (sweep.MEMBER_AXIS,))
-    sharding = NamedSharding(mesh, PartitionSpec(sweep.MEMBER_AXIS))
+    sharding = sweep.member_sharding()
     keys = jax.random.split(jax.random.key(1), members)
     states = jax.device_put(jax.vmap(ppo.init, in_axes=(0, None))(keys, config), sharding)
     keys = jax.device_put(keys, sharding)

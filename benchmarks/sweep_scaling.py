@@ -41,16 +41,11 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
     configs = sweep.config_lib.stack([config] * seeds)
     if compile_only:
         import jax.numpy as jnp
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        mesh = Mesh(np.asarray(jax.devices()), ("members",))
-        sharding = NamedSharding(mesh, PartitionSpec("members"))
-
-        def member(key_data, cfg):
-            return sweep._train_and_evaluate(algo, jax.random.wrap_key_data(key_data), cfg, 100)
-
-        program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
-        compiled = program.lower(jnp.asarray(jax.random.key_data(keys)), jax.tree.map(jnp.asarray, configs)).compile()
+        # the sweep's own program (100 evaluation episodes), compiled as sweep compiles it
+        compiled = sweep._compiled_program(algo, 100, sweep.member_sharding(),
+                                           jnp.asarray(jax.random.key_data(keys)),
+                                           jax.tree.map(jnp.asarray, configs))
         memory = compiled.memory_analysis()
         return {
             "algo": algo_name, "seeds": seeds, "devices": devices, "steps_per_seed": steps,

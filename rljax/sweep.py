@@ -204,6 +204,13 @@ def _compiled_program(algo: ModuleType, num_eval_episodes: int, sharding: NamedS
     return _PROGRAMS[key]
 
 
+def member_sharding(devices: Sequence[Any] | None = None) -> NamedSharding:
+    """How a sweep lays its member axis (axis 0 of every input and output) over `devices`
+    (default: every device), one block of members per device."""
+    mesh = Mesh(np.asarray(list(devices or jax.devices())), (MEMBER_AXIS,))
+    return NamedSharding(mesh, PartitionSpec(MEMBER_AXIS))
+
+
 def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episodes: int,
                 devices: Sequence[Any] | None = None) -> tuple[Any, dict, np.ndarray, dict]:
     """Train and evaluate M members (keys [M], stacked configs [M]) sharded over `devices`.
@@ -213,8 +220,7 @@ def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episod
     devices = list(devices or jax.devices())
     num_members = keys.shape[0]
     padded = -(-num_members // len(devices)) * len(devices)
-    mesh = Mesh(np.asarray(devices), (MEMBER_AXIS,))
-    sharding = NamedSharding(mesh, PartitionSpec(MEMBER_AXIS))
+    sharding = member_sharding(devices)
     key_data = _pad(jnp.asarray(jax.random.key_data(keys)), padded)
     configs = _pad(jax.tree.map(jnp.asarray, configs), padded)
 
