@@ -25,9 +25,9 @@ from __future__ import annotations
 import argparse
 import hashlib
 import re
-import tempfile
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -80,12 +80,10 @@ def main() -> None:
     out = Path(args.out or _common.RESULTS_DIR / ("opt_level_ir.json" if args.ir_sizes else "opt_level.json"))
 
     provenance = _common.provenance()
-    option_sets = {"xla_default": {}, "rljax": cache.compiler_options()}
+    # rljax's options compile first, so the order can only favour XLA's defaults
+    option_sets = {"rljax": cache.compiler_options(), "xla_default": {}}
     programs, steps, ir_sizes = {}, {}, {}
-    # XLA's one-time start-up costs (not any program's); then rljax's options compile first,
-    # so order can only favour XLA's defaults
-    jax.jit(lambda x: x + 1).lower(1.0).compile()
-    option_sets = {"rljax": option_sets["rljax"], "xla_default": {}}
+    jax.jit(lambda x: x + 1).lower(1.0).compile()  # XLA's one-time start-up costs, no program's
     for algo in args.algos:
         module, fields = CONFIGS[algo]
         config = module.Config(env_id="CartPole-v1", **fields)

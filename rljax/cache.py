@@ -20,7 +20,7 @@ skips tracing as well.
 
 rljax compiles its own programs (`compile_stored`, `sweep`, `experiment`'s grids) with
 `compiler_options()`: LLVM at -O2 rather than XLA's default -O3, which on a CPU fully unrolls
-the loops of jax's random-number kernels and so spends most of a compile on them.
+the loops of jax's random-number kernels and so spends much of a compile on them.
 """
 
 from __future__ import annotations
@@ -65,8 +65,9 @@ def compiler_options() -> dict[str, Any]:
     unrolls the small loops of jax's threefry kernels, which takes much of a training program's
     compile (`python benchmarks/opt_level.py --ir-sizes`); at -O2 compiles are shorter
     (`python benchmarks/compile_time.py`). PPO and REINFORCE run as fast, within the host's
-    round-to-round spread, 1-seed DQN faster and 8 vmapped DQN seeds about a tenth slower
-    (`python benchmarks/opt_level.py`). The HLO is the same; PPO's,
+    round-to-round spread, and 1-seed DQN faster; whether 8 vmapped DQN seeds run slower is
+    not settled on the development host (`python benchmarks/opt_level.py`, and the same with
+    `--algos dqn --seeds 8 --repeats 5`, gave 1.14x and 0.94x). The HLO is the same; PPO's,
     REINFORCE's and 1-seed DQN's results were the same bits at both levels there, 8 vmapped DQN
     seeds' were not (LLVM's code differs, not the program). Empty when `XLA_FLAGS` sets the
     level itself: the user's choice is kept.
@@ -223,9 +224,12 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
     """
     import jax
 
+    def compile_now(function: Callable) -> Callable:
+        return jax.jit(function, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
+
     path = stored_program_path(spec, args)
     if path is None:
-        return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
+        return compile_now(fn)
     exported = None
     if path.exists():
         try:
@@ -242,7 +246,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
         except Exception as error:  # e.g. a custom call jax.export does not accept
             _warn_once(f"cannot store a lowered program ({type(error).__name__}: "
                        f"{str(error)[:120]}); compiling without it")
-            return jax.jit(fn, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
+            return compile_now(fn)
         try:
             atomic_write(path, lambda file: file.write(blob))
         except OSError as error:
@@ -250,7 +254,7 @@ def compile_stored(fn: Callable, args: tuple, spec: Any, donate_argnums: tuple[i
         # The program a later process reads back, so both run the same executable.
         exported = jax.export.deserialize(blob)
     _load_lapack_kernels()
-    return jax.jit(exported.call, donate_argnums=donate_argnums).lower(*args).compile(compiler_options())
+    return compile_now(exported.call)
 
 
 @functools.cache

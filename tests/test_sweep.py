@@ -159,8 +159,8 @@ def test_two_sweeps_of_the_same_kind_trace_and_compile_once():
 
 
 def test_a_sweep_compiles_with_rljax_compiler_options(monkeypatch):
-    """sweep's program goes to XLA with `cache.compiler_options()`: one XLA does not know is
-    refused, and it is part of the compiled program's key."""
+    """sweep's program goes to XLA with `cache.compiler_options()`: one XLA does not know
+    reaches XLA and is refused."""
     from rljax import cache
 
     monkeypatch.setattr(cache, "compiler_options", lambda: {"xla_rljax_test_no_such_option": True})
