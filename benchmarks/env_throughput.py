@@ -4,8 +4,11 @@ Each implementation steps N environments with uniformly random actions, auto-res
 - JAX (rljax, gymnax): one compiled program = reset N envs, then `lax.scan` over T steps of
   `vmap(env.step)`, actions sampled inside the scan. Compile time (`.lower().compile()`) is
   reported apart from run time (best of a few calls, `block_until_ready`).
+- rljax-step-batch: the same scan over `env.step_batch` (N envs in one call, auto-reset states
+  drawn only for the envs whose episode ended), the counterpart of Gymnasium's numpy vector env.
 - rljax-rollout: the same steps through `rljax.rollout.rollout` (what training uses), in blocks
-  of 128 steps whose actions, step keys and auto-reset states are drawn before each block's scan.
+  of 128 steps whose actions and step keys are drawn before each block's scan, and the auto-reset
+  states too below `rollout.RESETS_WHERE_DONE_MIN_ENVS` envs (from there on `step_batch`).
 - Gymnasium: `make_vec(id, N, vectorization_mode="sync")` (a Python loop over N envs),
   for CartPole also `vectorization_mode="vector_entry_point"` (numpy-vectorized
   CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each measurement is time-boxed.
@@ -14,9 +17,13 @@ Each implementation steps N environments with uniformly random actions, auto-res
     python benchmarks/env_throughput.py --steps-budget 8388608 --repeats 5   # steadier figures
     python benchmarks/env_throughput.py --quick         # small N, short runs (~30 s)
     python benchmarks/env_throughput.py --envs CartPole-v1 --num-envs 1 1024
+    python benchmarks/env_throughput.py --reset-crossover   # the rollout's two reset draws, 16..4096 envs
 
 Prints a table and writes results/env_throughput.json (provenance: command, commit, versions,
-machine, load before and after; every figure).
+machine, load before and after; every figure). `--reset-crossover` instead times
+`rljax.rollout.rollout` with every env's reset drawn ahead against resets drawn where an episode
+ended, both compiled in one process and timed alternating, and writes
+results/env_reset_crossover.json: where `rollout.RESETS_WHERE_DONE_MIN_ENVS` comes from.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ from rljax import machine as provenance_lib  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
-JAX_IMPLS = ("rljax", "rljax-rollout", "gymnax")
+JAX_IMPLS = ("rljax", "rljax-step-batch", "rljax-rollout", "gymnax")
 ROLLOUT_BLOCK = 128  # steps per rljax.rollout call in "rljax-rollout" (its draws are per call)
 GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
 
@@ -49,7 +56,7 @@ GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
 
 def make_jax_env(impl: str, env_id: str) -> tuple[Any, Any]:
     """`(env, params)` from rljax or from gymnax itself."""
-    if impl in ("rljax", "rljax-rollout"):
+    if impl in ("rljax", "rljax-step-batch", "rljax-rollout"):
         import rljax
 
         return rljax.make(env_id)
@@ -58,14 +65,17 @@ def make_jax_env(impl: str, env_id: str) -> tuple[Any, Any]:
     return gymnax.make(env_id)
 
 
-def random_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Callable:
+def random_rollout(
+    env: Any, params: Any, num_envs: int, num_steps: int, batch: bool = False
+) -> Callable:
     """`run(key) -> (final obs [N, ...], reward sums [N], episodes ended [N])`.
 
-    Resets `num_envs` envs, then scans `num_steps` steps of the vmapped env under uniform
-    random actions drawn inside the scan. The summaries keep XLA from dropping any work.
+    Resets `num_envs` envs, then scans `num_steps` steps of the vmapped env (`batch`: of
+    `env.step_batch`) under uniform random actions drawn inside the scan. The summaries keep
+    XLA from dropping any work.
     """
     reset = jax.vmap(env.reset, in_axes=(0, None))
-    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    step = env.step_batch if batch else jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def run(key: jax.Array):
         key, reset_key = jax.random.split(key)
@@ -138,8 +148,10 @@ def measure_jax(
     env, params = make_jax_env(impl, env_id)
     key = jax.random.key(0)
     start = time.perf_counter()
-    program = (library_rollout if impl == "rljax-rollout" else random_rollout)(
-        env, params, num_envs, num_steps)
+    if impl == "rljax-rollout":
+        program = library_rollout(env, params, num_envs, num_steps)
+    else:
+        program = random_rollout(env, params, num_envs, num_steps, impl == "rljax-step-batch")
     num_steps = getattr(program, "num_steps", num_steps)
     compiled = jax.jit(program).lower(key).compile()
     compile_s = time.perf_counter() - start
@@ -157,6 +169,71 @@ def measure_jax(
         "run_s": run_times,
         "steps_per_second": num_steps * num_envs / best,
     }
+
+
+CROSSOVER_NUM_ENVS = (16, 64, 128, 256, 512, 1024, 4096)
+
+
+def measure_crossover(
+    env_id: str, num_envs: int, num_steps: int, repeats: int
+) -> dict[str, Any]:
+    """`rljax.rollout.rollout` at `num_envs` with every reset drawn ahead ("ahead") and with
+    resets drawn where an episode ended ("where-done"): same episodes, env steps/s of each
+    (best of `repeats` calls, alternating)."""
+    from rljax import rollout as rollout_lib
+
+    env, params = make_jax_env("rljax-rollout", env_id)
+    key = jax.random.key(0)
+    saved = rollout_lib.RESETS_WHERE_DONE_MIN_ENVS
+    compiled = {}
+    try:
+        for draw, threshold in (("ahead", num_envs + 1), ("where-done", num_envs)):
+            rollout_lib.RESETS_WHERE_DONE_MIN_ENVS = threshold  # read while tracing
+            program = library_rollout(env, params, num_envs, num_steps)
+            compiled[draw] = jax.jit(program).lower(key).compile()
+    finally:
+        rollout_lib.RESETS_WHERE_DONE_MIN_ENVS = saved
+    first = {draw: jax.block_until_ready(fn(key)) for draw, fn in compiled.items()}
+    same_episodes = bool(np.array_equal(first["ahead"][2], first["where-done"][2]))
+    times: dict[str, list[float]] = {draw: [] for draw in compiled}
+    for repeat in range(repeats):
+        for draw, fn in compiled.items():
+            start = time.perf_counter()
+            jax.block_until_ready(fn(jax.random.key(repeat + 1)))
+            times[draw].append(time.perf_counter() - start)
+    steps = program.num_steps * num_envs
+    rates = {draw: steps / min(run_s) for draw, run_s in times.items()}
+    return {
+        "env_id": env_id, "num_envs": num_envs, "env_steps": steps,
+        "same_episode_counts": same_episodes,
+        "episodes_per_env_step": float(np.asarray(first["ahead"][2]).sum()) / steps,
+        "ahead_run_s": times["ahead"], "where_done_run_s": times["where-done"],
+        "ahead_steps_per_second": rates["ahead"],
+        "where_done_steps_per_second": rates["where-done"],
+        "where_done_over_ahead": rates["where-done"] / rates["ahead"],
+    }
+
+
+def crossover_main(args: argparse.Namespace, machine: dict[str, Any]) -> dict[str, Any]:
+    """--reset-crossover: `measure_crossover` for every env and N; the table and the file."""
+    num_envs_list = args.num_envs or list(CROSSOVER_NUM_ENVS)
+    budget = args.steps_budget or 2**21
+    repeats = args.repeats or 5
+    rows = []
+    print(f"{'env':<12} {'N':>5} | {'ahead':>8} {'where-done':>10} | {'ratio':>6} | episodes/step")
+    for env_id in args.envs:
+        for num_envs in num_envs_list:
+            num_steps = int(np.clip(budget // num_envs, 256, 32768))
+            row = measure_crossover(env_id, num_envs, num_steps, repeats)
+            rows.append(row)
+            print(f"{env_id:<12} {num_envs:>5} | {fmt_rate(row['ahead_steps_per_second']):>8}"
+                  f" {fmt_rate(row['where_done_steps_per_second']):>10} |"
+                  f" {row['where_done_over_ahead']:>5.2f}x | {row['episodes_per_env_step']:.4f}"
+                  f"{'' if row['same_episode_counts'] else '  (episode counts differ!)'}",
+                  flush=True)
+    provenance_lib.finish(machine)
+    return {"provenance": machine, "settings": {"steps_budget": budget, "repeats": repeats,
+                                                "rollout_block": ROLLOUT_BLOCK}, "rows": rows}
 
 
 # ----------------------------------------------------------------------------- Gymnasium
@@ -243,8 +320,9 @@ def print_table(results: list[dict[str, Any]]) -> None:
     compile_s = {(r["env_id"], r["impl"], r["num_envs"]): r["compile_s"] for r in results}
     keys = sorted({(r["env_id"], r["num_envs"]) for r in results}, key=lambda k: (ENV_IDS.index(k[0]) if k[0] in ENV_IDS else 99, k[1]))
     header = (
-        f"{'env':<12} {'N':>5} | {'rljax':>8} {'rollout':>8} {'gymnax':>8} {'gym sync':>9} {'gym vec':>8}"
-        f" {'gym 1':>7} | {'/gymnax':>7} {'/sync':>7} {'/vec':>7} {'roll/vec':>8} | {'compile s':>9}"
+        f"{'env':<12} {'N':>5} | {'rljax':>8} {'batch':>8} {'rollout':>8} {'gymnax':>8}"
+        f" {'gym sync':>9} {'gym vec':>8} {'gym 1':>7} | {'/gymnax':>7} {'/sync':>7} {'/vec':>7}"
+        f" {'batch/vec':>9} {'roll/vec':>8} | {'compile s':>9}"
     )
     print("environment steps per second (random actions, auto-reset)")
     print(header)
@@ -254,16 +332,19 @@ def print_table(results: list[dict[str, Any]]) -> None:
         ours = get("rljax")
         c = compile_s.get((env_id, "rljax", n))
         print(
-            f"{env_id:<12} {n:>5} | {fmt_rate(ours):>8} {fmt_rate(get('rljax-rollout')):>8} {fmt_rate(get('gymnax')):>8}"
+            f"{env_id:<12} {n:>5} | {fmt_rate(ours):>8} {fmt_rate(get('rljax-step-batch')):>8}"
+            f" {fmt_rate(get('rljax-rollout')):>8} {fmt_rate(get('gymnax')):>8}"
             f" {fmt_rate(get('gymnasium-sync')):>9} {fmt_rate(get('gymnasium-vector')):>8}"
             f" {fmt_rate(get('gymnasium-single')):>7} | {fmt_ratio(ours, get('gymnax')):>7}"
             f" {fmt_ratio(ours, get('gymnasium-sync')):>7}"
             f" {fmt_ratio(ours, get('gymnasium-vector')):>7}"
+            f" {fmt_ratio(get('rljax-step-batch'), get('gymnasium-vector')):>9}"
             f" {fmt_ratio(get('rljax-rollout'), get('gymnasium-vector')):>8} | "
             f"{'-' if c is None else f'{c:.2f}':>9}"
         )
-    print("ratios are rljax's steps/s over the other's (roll/vec: rljax.rollout's); compile s is "
-          "rljax's XLA compile time; rollout = rljax.rollout, randomness drawn per 128-step block")
+    print("ratios are rljax's steps/s over the other's (batch/vec: env.step_batch's, roll/vec: "
+          "rljax.rollout's); compile s is rljax's XLA compile time; batch = env.step_batch, one "
+          "call per step; rollout = rljax.rollout, randomness drawn per 128-step block")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -280,8 +361,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     parser.add_argument("--repeats", type=int, default=None, help="timed JAX calls (best kept)")
     parser.add_argument("--gym-seconds", type=float, default=None, help="time box per Gymnasium run")
-    parser.add_argument("--out", default=str(REPO_ROOT / "results" / "env_throughput.json"))
+    parser.add_argument("--reset-crossover", action="store_true",
+                        help="time the rollout's two ways of drawing resets (see the docstring)")
+    parser.add_argument("--out", default=None,
+                        help="default results/env_throughput.json (--reset-crossover: "
+                             "results/env_reset_crossover.json)")
     args = parser.parse_args(argv)
+    if args.out is None:
+        name = "env_reset_crossover.json" if args.reset_crossover else "env_throughput.json"
+        args.out = str(REPO_ROOT / "results" / name)
 
     num_envs_list = args.num_envs or ([1, 64] if args.quick else list(NUM_ENVS))
     budget = args.steps_budget or (2**18 if args.quick else 2**21)
@@ -294,6 +382,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"{machine['cpu']}, {machine['cores']} cores, jax {machine['versions']['jax']},"
         f" load average {machine['load_average_before']}"
     )
+    if args.reset_crossover:
+        report = crossover_main(args, machine)
+        out = pathlib.Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {out}")
+        return report
     results = []
     for env_id in args.envs:
         for num_envs in num_envs_list:

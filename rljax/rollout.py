@@ -84,15 +84,40 @@ def step_envs(
     )
 
 
+# From this many environments on, on a CPU, rljax's environments draw an auto-reset state only
+# for the envs whose episode ended (`env.step_batch`), instead of one for every env at every
+# step drawn ahead of the rollout; below it the one vectorized draw ahead is faster
+# (`python benchmarks/env_throughput.py --reset-crossover`, benchmarks/README.md section 9).
+RESETS_WHERE_DONE_MIN_ENVS = 256
+
+
+def _has_method(env: Any, name: str) -> bool:
+    # The class, not the instance: a wrapper that forwards attributes to an inner rljax env
+    # must keep its own `step`.
+    return callable(getattr(type(env), name, None))
+
+
+def draws_resets_where_done(env: Any, num_envs: int) -> bool:
+    """Whether N = `num_envs` envs are stepped with `env.step_batch` (resets drawn only where
+    an episode ended): an rljax env, at least RESETS_WHERE_DONE_MIN_ENVS of them, on a CPU.
+    On an accelerator the random numbers are cheap and a data-dependent loop is not."""
+    return (
+        _has_method(env, "step_batch")
+        and num_envs >= RESETS_WHERE_DONE_MIN_ENVS
+        and jax.default_backend() == "cpu"
+    )
+
+
 def draw_env_randomness(keys: jax.Array, env: Any, env_params: Any) -> tuple[jax.Array, Any]:
     """What stepping envs with `keys` [..., N] will draw, drawn now: (step keys, resets).
 
-    For rljax's environments (their class has `draw_resets`) the auto-reset states are drawn
-    for every key in one vectorized call; for any other env (a gymnax env, a wrapper that
-    forwards attributes to an inner env: it must keep its own `step`) the keys are returned
-    as they are and resets is None. Feed the slices to `step_envs_drawn`.
+    For fewer than RESETS_WHERE_DONE_MIN_ENVS of rljax's environments (their class has
+    `draw_resets`) the auto-reset states are drawn for every key in one vectorized call; for
+    more, and for any other env (a gymnax env, a wrapper that forwards attributes to an inner
+    env: it must keep its own `step`), the keys are returned as they are and resets is None.
+    Feed the slices to `step_envs_drawn`.
     """
-    if callable(getattr(type(env), "draw_resets", None)):
+    if _has_method(env, "draw_resets") and not draws_resets_where_done(env, keys.shape[-1]):
         return env.draw_resets(keys, env_params)
     return keys, None
 
@@ -107,9 +132,12 @@ def step_envs_drawn(
     action_to_env: ActionToEnv | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
     """`step_envs` with the randomness drawn ahead by `draw_env_randomness` (slices [N]);
-    with `resets` None the envs' own `step` draws its auto-reset from `step_keys`."""
+    with `resets` None the envs draw their auto-resets from `step_keys` themselves (`step`, or
+    `step_batch` where `draws_resets_where_done`)."""
     env_action = action if action_to_env is None else action_to_env(action)
-    if resets is None:
+    if resets is None and draws_resets_where_done(env, step_keys.shape[0]):
+        stepped = env.step_batch(step_keys, runner.env_state, env_action, env_params)
+    elif resets is None:
         stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
             step_keys, runner.env_state, env_action, env_params
         )
@@ -162,7 +190,9 @@ def rollout(
     a `Transition` with leaves [T, N, ...] and the `CompletedEpisodes` with leaves [T, N].
 
     Randomness is drawn before the scan, for all T steps at once: the per-step keys, the
-    envs' auto-reset states (`draw_resets`, for rljax's environments) and, with
+    envs' auto-reset states (`draw_resets`, for fewer than RESETS_WHERE_DONE_MIN_ENVS of
+    rljax's environments; from there on only the resets that happen are drawn, in the
+    scan, `env.step_batch`) and, with
     `policy_noise(key) -> noise`, the policy's noise, which `policy` then receives in place
     of its key. On a CPU every random draw is a small loop of its own, so one vectorized draw
     per rollout instead of several per step is most of a rollout's time; the trajectory is

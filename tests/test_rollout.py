@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import rljax
-from rljax.rollout import init_runner, mean_completed, rollout
+from rljax import rollout as rollout_lib
+from rljax.envs._common import draw_where
+from rljax.rollout import init_runner, mean_completed, rollout, step_envs
 
 
 def random_policy(num_actions):
@@ -123,13 +125,22 @@ def reference_rollout(key, runner, env, params, num_steps):
     return [np.stack(x) for x in zip(*out)], obs
 
 
-@pytest.mark.parametrize("env_id, noise_first", [
-    ("CartPole-v1", False), ("CartPole-v1", True), ("Acrobot-v1", True), ("Pendulum-v1", True)])
-def test_presampled_rollout_is_env_step_with_the_same_keys(env_id, noise_first):
-    """Resets drawn before the scan (`draw_resets`) and policy noise drawn before it
+@pytest.mark.parametrize("env_id, noise_first, where_done", [
+    ("CartPole-v1", False, False), ("CartPole-v1", True, False), ("Acrobot-v1", True, False),
+    ("Pendulum-v1", True, False), ("CartPole-v1", False, True), ("Acrobot-v1", True, True)])
+def test_presampled_rollout_is_env_step_with_the_same_keys(env_id, noise_first, where_done,
+                                                           monkeypatch):
+    """Resets drawn before the scan (`draw_resets`), or only where an episode ended
+    (`step_batch`, what many envs get: `where_done`), and policy noise drawn before it
     (`policy_noise`) change where random numbers are drawn, not which: the rollout equals
     env.step called one step at a time with the documented keys, auto-resets included."""
     env, params = rljax.make(env_id)
+    batch_calls = []
+    if where_done:  # 6 envs count as many; record that the rollout steps through step_batch
+        monkeypatch.setattr(rollout_lib, "RESETS_WHERE_DONE_MIN_ENVS", 6)
+        step_batch = type(env).step_batch
+        monkeypatch.setattr(type(env), "step_batch",
+                            lambda self, *a, **k: batch_calls.append(1) or step_batch(self, *a, **k))
     num_envs = 6
     num_steps = 40  # short: whole trajectories part by chaos in float32 (DESIGN.md)
     runner = init_runner(jax.random.key(3), env, params, num_envs)
@@ -150,6 +161,7 @@ def test_presampled_rollout_is_env_step_with_the_same_keys(env_id, noise_first):
     (obs, action, reward, terminated, truncated, next_obs), final_obs = reference_rollout(
         key, runner, env, params, num_steps)
     assert int(np.asarray(terminated | truncated).sum()) > 0, "no auto-reset exercised"
+    assert len(batch_calls) == where_done  # traced once, in the scan's body
     np.testing.assert_array_equal(transitions.terminated, terminated)
     np.testing.assert_array_equal(transitions.truncated, truncated)
     chex.assert_trees_all_close(
@@ -196,3 +208,134 @@ def test_a_forwarding_wrapper_keeps_its_own_step():
     runner = init_runner(jax.random.key(0), wrapped, params, 3)
     _, transitions, _ = rollout(jax.random.key(1), runner, random_policy(2), None, wrapped, params, 5)
     np.testing.assert_array_equal(transitions.reward, np.full((5, 3), 7.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Many envs: auto-reset states drawn only where an episode ended (env.step_batch, draw_where)
+# ---------------------------------------------------------------------------------------------
+
+def bits_of(key):
+    return jax.random.bits(key, (3,))
+
+
+@pytest.mark.parametrize("per_pass", [1, 3, 16])
+@pytest.mark.parametrize("pattern", ["none", "some", "all"])
+def test_draw_where_draws_exactly_the_selected_keys(per_pass, pattern):
+    """Selected entries get vmap(draw)'s value for their key, the rest zeros, however many
+    passes it takes (7 selected of 16 at 1 per pass: 7 passes; none selected: no pass)."""
+    keys = jax.random.split(jax.random.key(0), 16)
+    where = {"none": np.zeros(16, bool), "all": np.ones(16, bool),
+             "some": np.isin(np.arange(16), [0, 2, 3, 7, 11, 14, 15])}[pattern]
+    expected = np.where(where[:, None], np.asarray(jax.vmap(bits_of)(keys)), 0)
+    for fn in (draw_where, jax.jit(draw_where, static_argnums=(0, 3))):
+        got = fn(bits_of, keys, jnp.asarray(where), per_pass)
+        np.testing.assert_array_equal(got, expected)
+
+
+def test_draw_where_runs_only_the_passes_it_needs():
+    """The loop's passes are ceil(selected / per_pass): a draw that counts its calls (a debug
+    callback, called once per vmapped pass) sees 3 for 7 selected at 3 per pass, 6 for all
+    16, and none when nothing is selected."""
+    keys = jax.random.split(jax.random.key(1), 16)
+    calls = []
+
+    def counting(key):
+        jax.debug.callback(lambda: calls.append(1))
+        return bits_of(key)
+
+    counted = jax.jit(draw_where, static_argnums=(0, 3))
+    for selected, passes in ((7, 3), (0, 0), (16, 6)):
+        calls.clear()
+        jax.block_until_ready(counted(counting, keys, jnp.arange(16) < selected, 3))
+        assert len(calls) == passes, (selected, len(calls))
+
+
+BATCH_ENV_IDS = ["CartPole-v1", "Acrobot-v1", "Pendulum-v1", "MountainCar-v0", "FrozenLake-v1"]
+
+
+def near_limit_batch(env_id, num_envs, seed=0):
+    """`num_envs` reset envs, env i at i % 7 steps before its time limit (so that several
+    truncate at every step and some run on), and a step function of random actions."""
+    env, params = rljax.make(env_id)
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(
+        jax.random.split(jax.random.key(seed), num_envs), params)
+    state = state.replace(time=params.max_steps_in_episode - 1 - jnp.arange(num_envs) % 7)
+    return env, params, state
+
+
+@pytest.mark.parametrize("env_id", BATCH_ENV_IDS)
+def test_step_batch_is_vmapped_step_with_the_same_keys(env_id):
+    """Five steps of 24 envs, resets drawn 2 per pass (up to 4 passes per step): the same
+    flags, rewards and states as `vmap(env.step)`, and every reset's state is `reset(key)`."""
+    env, params, state = near_limit_batch(env_id, 24)
+    vmapped = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    batched = jax.jit(lambda k, s, a: env.step_batch(k, s, a, params, resets_per_pass=2))
+    expected_state = state
+    resets_seen = 0
+    for t in range(5):
+        keys = jax.random.split(jax.random.key(100 + t), 24)
+        action = draw_actions(jax.random.key(200 + t), env, 24)
+        expected = vmapped(keys, expected_state, action, params)
+        got = batched(keys, state, action)
+        done = np.asarray(expected[3] | expected[4])
+        resets_seen += int(done.sum())
+        np.testing.assert_array_equal(got[3], expected[3])
+        np.testing.assert_array_equal(got[4], expected[4])
+        chex.assert_trees_all_close(got[:3], expected[:3], rtol=1e-6, atol=1e-7)
+        reset_obs, _ = jax.vmap(env.reset, in_axes=(0, None))(
+            jax.vmap(lambda k: env.split_step_key(k)[1])(keys), params)
+        chex.assert_trees_all_close(got[0][done], reset_obs[done], rtol=0, atol=0)
+        state, expected_state = got[1], expected[1]
+    assert resets_seen > 10
+
+
+def test_step_batch_of_vmapped_members_is_each_member_alone():
+    """Under vmap (a sweep's seeds) the pass loop runs until every member has drawn its
+    resets; each member's step is the one it takes alone."""
+    env, params, state = near_limit_batch("CartPole-v1", 12)
+    members = jax.tree.map(lambda x: jnp.stack([x, x, x]), state)
+    # member 0 resets nothing, member 2 everything, member 1 what the time limit gives
+    members = members.replace(time=members.time.at[0].set(0).at[2].set(params.max_steps_in_episode - 1))
+    keys = jax.random.split(jax.random.key(7), (3, 12))
+    action = jnp.ones((3, 12), jnp.int32)
+    step = lambda k, s: env.step_batch(k, s, action[0], params, resets_per_pass=1)  # noqa: E731
+    together = jax.jit(jax.vmap(step))(keys, members)
+    for m in range(3):
+        alone = jax.jit(step)(keys[m], jax.tree.map(lambda x: x[m], members))
+        chex.assert_trees_all_close(jax.tree.map(lambda x: x[m], together), alone, rtol=0, atol=0)
+    done = np.asarray(together[3] | together[4])
+    assert done.sum(axis=1).tolist() == [0, 2, 12]  # member 1: envs 0 and 7 hit the limit
+
+
+def test_step_batch_checks_a_concrete_batch_of_actions():
+    """A concrete batch with one bad action is refused before anything is compiled."""
+    env, params, state = near_limit_batch("CartPole-v1", 4)
+    keys = jax.random.split(jax.random.key(0), 4)
+    with pytest.raises(ValueError, match="allowed actions are 0..1"):
+        env.step_batch(keys, state, np.array([0, 1, 2, 0]), params)
+    env, params, state = near_limit_batch("Pendulum-v1", 2)
+    with pytest.raises(ValueError, match="not a finite number"):
+        env.step_batch(keys[:2], state, np.array([[0.5], [np.nan]]), params)
+
+
+def test_many_envs_on_a_cpu_step_through_step_batch_and_few_or_elsewhere_do_not(monkeypatch):
+    """The rule: rljax envs, at least RESETS_WHERE_DONE_MIN_ENVS of them, on a CPU backend;
+    `step_envs` (evaluation's and Q-learning's step) follows it too."""
+    env, params = rljax.make("CartPole-v1")
+    many = rollout_lib.RESETS_WHERE_DONE_MIN_ENVS
+    assert rollout_lib.draws_resets_where_done(env, many)
+    assert not rollout_lib.draws_resets_where_done(env, many - 1)
+    gymnax_env, _ = __import__("gymnax").make("CartPole-v1")
+    assert not rollout_lib.draws_resets_where_done(gymnax_env, many)
+    calls = []
+    step_batch = type(env).step_batch
+    monkeypatch.setattr(type(env), "step_batch",
+                        lambda self, *a, **k: calls.append(1) or step_batch(self, *a, **k))
+    runner = init_runner(jax.random.key(0), env, params, many)
+    _, transition, _ = step_envs(jax.random.key(1), runner, jnp.ones(many, jnp.int32), env, params)
+    chex.assert_shape(transition.obs, (many, 4))
+    assert calls == [1]
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert not rollout_lib.draws_resets_where_done(env, many)
+    step_envs(jax.random.key(1), runner, jnp.ones(many, jnp.int32), env, params)
+    assert calls == [1]

@@ -4,7 +4,7 @@ rules (Discrete: concrete -> ValueError, traced -> clipped; Box: clipped to the 
 from __future__ import annotations
 
 from functools import partial
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +31,13 @@ class AutoResetEnvironment(environment.Environment):
 
     def validate_action(self, action: Any, params: Any) -> None:
         """Raise ValueError for a concrete action the env cannot take (traced: never checked)."""
+
+    def validate_actions(self, actions: Any, params: Any) -> None:
+        """`validate_action` for a batch of actions, leading axis N (traced: never checked)."""
+        if isinstance(actions, jax.core.Tracer):
+            return
+        for action in np.asarray(actions):
+            self.validate_action(action, params)
 
     def step(self, key: jax.Array, state: Any, action: Any, params: Any = None):
         """gymnax 1.0 step: `(obs, state, reward, terminated, truncated, info)`, auto-reset.
@@ -78,7 +85,12 @@ class AutoResetEnvironment(environment.Environment):
         Same 6-tuple as `step`; the action is not validated (call `validate_action` first
         for a concrete one).
         """
-        obs_step, state_step, reward, terminated, info = self.step_env(step_key, state, action, params)
+        stepped = self.step_env(step_key, state, action, params)
+        return self._auto_reset(stepped, params, reset)
+
+    def _auto_reset(self, stepped: tuple, params: Any, reset: tuple[Any, Any]):
+        """`step`'s 6-tuple from `step_env`'s 5-tuple and the auto-reset `(obs, state)`."""
+        obs_step, state_step, reward, terminated, info = stepped
         truncated = self.is_truncated(state_step, params)
         done = jnp.logical_or(terminated, truncated)
         obs_reset, state_reset = reset
@@ -86,6 +98,73 @@ class AutoResetEnvironment(environment.Environment):
         obs = jax.tree.map(lambda r, s: jax.lax.select(done, r, s), obs_reset, obs_step)
         info = {**info, "terminated": terminated, "truncated": truncated, "final_observation": obs_step}
         return obs, state, reward, terminated, truncated, info
+
+    def step_batch(
+        self, keys: jax.Array, state: Any, action: Any, params: Any = None,
+        resets_per_pass: int | None = None,
+    ):
+        """`jax.vmap(step)` over N envs, drawing auto-reset states only where an episode ended.
+
+        `keys` [N], `state` leaves [N, ...], `action` [N, ...] (params shared). Returns `step`'s
+        6-tuple with leaves [N, ...]: each env steps as `step(keys[i], ...)` does and a reset's
+        state is drawn from that env's key, but only for the envs whose episode ended, in passes
+        of `resets_per_pass` envs (default N // 16, at least 1) of a `lax.while_loop` that runs
+        as many passes as there are resets to draw, none at a step where no episode ended.
+        On a CPU, where the random-number kernel rather than the physics is most of an env step,
+        that makes large batches faster (benchmarks/env_throughput.py); floats agree with
+        `vmap(step)` up to the last bits XLA's fusion of the physics may change.
+        """
+        if params is None:
+            params = self.default_params
+        self.validate_actions(action, params)
+        step_keys, reset_keys = jax.vmap(self.split_step_key)(keys)
+        stepped = jax.vmap(self.step_env, in_axes=(0, 0, 0, None))(step_keys, state, action, params)
+        truncated = jax.vmap(self.is_truncated, in_axes=(0, None))(stepped[1], params)
+        done = jnp.logical_or(stepped[3], truncated)
+        num_envs = done.shape[0]
+        reset = draw_where(
+            lambda key: self.reset_env(key, params), reset_keys, done,
+            resets_per_pass or max(1, num_envs // 16),
+        )
+        return jax.vmap(self._auto_reset, in_axes=(0, None, 0))(stepped, params, reset)
+
+
+def draw_where(
+    draw: Callable[[jax.Array], Any], keys: jax.Array, where: jax.Array, per_pass: int
+) -> Any:
+    """`jax.vmap(draw)(keys)` at the entries where `where` is True, zeros elsewhere.
+
+    `keys` [N], `where` bool[N]; returns `draw`'s pytree with leaves [N, ...]. Only the selected
+    keys are drawn from: the k-th selected entry (in index order) in pass k // per_pass of a
+    `lax.while_loop`, each pass gathering `per_pass` keys, drawing, and scattering the draws
+    back. The draws are the ones `vmap(draw)` gives for those keys.
+    """
+    num = keys.shape[0]
+    selected = where.astype(jnp.int32)
+    rank = jnp.cumsum(selected) - 1  # the index of each selected entry among the selected
+    count = rank[-1] + 1
+    shapes = jax.eval_shape(jax.vmap(draw), keys)
+    zeros = jax.tree.map(lambda leaf: jnp.zeros(leaf.shape, leaf.dtype), shapes)
+
+    def one_pass(carry):
+        pass_index, drawn = carry
+        slot = rank - pass_index * per_pass
+        in_pass = where & (slot >= 0) & (slot < per_pass)
+        # which entry each of the pass' slots holds (slots past the last selected: entry 0)
+        entries = jnp.zeros((per_pass,), jnp.int32).at[jnp.where(in_pass, slot, per_pass)].set(
+            jnp.arange(num, dtype=jnp.int32), mode="drop")
+        pass_draws = jax.vmap(draw)(keys[entries])
+        from_slot = jnp.clip(slot, 0, per_pass - 1)
+
+        def put_back(full, part):
+            mask = in_pass.reshape((num,) + (1,) * (full.ndim - 1))
+            return jnp.where(mask, part[from_slot], full)
+
+        return pass_index + 1, jax.tree.map(put_back, drawn, pass_draws)
+
+    _, drawn = jax.lax.while_loop(
+        lambda carry: carry[0] * per_pass < count, one_pass, (jnp.int32(0), zeros))
+    return drawn
 
 
 class DiscreteEnvironment(AutoResetEnvironment):
@@ -100,6 +179,10 @@ class DiscreteEnvironment(AutoResetEnvironment):
     def validate_action(self, action: Any, params: Any) -> None:
         """ValueError for a concrete action outside `range(num_actions)` or not an integer."""
         check_action(action, self.num_actions, self.name)
+
+    def validate_actions(self, actions: Any, params: Any) -> None:
+        """ValueError for a concrete batch with an action outside `range(num_actions)`."""
+        check_action(actions, self.num_actions, self.name)
 
     def clip_action(self, action: jax.Array) -> jax.Array:
         """The documented rule for traced actions: clip into `[0, num_actions - 1]`."""
