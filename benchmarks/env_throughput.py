@@ -3,7 +3,7 @@
 Each implementation steps N environments with uniformly random actions, auto-resetting:
 - JAX (rljax, gymnax): one compiled program = reset N envs, then `lax.scan` over T steps of
   `vmap(env.step)`, actions sampled inside the scan. Compile time (`.lower().compile()`) is
-  reported apart from run time (best of a few calls, `block_until_ready`).
+  reported apart from run time (one call per round, `block_until_ready`).
 - rljax-step-batch: the same scan over `env.step_batch` (N envs in one call, auto-reset states
   drawn only for the envs whose episode ended), the counterpart of Gymnasium's numpy vector env.
 - rljax-rollout: the same steps through `rljax.rollout.rollout` (what training uses), in blocks
@@ -11,7 +11,11 @@ Each implementation steps N environments with uniformly random actions, auto-res
   states too below `rollout.RESETS_WHERE_DONE_MIN_ENVS` envs (from there on `step_batch`).
 - Gymnasium: `make_vec(id, N, vectorization_mode="sync")` (a Python loop over N envs),
   for CartPole also `vectorization_mode="vector_entry_point"` (numpy-vectorized
-  CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each measurement is time-boxed.
+  CartPoleVectorEnv), and `gymnasium.make(id)` at N = 1; each round is time-boxed.
+
+For each env and N every implementation is prepared (compiled, made) first; then 5 rounds each
+time every implementation once, in turn, and each rate is the median over the rounds, so that
+the host's drift falls on all of them alike.
 
     python benchmarks/env_throughput.py                 # full table, a few minutes
     python benchmarks/env_throughput.py --steps-budget 8388608 --repeats 5   # steadier figures
@@ -33,7 +37,7 @@ import json
 import pathlib
 import sys
 import time
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
@@ -141,10 +145,8 @@ def library_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Cal
     return run
 
 
-def measure_jax(
-    impl: str, env_id: str, num_envs: int, num_steps: int, repeats: int
-) -> dict[str, Any]:
-    """Compile once, then time the compiled program; steps/s from the best repeat."""
+def prepare_jax(impl: str, env_id: str, num_envs: int, num_steps: int) -> "Timer":
+    """Compile the program (timed), call it once; the Timer then times one call per round."""
     env, params = make_jax_env(impl, env_id)
     key = jax.random.key(0)
     start = time.perf_counter()
@@ -156,19 +158,44 @@ def measure_jax(
     compiled = jax.jit(program).lower(key).compile()
     compile_s = time.perf_counter() - start
     jax.block_until_ready(compiled(key))  # first call: buffer allocation etc.
-    run_times = []
-    for repeat in range(repeats):
+
+    def one_round(round_index: int) -> tuple[int, float]:
         start = time.perf_counter()
-        jax.block_until_ready(compiled(jax.random.key(repeat + 1)))
-        run_times.append(time.perf_counter() - start)
-    best = min(run_times)
-    return {
-        "num_steps": num_steps,
-        "env_steps": num_steps * num_envs,
-        "compile_s": compile_s,
-        "run_s": run_times,
-        "steps_per_second": num_steps * num_envs / best,
-    }
+        jax.block_until_ready(compiled(jax.random.key(round_index + 1)))
+        return num_steps, time.perf_counter() - start
+
+    return Timer(num_envs, one_round, compile_s, lambda: None)
+
+
+class Timer(NamedTuple):
+    """One implementation at one N, ready to time: `one_round(i) -> (steps, seconds)`."""
+
+    num_envs: int
+    one_round: Callable[[int], tuple[int, float]]
+    compile_s: float | None
+    close: Callable[[], None]
+
+
+def measure_rounds(timers: dict[str, Timer], rounds: int) -> dict[str, dict[str, Any]]:
+    """`rounds` rounds, each timing every implementation once in turn (so that the host's
+    drift falls on all alike); per implementation the median rate over the rounds."""
+    runs: dict[str, list[tuple[int, float]]] = {impl: [] for impl in timers}
+    for round_index in range(rounds):
+        for impl, timer in timers.items():
+            runs[impl].append(timer.one_round(round_index))
+    figures = {}
+    for impl, timer in timers.items():
+        timer.close()
+        rates = [steps * timer.num_envs / seconds for steps, seconds in runs[impl]]
+        figures[impl] = {
+            "num_steps": runs[impl][0][0],
+            "env_steps": runs[impl][0][0] * timer.num_envs,
+            "compile_s": timer.compile_s,
+            "run_s": [seconds for _, seconds in runs[impl]],
+            "rates": rates,
+            "steps_per_second": float(np.median(rates)),
+        }
+    return figures
 
 
 CROSSOVER_NUM_ENVS = (16, 64, 128, 256, 512, 1024, 4096)
@@ -257,10 +284,9 @@ def gym_supports(impl: str, env_id: str, num_envs: int) -> bool:
     return True
 
 
-def measure_gym(
-    impl: str, env_id: str, num_envs: int, seconds: float, max_steps: int
-) -> dict[str, Any]:
-    """Step until `seconds` have passed (or `max_steps` calls); steps/s over that span."""
+def prepare_gym(impl: str, env_id: str, num_envs: int, seconds: float, max_steps: int) -> Timer:
+    """Make and reset the env, warm it up; each round then steps it for `seconds` (or
+    `max_steps` calls), the env carried on from round to round."""
     env = make_gym_env(impl, env_id, num_envs)
     rng = np.random.default_rng(0)
     num_actions = int(
@@ -280,22 +306,18 @@ def measure_gym(
 
     for i in range(min(10, max_steps)):  # warm-up
         one_step(i)
-    calls = 0
-    start = time.perf_counter()
-    while calls < max_steps:
-        one_step(calls)
-        calls += 1
-        if calls % 16 == 0 and time.perf_counter() - start > seconds:
-            break
-    elapsed = time.perf_counter() - start
-    env.close()
-    return {
-        "num_steps": calls,
-        "env_steps": calls * num_envs,
-        "compile_s": None,
-        "run_s": [elapsed],
-        "steps_per_second": calls * num_envs / elapsed,
-    }
+
+    def one_round(round_index: int) -> tuple[int, float]:
+        calls = 0
+        start = time.perf_counter()
+        while calls < max_steps:
+            one_step(calls)
+            calls += 1
+            if calls % 16 == 0 and time.perf_counter() - start > seconds:
+                break
+        return calls, time.perf_counter() - start
+
+    return Timer(num_envs, one_round, None, env.close)
 
 
 # ----------------------------------------------------------------------------- report
@@ -359,7 +381,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--steps-budget", type=int, default=None,
         help="env steps per JAX measurement (T = budget / N, clamped); default 2**21, quick 2**18",
     )
-    parser.add_argument("--repeats", type=int, default=None, help="timed JAX calls (best kept)")
+    parser.add_argument("--repeats", type=int, default=None,
+                        help="rounds (each times every implementation once, in turn; the median "
+                             "is kept); default 5, quick 2; --reset-crossover: calls, best kept")
     parser.add_argument("--gym-seconds", type=float, default=None, help="time box per Gymnasium run")
     parser.add_argument("--reset-crossover", action="store_true",
                         help="time the rollout's two ways of drawing resets (see the docstring)")
@@ -373,8 +397,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     num_envs_list = args.num_envs or ([1, 64] if args.quick else list(NUM_ENVS))
     budget = args.steps_budget or (2**18 if args.quick else 2**21)
-    repeats = args.repeats or (2 if args.quick else 3)
-    gym_seconds = args.gym_seconds or (0.5 if args.quick else 2.0)
+    repeats = args.repeats or (2 if args.quick else 5)
+    gym_seconds = args.gym_seconds or (0.5 if args.quick else 1.0)
     min_steps, max_steps = (100, 20_000) if args.quick else (200, 200_000)
 
     machine = provenance_lib.provenance(argv=None if argv is None else [sys.argv[0], *argv])
@@ -392,21 +416,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     results = []
     for env_id in args.envs:
         for num_envs in num_envs_list:
+            timers = {}
             for impl in args.impls:
                 if impl in JAX_IMPLS:
                     num_steps = int(np.clip(budget // num_envs, min_steps, max_steps))
-                    figures = measure_jax(impl, env_id, num_envs, num_steps, repeats)
+                    timers[impl] = prepare_jax(impl, env_id, num_envs, num_steps)
                 elif gym_supports(impl, env_id, num_envs):
-                    figures = measure_gym(impl, env_id, num_envs, gym_seconds, max_steps)
-                else:
-                    continue
+                    timers[impl] = prepare_gym(impl, env_id, num_envs, gym_seconds, max_steps)
+            for impl, figures in measure_rounds(timers, repeats).items():
                 results.append({"env_id": env_id, "impl": impl, "num_envs": num_envs, **figures})
                 compile_text = (
                     "" if figures["compile_s"] is None else f", compile {figures['compile_s']:.2f} s"
                 )
                 print(
                     f"  {env_id} {impl} N={num_envs}: {fmt_rate(figures['steps_per_second'])}"
-                    f" steps/s ({figures['env_steps']} steps{compile_text})",
+                    f" steps/s ({figures['env_steps']} steps per round{compile_text})",
                     flush=True,
                 )
     print()
