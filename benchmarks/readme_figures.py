@@ -420,7 +420,7 @@ def _has_provenance(name: str, results: Path) -> bool:
 
 PARITY = "| precision | env | policy | transitions | terminated | truncated | max abs obs error"
 PARITY_BOX = "| precision | env | policy | transitions | terminated | truncated | max relative obs"
-THROUGHPUT = "| env | N | rljax | rljax.rollout | gymnax |"
+THROUGHPUT = "| env | N | rljax | rljax step_batch | rljax.rollout | gymnax |"
 ALGORITHMS = "| algorithm | module | measured"
 PPO = "| env | mean | min | max | IQM [95% CI] | rljax steps/s"
 REINFORCE = "| env | variant | mean |"
@@ -474,45 +474,78 @@ def parity_figures(results: Path) -> list[Figure]:
 
 
 def throughput_figures(results: Path) -> list[Figure]:
-    columns = {"rljax": "rljax", "rljax.rollout": "rljax-rollout", "gymnax": "gymnax",
+    columns = {"rljax": "rljax", "rljax step_batch": "rljax-step-batch",
+               "rljax.rollout": "rljax-rollout", "gymnax": "gymnax",
                "Gymnasium SyncVectorEnv": "gymnasium-sync",
                "Gymnasium CartPoleVectorEnv": "gymnasium-vector"}
-    ratios = {"rljax / gymnax": ("gymnax", lambda a, b: f"{a / b:.2f}x"),
-              "rljax / Sync": ("gymnasium-sync", lambda a, b: f"{a / b:.0f}x"),
-              "rljax / VectorEnv": ("gymnasium-vector", lambda a, b: f"{a / b:.2g}x")}
+    ratios = {"rljax / gymnax": ("rljax", "gymnax", lambda a, b: f"{a / b:.2f}x"),
+              "rljax / Sync": ("rljax", "gymnasium-sync", lambda a, b: f"{a / b:.0f}x"),
+              "rljax / VectorEnv": ("rljax", "gymnasium-vector", vector_ratio),
+              "step_batch / VectorEnv": ("rljax-step-batch", "gymnasium-vector", vector_ratio),
+              "rljax.rollout / VectorEnv": ("rljax-rollout", "gymnasium-vector", vector_ratio)}
     figures = []
+
+    def at(env_id, impl, n):
+        return (f"env_throughput.json:results[env_id={env_id},impl={impl},num_envs={n}]"
+                ".steps_per_second")
+
     for env_id in ("CartPole-v1", "Acrobot-v1"):
         for n in (1, 64, 1024, 4096):
-            def at(impl):
-                return (f"env_throughput.json:results[env_id={env_id},impl={impl},num_envs={n}]"
-                        ".steps_per_second")
-
             row = (env_id, str(n))
             for column, impl in columns.items():
                 if impl != "gymnasium-vector" or env_id == "CartPole-v1":  # no numpy Acrobot
-                    figures.append(Figure(Cell(THROUGHPUT, row, column), (at(impl),), rate))
-            for column, (impl, fmt) in ratios.items():
-                if impl != "gymnasium-vector" or env_id == "CartPole-v1":
+                    figures.append(Figure(Cell(THROUGHPUT, row, column), (at(env_id, impl, n),), rate))
+            for column, (ours, theirs, fmt) in ratios.items():
+                if theirs != "gymnasium-vector" or env_id == "CartPole-v1":
                     figures.append(Figure(Cell(THROUGHPUT, row, column),
-                                          (at("rljax"), at(impl)), fmt))
-            if env_id == "CartPole-v1":
-                figures.append(Figure(Cell(THROUGHPUT, row, "rljax.rollout / VectorEnv"),
-                                      (at("rljax-rollout"), at("gymnasium-vector")),
-                                      lambda a, b: f"{a / b:.2g}x" if a / b < 100 else f"{a / b:.0f}x"))
-    vector = [f"env_throughput.json:results[env_id=CartPole-v1,impl={impl},num_envs={n}]"
-              ".steps_per_second" for n in (64, 1024, 4096) for impl in ("rljax", "gymnasium-vector")]
+                                          (at(env_id, ours, n), at(env_id, theirs, n)), fmt))
+    vector = tuple(at("CartPole-v1", impl, n) for n in (64, 4096)
+                   for impl in ("rljax", "gymnasium-vector"))
     figures.append(Figure(
-        Phrase("numbers only on a reset, is {} at 4096 envs and slower at 64 and below."), tuple(vector),
-        lambda r64, v64, r1k, v1k, r4k, v4k: [holds(v64 < r64 and v4k > r4k, "faster",
-                                                    "numpy's CartPoleVectorEnv beats vmapped "
-                                                    "env.step at 4096 envs, not at 64")]))
-    block = "provenance" if _has_provenance("env_throughput.json", results) else "machine"
-    figures.append(Figure(Phrase("compile timed apart; {}-core Intel Xeon, jax {}, 1-minute load "
-                                 "average {:.1f} at the start, {:.1f} at the end;"),
-                          (f"env_throughput.json:{block}.cores",
-                           f"env_throughput.json:{block}.versions.jax",
-                           *load_keys("env_throughput.json", results))))
+        Phrase("only for the envs that reset, is {} than it at"), vector,
+        lambda r64, v64, r4k, v4k: [holds(v64 < r64 and v4k > r4k, "faster",
+                                          "numpy's CartPoleVectorEnv beats vmapped "
+                                          "env.step at 4096 envs, not at 64")]))
+    crossover = "env_reset_crossover.json:rows[env_id={},num_envs={}]"
+    figures.append(Figure(
+        Phrase("CartPole, whose random episodes end every {:.0f} steps"),
+        (crossover.format("CartPole-v1", 256) + ".episodes_per_env_step",),
+        lambda rate_: [1 / rate_]))
+    figures.append(Figure(
+        Phrase("where-done over ahead: {} at 64 envs, {} at 256, {} at 512, {} at 4096); Acrobot"),
+        tuple(crossover.format("CartPole-v1", n) + ".where_done_over_ahead"
+              for n in (64, 256, 512, 4096)),
+        lambda *r: [holds(r[0] < 1 and r[2] > 1 and r[3] > 1, f"{r[0]:.2f}x", "where-done loses "
+                          "at 64 CartPole envs and wins from 512"), *(f"{x:.2f}x" for x in r[1:])]))
+    figures.append(Figure(
+        Phrase("would gain at every size ({} at 16 envs, {} at 4096), and keeps"),
+        tuple(crossover.format("Acrobot-v1", n) + ".where_done_over_ahead" for n in (16, 4096)),
+        lambda *r: [f"{x:.2f}x" for x in r]))
+    figures.append(Figure(
+        Phrase("So at 1024 and 4096 envs rljax.rollout is {} and {} numpy's vector env,"),
+        tuple(at("CartPole-v1", impl, n) for impl in ("rljax-rollout", "gymnasium-vector")
+              for n in (1024, 4096)),
+        lambda r1k, r4k, v1k, v4k: [f"{r1k / v1k:.2f}x", f"{r4k / v4k:.2f}x"]))
+    figures.append(Figure(
+        Phrase("and `env.step_batch` {} and {} of it."),
+        tuple(at("CartPole-v1", impl, n) for impl in ("rljax-step-batch", "gymnasium-vector")
+              for n in (1024, 4096)),
+        lambda b1k, b4k, v1k, v4k: [f"{b1k / v1k:.2f}x", f"{b4k / v4k:.2f}x"]))
+    figures.append(Figure(Phrase("(`python benchmarks/env_throughput.py --steps-budget {}`: random"),
+                          ("env_throughput.json:settings.steps_budget",)))
+    figures.append(Figure(Phrase("timed once per round, in turn, median of {} rounds;"),
+                          ("env_throughput.json:settings.repeats",)))
+    figures.append(Figure(
+        Phrase("rounds;\n{}-core {}, jax {}, 1-minute load average {:.1f} at the start, {:.1f} at the end;"),
+        ("env_throughput.json:provenance.cores", "env_throughput.json:provenance.cpu",
+         "env_throughput.json:provenance.versions.jax", *load_keys("env_throughput.json", results)),
+        lambda cores, cpu, jax_version, *loads: [cores, cpu_label(cpu), jax_version, *loads]))
     return figures
+
+
+def vector_ratio(a: float, b: float) -> str:
+    """rljax over numpy's vector env as the table writes it: 0.95x, 2.1x, 41x, 191x."""
+    return f"{a / b:.2g}x" if a / b < 100 else f"{a / b:.0f}x"
 
 
 def algorithm_figures(results: Path) -> list[Figure]:
