@@ -339,3 +339,28 @@ def test_many_envs_on_a_cpu_step_through_step_batch_and_few_or_elsewhere_do_not(
     assert not rollout_lib.draws_resets_where_done(env, many)
     step_envs(jax.random.key(1), runner, jnp.ones(many, jnp.int32), env, params)
     assert calls == [1]
+
+
+def test_ppo_with_many_envs_trains_through_step_batch_as_with_resets_drawn_ahead(monkeypatch):
+    """PPO at 256 envs (the where-done path) and the same run with every reset drawn ahead:
+    the same episodes end (the iteration's episode count, exact) and the same metrics (floats
+    to the last bits fusion may change), for two vmapped seeds; the first traced through
+    step_batch, the second not."""
+    from rljax.algos import ppo
+
+    config = ppo.Config(num_envs=256, num_steps=8, total_timesteps=256 * 8 * 2, num_minibatches=4,
+                        update_epochs=1)
+    keys = jax.random.split(jax.random.key(11), 2)
+    calls = []
+    env_class = type(rljax.make("CartPole-v1")[0])
+    step_batch = env_class.step_batch
+    monkeypatch.setattr(env_class, "step_batch",
+                        lambda self, *a, **k: calls.append(1) or step_batch(self, *a, **k))
+    where_done = jax.jit(jax.vmap(lambda key: ppo.train(key, config)[1]))(keys)
+    assert calls, "PPO at 256 envs did not step through step_batch"
+    calls.clear()
+    monkeypatch.setattr(rollout_lib, "RESETS_WHERE_DONE_MIN_ENVS", 257)
+    ahead = jax.jit(jax.vmap(lambda key: ppo.train(key, config)[1]))(keys)
+    assert not calls
+    chex.assert_trees_all_close(where_done, ahead, rtol=1e-5, atol=1e-6)
+    assert float(np.asarray(where_done["episode_return"])[:, -1].min()) > 0  # episodes did end
