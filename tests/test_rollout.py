@@ -364,3 +364,24 @@ def test_ppo_with_many_envs_trains_through_step_batch_as_with_resets_drawn_ahead
     assert not calls
     chex.assert_trees_all_close(where_done, ahead, rtol=1e-5, atol=1e-6)
     assert float(np.asarray(where_done["episode_return"])[:, -1].min()) > 0  # episodes did end
+
+
+def test_transition_gradients_flow_through_step_batch_as_through_vmapped_step():
+    """With gymnax's transition gradients on, d(next theta_dot)/d(action) through step_batch
+    is vmap(step)'s: 3 / (m l^2) * dt = 0.15 for an env that steps on, 0 for one that resets
+    (the reset's state does not depend on the action); the reset loop carries no tangent."""
+    env, params = rljax.make("Pendulum-v1")
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(0), 4), params)
+    state = state.replace(time=jnp.array([0, 0, 199, 199]))  # the last two truncate and reset
+    differentiable = env.with_transition_gradients()
+    keys = jax.random.split(jax.random.key(1), 4)
+
+    def next_theta_dot(step, action):
+        return step(keys, state, action[:, None], params)[1].theta_dot.sum()
+
+    action = jnp.full((4,), 0.1)
+    through_batch = jax.grad(lambda a: next_theta_dot(differentiable.step_batch, a))(action)
+    through_vmap = jax.grad(lambda a: next_theta_dot(
+        jax.vmap(differentiable.step, in_axes=(0, 0, 0, None)), a))(action)
+    np.testing.assert_allclose(through_batch, [0.15, 0.15, 0.0, 0.0], rtol=1e-5)
+    chex.assert_trees_all_close(through_batch, through_vmap, rtol=0, atol=0)
