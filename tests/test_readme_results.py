@@ -339,3 +339,13 @@ def test_results_file_carries_provenance(name):
 
     local = [s for s in strings(data) if re.search(r"(^|[\s'=])/\S*(" + "|".join(peers) + ")", s)]
     assert not local, f"local peer paths recorded: {local}"
+
+
+def test_the_environments_example_runs_as_written():
+    """README's "Environments" code block, executed as it stands (its names are public API)."""
+    section = README.read_text().split("## Environments", 1)[1]
+    block = section.split("```python\n", 1)[1].split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(block, "README.md (Environments)", "exec"), namespace)
+    assert namespace["obs"].shape == (1000, 4) and namespace["rewards"].shape == (1000,)
+    assert namespace["info"]["final_observation"].shape == (1000, 4)
