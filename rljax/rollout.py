@@ -100,7 +100,8 @@ def _has_method(env: Any, name: str) -> bool:
 def draws_resets_where_done(env: Any, num_envs: int) -> bool:
     """Whether N = `num_envs` envs are stepped with `env.step_batch` (resets drawn only where
     an episode ended): an rljax env, at least RESETS_WHERE_DONE_MIN_ENVS of them, on a CPU.
-    On an accelerator the random numbers are cheap and a data-dependent loop is not."""
+    On an accelerator the random numbers are cheap and a data-dependent loop at every step
+    may not be (untested: no GPU was at hand), so the draw ahead stays there."""
     return (
         _has_method(env, "step_batch")
         and num_envs >= RESETS_WHERE_DONE_MIN_ENVS
