@@ -76,12 +76,16 @@ def step_envs(
 
     The envs receive `action_to_env(action)` (default: `action` itself) and the Transition
     records `action` as given. Returns the new runner, the Transition (leaves [N, ...],
-    `extras` None) and the episodes completed at this step (leaves [N]).
+    `extras` None) and the episodes completed at this step (leaves [N]). From
+    STEP_BATCH_MIN_ENVS of rljax's envs on, on a CPU, through `env.step_batch`.
     """
     num_envs = runner.obs.shape[0]
-    return step_envs_drawn(
-        jax.random.split(key, num_envs), None, runner, action, env, env_params, action_to_env
-    )
+    step_keys = jax.random.split(key, num_envs)
+    if draws_resets_where_done(env, num_envs, STEP_BATCH_MIN_ENVS):
+        env_action = action if action_to_env is None else action_to_env(action)
+        stepped = env.step_batch(step_keys, runner.env_state, env_action, env_params)
+        return _advance(runner, action, stepped)
+    return step_envs_drawn(step_keys, None, runner, action, env, env_params, action_to_env)
 
 
 # From this many environments on, on a CPU, rljax's environments draw an auto-reset state only
@@ -89,6 +93,10 @@ def step_envs(
 # step drawn ahead of the rollout; below it the one vectorized draw ahead is faster
 # (`python benchmarks/env_throughput.py --reset-crossover`, benchmarks/README.md section 9).
 RESETS_WHERE_DONE_MIN_ENVS = 256
+# A step at a time (`step_envs`: evaluation, Q-learning) nothing is drawn ahead, and
+# `env.step_batch` is faster than `vmap(env.step)` from a handful of envs on
+# (results/env_step_batch_small.json, benchmarks/README.md section 9).
+STEP_BATCH_MIN_ENVS = 4
 
 
 def _has_method(env: Any, name: str) -> bool:
@@ -97,14 +105,16 @@ def _has_method(env: Any, name: str) -> bool:
     return callable(getattr(type(env), name, None))
 
 
-def draws_resets_where_done(env: Any, num_envs: int) -> bool:
+def draws_resets_where_done(env: Any, num_envs: int, min_envs: int | None = None) -> bool:
     """Whether N = `num_envs` envs are stepped with `env.step_batch` (resets drawn only where
-    an episode ended): an rljax env, at least RESETS_WHERE_DONE_MIN_ENVS of them, on a CPU.
-    On an accelerator the random numbers are cheap and a data-dependent loop at every step
-    may not be (untested: no GPU was at hand), so the draw ahead stays there."""
+    an episode ended): an rljax env, at least `min_envs` (default RESETS_WHERE_DONE_MIN_ENVS)
+    of them, on a CPU. On an accelerator the random numbers are cheap and a data-dependent
+    loop at every step may not be (untested: no GPU was at hand), so it is not used there."""
+    if min_envs is None:
+        min_envs = RESETS_WHERE_DONE_MIN_ENVS
     return (
         _has_method(env, "step_batch")
-        and num_envs >= RESETS_WHERE_DONE_MIN_ENVS
+        and num_envs >= min_envs
         and jax.default_backend() == "cpu"
     )
 

@@ -319,10 +319,11 @@ def test_step_batch_checks_a_concrete_batch_of_actions():
 
 
 def test_many_envs_on_a_cpu_step_through_step_batch_and_few_or_elsewhere_do_not(monkeypatch):
-    """The rule: rljax envs, at least RESETS_WHERE_DONE_MIN_ENVS of them, on a CPU backend;
-    `step_envs` (evaluation's and Q-learning's step) follows it too."""
+    """The rule: rljax envs on a CPU backend, at least RESETS_WHERE_DONE_MIN_ENVS of them in a
+    rollout (below it resets are drawn ahead), at least STEP_BATCH_MIN_ENVS a step at a time
+    (`step_envs`: evaluation's and Q-learning's step, where nothing is drawn ahead)."""
     env, params = rljax.make("CartPole-v1")
-    many = rollout_lib.RESETS_WHERE_DONE_MIN_ENVS
+    many, few = rollout_lib.RESETS_WHERE_DONE_MIN_ENVS, rollout_lib.STEP_BATCH_MIN_ENVS
     assert rollout_lib.draws_resets_where_done(env, many)
     assert not rollout_lib.draws_resets_where_done(env, many - 1)
     gymnax_env, _ = __import__("gymnax").make("CartPole-v1")
@@ -331,14 +332,25 @@ def test_many_envs_on_a_cpu_step_through_step_batch_and_few_or_elsewhere_do_not(
     step_batch = type(env).step_batch
     monkeypatch.setattr(type(env), "step_batch",
                         lambda self, *a, **k: calls.append(1) or step_batch(self, *a, **k))
-    runner = init_runner(jax.random.key(0), env, params, many)
-    _, transition, _ = step_envs(jax.random.key(1), runner, jnp.ones(many, jnp.int32), env, params)
-    chex.assert_shape(transition.obs, (many, 4))
-    assert calls == [1]
+
+    def one_step(num_envs):
+        runner = init_runner(jax.random.key(0), env, params, num_envs)
+        _, transition, _ = step_envs(jax.random.key(1), runner, jnp.ones(num_envs, jnp.int32),
+                                     env, params)
+        chex.assert_shape(transition.obs, (num_envs, 4))
+
+    for num_envs, through_batch in ((many, True), (few, True), (few - 1, False)):
+        calls.clear()
+        one_step(num_envs)
+        assert calls == [1] * through_batch, num_envs
+    calls.clear()
+    runner = init_runner(jax.random.key(0), env, params, few)
+    rollout(jax.random.key(1), runner, random_policy(2), None, env, params, 3)
+    assert calls == []  # a rollout of few envs draws its resets ahead
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert not rollout_lib.draws_resets_where_done(env, many)
-    step_envs(jax.random.key(1), runner, jnp.ones(many, jnp.int32), env, params)
-    assert calls == [1]
+    one_step(many)
+    assert calls == []
 
 
 def test_ppo_with_many_envs_trains_through_step_batch_as_with_resets_drawn_ahead(monkeypatch):
