@@ -531,6 +531,16 @@ def throughput_figures(results: Path) -> list[Figure]:
         tuple(at("CartPole-v1", impl, n) for impl in ("rljax-step-batch", "gymnasium-vector")
               for n in (1024, 4096)),
         lambda b1k, b4k, v1k, v4k: [f"{b1k / v1k:.2f}x", f"{b4k / v4k:.2f}x"]))
+    small = "env_step_batch_small.json:results[env_id={},impl={},num_envs={}].steps_per_second"
+    figures.append(Figure(
+        Phrase("(over vmapped `env.step`: CartPole {} at 1 env, {} at 4, Acrobot {} at 4,"),
+        tuple(small.format(env_id, impl, n) for env_id, n in
+              (("CartPole-v1", 1), ("CartPole-v1", 4), ("Acrobot-v1", 4))
+              for impl in ("rljax-step-batch", "rljax")),
+        lambda b1, v1, b4, v4, a4, av4: [f"{b1 / v1:.2f}x",
+                                         holds(b4 > v4 and a4 > av4, f"{b4 / v4:.2f}x",
+                                               "step_batch beats vmap(env.step) at 4 envs"),
+                                         f"{a4 / av4:.2f}x"]))
     figures.append(Figure(Phrase("(`python benchmarks/env_throughput.py --steps-budget {}`: random"),
                           ("env_throughput.json:settings.steps_budget",)))
     figures.append(Figure(Phrase("timed once per round, in turn, median of {} rounds;"),
