@@ -407,12 +407,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f" load average {machine['load_average_before']}"
     )
     if args.reset_crossover:
-        report = crossover_main(args, machine)
-        out = pathlib.Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=2) + "\n")
-        print(f"wrote {out}")
-        return report
+        return write_report(crossover_main(args, machine), args.out)
     results = []
     for env_id in args.envs:
         for num_envs in num_envs_list:
@@ -446,7 +441,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         },
         "results": results,
     }
-    out = pathlib.Path(args.out)
+    return write_report(report, args.out)
+
+
+def write_report(report: dict[str, Any], path: str) -> dict[str, Any]:
+    """Write `report` as JSON to `path` (folders made); returns it."""
+    out = pathlib.Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {out}")

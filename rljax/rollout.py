@@ -80,12 +80,9 @@ def step_envs(
     STEP_BATCH_MIN_ENVS of rljax's envs on, on a CPU, through `env.step_batch`.
     """
     num_envs = runner.obs.shape[0]
-    step_keys = jax.random.split(key, num_envs)
-    if draws_resets_where_done(env, num_envs, STEP_BATCH_MIN_ENVS):
-        env_action = action if action_to_env is None else action_to_env(action)
-        stepped = env.step_batch(step_keys, runner.env_state, env_action, env_params)
-        return _advance(runner, action, stepped)
-    return step_envs_drawn(step_keys, None, runner, action, env, env_params, action_to_env)
+    return step_envs_drawn(
+        jax.random.split(key, num_envs), None, runner, action, env, env_params, action_to_env
+    )
 
 
 # From this many environments on, on a CPU, rljax's environments draw an auto-reset state only
@@ -143,10 +140,11 @@ def step_envs_drawn(
     action_to_env: ActionToEnv | None = None,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes]:
     """`step_envs` with the randomness drawn ahead by `draw_env_randomness` (slices [N]);
-    with `resets` None the envs draw their auto-resets from `step_keys` themselves (`step`, or
-    `step_batch` where `draws_resets_where_done`)."""
+    with `resets` None the envs draw their auto-resets from `step_keys` themselves: `step`, or
+    `step_batch` from STEP_BATCH_MIN_ENVS of rljax's envs on, on a CPU (`draw_env_randomness`
+    leaves resets None for rljax's envs only from RESETS_WHERE_DONE_MIN_ENVS on)."""
     env_action = action if action_to_env is None else action_to_env(action)
-    if resets is None and draws_resets_where_done(env, step_keys.shape[0]):
+    if resets is None and draws_resets_where_done(env, step_keys.shape[0], STEP_BATCH_MIN_ENVS):
         stepped = env.step_batch(step_keys, runner.env_state, env_action, env_params)
     elif resets is None:
         stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
