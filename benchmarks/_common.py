@@ -12,15 +12,15 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from rljax import stats
-from rljax import machine
-from rljax.machine import machine_info as rljax_machine_info
+from rljax.core import stats
+from rljax.tools import machine
+from rljax.tools.machine import machine_info as rljax_machine_info
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
 
 
 def iqm(values: np.ndarray) -> float:
-    """Interquartile mean of all entries (rljax.stats.iqm, rliable's definition)."""
+    """Interquartile mean of all entries (rljax.core.stats.iqm, rliable's definition)."""
     return stats.iqm(values)
 
 
@@ -55,7 +55,7 @@ PUREJAXRL_REPOSITORY = "github.com/luchris429/purejaxrl"
 
 
 def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
-    """The results file's provenance block (rljax.machine.provenance), taken before the work.
+    """The results file's provenance block (rljax.tools.machine.provenance), taken before the work.
 
     `purejaxrl`: the checkout path given on the command line, if any; it is recorded as
     PureJaxRL's repository and commit, never as the path. Call `finish(block)` after the work.
@@ -247,7 +247,7 @@ def _jsonable(value: Any) -> Any:
 
 def sweep_cell(module: Any, config: Any, num_seeds: int, seed: int, eval_episodes: int,
                target_mean: float | None, floor: float | None) -> tuple[dict[str, Any], dict]:
-    """Train `num_seeds` seeds of `config` in one `rljax.sweep.sweep` program, evaluate each
+    """Train `num_seeds` seeds of `config` in one `rljax.runtime.sweep.sweep` program, evaluate each
     greedily over `eval_episodes` episodes and judge the target (the mean over seeds at least
     `target_mean`, every seed at least `floor` where set, nothing diverged; None: reported only).
 
@@ -256,8 +256,8 @@ def sweep_cell(module: Any, config: Any, num_seeds: int, seed: int, eval_episode
     """
     import jax
 
-    from rljax import sweep
-    from rljax.config import to_dict
+    from rljax.runtime import sweep
+    from rljax.core.config import to_dict
 
     start = time.perf_counter()
     result = sweep.sweep(module, jax.random.key(seed), config, num_seeds=num_seeds,

@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 
 from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
 from rljax import algos  # noqa: E402
-from rljax.config import stack, to_dict  # noqa: E402
+from rljax.core.config import stack, to_dict  # noqa: E402
 
 
 def parse_grid(config, items: list[str]) -> list:

@@ -89,7 +89,7 @@ def _apply_variant(variant: str) -> None:
 
         mlir.register_lowering(prng.threefry2x32_p, prng._threefry2x32_lowering_rule, platform="cpu")
     elif variant == "dense-layers":
-        from rljax import networks
+        from rljax.core import networks
 
         networks.linear = lambda x, kernel, bias: x @ kernel + bias
     elif variant == "no-divergence-guard":

@@ -4,7 +4,7 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
 1. per-program compile time (trace + lower + XLA compile) of rljax's PPO, DQN and REINFORCE and
    of PureJaxRL's PPO on the same config, 1 seed and 8 vmapped seeds, the two libraries
    alternating, median of `--repeats`; each program twice: with XLA's default compile options
-   (a plain `jax.jit(train)`) and with `rljax.cache.compiler_options()` (LLVM -O2, as rljax's
+   (a plain `jax.jit(train)`) and with `rljax.runtime.cache.compiler_options()` (LLVM -O2, as rljax's
    command line, sweeps and grids compile), PureJaxRL's too, so the same knob is on both sides;
 2. the CLI cold and warm: `rljax train ppo --env CartPole-v1 --seeds 8 --total-timesteps 40960`
    and `rljax reproduce --quick`, each in fresh processes with one fresh cache folder, once cold
@@ -51,7 +51,7 @@ OPTIONS = ("xla_default", "rljax")
 def compile_worker(program: str, seeds: int, purejaxrl: str | None, options: str) -> dict:
     from _common import lowered_train
 
-    from rljax import cache
+    from rljax.runtime import cache
 
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
     compiler_options = cache.compiler_options() if options == "rljax" else {}
@@ -78,7 +78,7 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
     import jax
     import numpy as np
 
-    from rljax import sweep
+    from rljax.runtime import sweep
     from rljax.algos import ppo
 
     config = ppo.Config(env_id="CartPole-v1", total_timesteps=125_000)
@@ -105,7 +105,7 @@ def _evaluation_alone(config, members: int, episodes: int) -> float:
     sharded over every device as `sweep` shards its members (median of 3 runs after a warm-up)."""
     import jax
 
-    from rljax import sweep
+    from rljax.runtime import sweep
     from rljax.algos import ppo
 
     sharding = sweep.member_sharding()

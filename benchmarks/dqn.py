@@ -29,7 +29,7 @@ import rljax  # noqa: E402
 from _common import finish, provenance  # noqa: E402
 from _common import summarize as summary  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
-from rljax.evaluate import episode_returns  # noqa: E402
+from rljax.core.evaluate import episode_returns  # noqa: E402
 
 
 CPU_SECONDS: dict[str, float] = {}
@@ -202,7 +202,7 @@ def main() -> None:
     out = Path(args.out) if args.out else ROOT / "results" / f"dqn_{args.env}.json"
     result = {
         "env_id": args.env,
-        "config": rljax.config.to_dict(config),
+        "config": rljax.core.config.to_dict(config),
         "num_seeds": args.seeds,
         "eval_episodes": args.eval_episodes,
         "provenance": provenance(args.purejaxrl),

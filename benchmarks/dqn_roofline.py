@@ -37,9 +37,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import _common  # noqa: E402
-from rljax import replay  # noqa: E402
+from rljax.core import replay  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 POOL = 64  # distinct batches the gradient-only loop cycles through
 

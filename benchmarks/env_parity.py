@@ -22,7 +22,7 @@ sys.path.insert(0, ROOT)
 
 import jax  # noqa: E402
 
-from rljax import machine  # noqa: E402
+from rljax.tools import machine  # noqa: E402
 from tests import test_envs_classic as classic  # noqa: E402
 from tests.test_envs import POLICIES, compare_with_gymnasium  # noqa: E402
 

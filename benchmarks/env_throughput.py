@@ -6,7 +6,7 @@ Each implementation steps N environments with uniformly random actions, auto-res
   reported apart from run time (one call per round, `block_until_ready`).
 - rljax-step-batch: the same scan over `env.step_batch` (N envs in one call, auto-reset states
   drawn only for the envs whose episode ended), the counterpart of Gymnasium's numpy vector env.
-- rljax-rollout: the same steps through `rljax.rollout.rollout` (what training uses), in blocks
+- rljax-rollout: the same steps through `rljax.core.rollout.rollout` (what training uses), in blocks
   of 128 steps whose actions and step keys are drawn before each block's scan, and the auto-reset
   states too below `rollout.RESETS_WHERE_DONE_MIN_ENVS` envs (from there on `step_batch`).
 - Gymnasium: `make_vec(id, N, vectorization_mode="sync")` (a Python loop over N envs),
@@ -25,7 +25,7 @@ the host's drift falls on all of them alike.
 
 Prints a table and writes results/env_throughput.json (provenance: command, commit, versions,
 machine, load before and after; every figure). `--reset-crossover` instead times
-`rljax.rollout.rollout` with every env's reset drawn ahead against resets drawn where an episode
+`rljax.core.rollout.rollout` with every env's reset drawn ahead against resets drawn where an episode
 ended, both compiled in one process and timed alternating, and writes
 results/env_reset_crossover.json: where `rollout.RESETS_WHERE_DONE_MIN_ENVS` comes from.
 """
@@ -46,12 +46,12 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rljax import machine as provenance_lib  # noqa: E402
+from rljax.tools import machine as provenance_lib  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
 JAX_IMPLS = ("rljax", "rljax-step-batch", "rljax-rollout", "gymnax")
-ROLLOUT_BLOCK = 128  # steps per rljax.rollout call in "rljax-rollout" (its draws are per call)
+ROLLOUT_BLOCK = 128  # steps per rljax.core.rollout call in "rljax-rollout" (its draws are per call)
 GYM_IMPLS = ("gymnasium-sync", "gymnasium-vector", "gymnasium-single")
 
 
@@ -109,10 +109,10 @@ def random_rollout(
 
 
 def library_rollout(env: Any, params: Any, num_envs: int, num_steps: int) -> Callable:
-    """`run(key)` as `random_rollout`, through `rljax.rollout.rollout`: blocks of
+    """`run(key)` as `random_rollout`, through `rljax.core.rollout.rollout`: blocks of
     ROLLOUT_BLOCK steps, each drawing its actions and auto-reset states before its scan (what
     training does). Steps `num_steps` rounded down to whole blocks (at least one)."""
-    from rljax.rollout import init_runner, rollout
+    from rljax.core.rollout import init_runner, rollout
 
     block = min(num_steps, ROLLOUT_BLOCK)
     num_blocks = max(1, num_steps // block)
@@ -204,10 +204,10 @@ CROSSOVER_NUM_ENVS = (16, 64, 128, 256, 512, 1024, 4096)
 def measure_crossover(
     env_id: str, num_envs: int, num_steps: int, repeats: int
 ) -> dict[str, Any]:
-    """`rljax.rollout.rollout` at `num_envs` with every reset drawn ahead ("ahead") and with
+    """`rljax.core.rollout.rollout` at `num_envs` with every reset drawn ahead ("ahead") and with
     resets drawn where an episode ended ("where-done"): same episodes, env steps/s of each
     (best of `repeats` calls, alternating)."""
-    from rljax import rollout as rollout_lib
+    from rljax.core import rollout as rollout_lib
 
     env, params = make_jax_env("rljax-rollout", env_id)
     key = jax.random.key(0)
@@ -365,8 +365,8 @@ def print_table(results: list[dict[str, Any]]) -> None:
             f"{'-' if c is None else f'{c:.2f}':>9}"
         )
     print("ratios are rljax's steps/s over the other's (batch/vec: env.step_batch's, roll/vec: "
-          "rljax.rollout's); compile s is rljax's XLA compile time; batch = env.step_batch, one "
-          "call per step; rollout = rljax.rollout, randomness drawn per 128-step block")
+          "rljax.core.rollout's); compile s is rljax's XLA compile time; batch = env.step_batch, one "
+          "call per step; rollout = rljax.core.rollout, randomness drawn per 128-step block")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -15,7 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jax  # noqa: E402
 
 import rljax  # noqa: E402
-from rljax import plotting, render  # noqa: E402
+from rljax.tools import plotting
+from rljax.tools import render  # noqa: E402
 
 
 def main() -> None:

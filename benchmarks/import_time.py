@@ -61,7 +61,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "import_time.json")
     args = parser.parse_args()
 
-    from rljax import machine
+    from rljax.tools import machine
 
     provenance = machine.provenance()
     samples: dict[str, list[dict]] = {name: [] for name in CASES}

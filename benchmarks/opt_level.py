@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """rljax's training programs compiled with XLA's default options and with rljax's own
-(`rljax.cache.compiler_options()`: LLVM -O2 instead of -O3): compile time, run time, same bits?
+(`rljax.runtime.cache.compiler_options()`: LLVM -O2 instead of -O3): compile time, run time, same bits?
 
     python benchmarks/opt_level.py [--repeats 3] [--seeds 1 8]
     python benchmarks/opt_level.py --ir-sizes --seeds 8   # what LLVM makes of each program
@@ -38,7 +38,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import _common  # noqa: E402
-from rljax import cache  # noqa: E402
+from rljax.runtime import cache  # noqa: E402
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
 
 CONFIGS = {

@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 import _common  # noqa: E402
 import rljax  # noqa: E402
 from rljax.algos import ppo  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 
 # ---------------------------------------------------------------------------------------------

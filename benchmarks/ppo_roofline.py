@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 
 import _common  # noqa: E402
 from rljax.algos import ppo  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 SEED_COUNTS = (1, 8)
 

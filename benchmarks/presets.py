@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
     use_cpu_cores()
@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 from _common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
-from rljax import plotting  # noqa: E402
+from rljax.tools import plotting  # noqa: E402
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
 from rljax.cli import learning_curve  # noqa: E402
 

@@ -26,8 +26,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rljax.algos import q_learning as ql  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
-from rljax import machine  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
+from rljax.tools import machine  # noqa: E402
 
 CONFIGS = {
     "4x4": ql.Config(map_name="4x4", total_timesteps=400_000),

@@ -2,7 +2,7 @@
 
 The quick run trains QUICK_SEEDS seeds per cell at QUICK_BUDGETS. This trains GROUPS x QUICK_SEEDS
 seeds per cell in one program per (env, algorithm), cuts them into GROUPS disjoint groups of
-QUICK_SEEDS, and gives every group the quick run's verdicts (rljax.experiment.claims): a group is
+QUICK_SEEDS, and gives every group the quick run's verdicts (rljax.tools.lecture.claims): a group is
 a quick run with other seed keys. Writes results/quick_verdicts.json: per claim, every group's
 verdict and how many groups decided it (a verdict other than "undecided").
 
@@ -22,7 +22,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 
 from benchmarks._common import RESULTS_DIR, write_json  # noqa: E402
-from rljax import experiment, machine  # noqa: E402
+from rljax.tools import lecture as experiment
+from rljax.tools import machine  # noqa: E402
 
 
 def main() -> None:

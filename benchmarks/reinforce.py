@@ -21,8 +21,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rljax import machine, reinforce  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax import reinforce
+from rljax.tools import machine  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 
 def iqm(x: np.ndarray) -> float:

@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
 from rljax.algos import reinforce  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 
 def noise_weights(x: jax.Array, mask: jax.Array) -> jax.Array:

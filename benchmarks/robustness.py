@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
     use_cpu_cores()

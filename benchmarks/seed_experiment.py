@@ -7,7 +7,7 @@ prints the table and the notes' claims with verdicts. The library side is rljax/
     python benchmarks/seed_experiment.py --quick    # 3 seeds, small budgets (rljax reproduce --quick)
     python benchmarks/seed_experiment.py --reverdict  # today's verdict rules on the stored runs
 
-`--reverdict` trains nothing: it applies rljax.experiment.claims (the verdict rules as they are
+`--reverdict` trains nothing: it applies rljax.tools.lecture.claims (the verdict rules as they are
 now) to the summary stored in OUT_DIR/seed_experiment.json and rewrites its claims and report,
 recording that it did.
 """
@@ -20,7 +20,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from rljax import experiment  # noqa: E402
+from rljax.tools import lecture as experiment  # noqa: E402
 
 
 def reverdict(path: str) -> None:

@@ -30,7 +30,7 @@ import jax  # noqa: E402
 
 import _common  # noqa: E402
 from rljax.algos import dqn, ppo  # noqa: E402
-from rljax.config import to_dict  # noqa: E402
+from rljax.core.config import to_dict  # noqa: E402
 
 DEFAULT_TIMESTEPS = {"ppo": 204_800, "dqn": 100_000}
 

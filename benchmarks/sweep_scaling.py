@@ -1,7 +1,7 @@
 """Aggregate env steps/s of PPO and DQN seed sweeps on 1 vs 2 CPU devices, and sweep memory.
 
 Each measurement runs in a fresh process (XLA's device count is fixed when jax starts):
-`--xla_force_host_platform_device_count=D` splits this CPU into D devices and `rljax.sweep`
+`--xla_force_host_platform_device_count=D` splits this CPU into D devices and `rljax.runtime.sweep`
 shards the vmapped seeds over them. Writes results/sweep_scaling.json.
 
     python benchmarks/sweep_scaling.py [--seeds 8 32] [--ppo-steps 100000] [--dqn-steps 100000]
@@ -28,7 +28,8 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
     import jax
     import numpy as np
 
-    from rljax import algos, sweep
+    from rljax import algos
+    from rljax.runtime import sweep
 
     algo = algos.get(algo_name)
     # DQN at PureJaxRL's config, as the speed comparisons use
@@ -89,7 +90,7 @@ def main() -> None:
         return
 
     sys.path.insert(0, ROOT)
-    from rljax import machine
+    from rljax.tools import machine
 
     provenance = machine.provenance()
     rows = []

@@ -11,7 +11,7 @@ rounds; the median per iteration is printed with the largest difference of the v
 policy loss from rljax's own (the variants compute the same function). The network variants
 replace only how the actor-critic's forward is written, with the same parameters:
 - flax Dense: `x @ kernel + bias` per layer, what nn.Dense computes (rljax before its Linear);
-- narrow heads only / transposed weight gradient only: one of rljax.networks.linear's two paths;
+- narrow heads only / transposed weight gradient only: one of rljax.core.networks.linear's two paths;
 - merged first layer: actor and critic first layers as one [obs, 128] product;
 - stacked actor-critic: hidden layers as one batched [2, B, 64] x [2, 64, 64] product;
 - block-diagonal actor-critic: one [B, 128] x [128, 128] product per layer.
@@ -33,7 +33,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import optax  # noqa: E402
 
-from rljax import networks  # noqa: E402
+from rljax.core import networks  # noqa: E402
 from rljax.algos import ppo  # noqa: E402
 
 

@@ -2,7 +2,7 @@
 
 Environments (`make`), algorithms (`ppo`, `reinforce`, `dqn`, `q_learning`), sweeps (`sweep`)
 and the tools around them. Submodules load on first use, so `import rljax` stays cheap and does not import jax
-(which lets `rljax.devices.use_cpu_cores()` set XLA flags before jax starts).
+(which lets `rljax.runtime.devices.use_cpu_cores()` set XLA flags before jax starts).
 """
 
 from __future__ import annotations
@@ -10,25 +10,25 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+from rljax._version import __version__
 
 _SUBMODULES = {
     "envs": "rljax.envs",
-    "rollout": "rljax.rollout",
-    "returns": "rljax.returns",
-    "networks": "rljax.networks",
-    "replay": "rljax.replay",
+    "rollout": "rljax.core.rollout",
+    "returns": "rljax.core.returns",
+    "networks": "rljax.core.networks",
+    "replay": "rljax.core.replay",
     "ppo": "rljax.algos.ppo",
     "reinforce": "rljax.algos.reinforce",
     "dqn": "rljax.algos.dqn",
     "q_learning": "rljax.algos.q_learning",
-    "sweep": "rljax.sweep",
-    "evaluate": "rljax.evaluate",
-    "checkpoint": "rljax.checkpoint",
-    "plotting": "rljax.plotting",
-    "render": "rljax.render",
-    "devices": "rljax.devices",
-    "cache": "rljax.cache",
+    "sweep": "rljax.runtime.sweep",
+    "evaluate": "rljax.core.evaluate",
+    "checkpoint": "rljax.runtime.checkpoint",
+    "plotting": "rljax.tools.plotting",
+    "render": "rljax.tools.render",
+    "devices": "rljax.runtime.devices",
+    "cache": "rljax.runtime.cache",
 }
 
 
@@ -40,11 +40,11 @@ def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
 
 
 def enable_compilation_cache(path: Any = None) -> str | None:
-    """Turn on JAX's persistent compilation cache (see `rljax.cache.enable_compilation_cache`).
+    """Turn on JAX's persistent compilation cache (see `rljax.runtime.cache.enable_compilation_cache`).
 
     Off unless called; the `rljax` command line turns it on by default. Returns the folder.
     """
-    from rljax.cache import enable_compilation_cache as enable
+    from rljax.runtime.cache import enable_compilation_cache as enable
 
     return enable(path)
 

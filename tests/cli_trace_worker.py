@@ -6,8 +6,15 @@
 
 import sys
 
-from rljax import algos, cli
-from tests import stored_program_worker as worker
+from rljax.runtime import cache
+
+# What `rljax` does before anything imports jax (cli.main, through quiet_xla_cpu_cache_logs): this
+# worker imports jax first (to count traces), which would otherwise let XLA:CPU's per-load log
+# lines through on a host whose CPU features the AOT loader reports (jax issue 38445).
+cache.quiet_xla_cpu_cache_logs()
+
+from rljax import algos, cli  # noqa: E402
+from tests import stored_program_worker as worker  # noqa: E402
 
 if __name__ == "__main__":
     argv = sys.argv[1:]

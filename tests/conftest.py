@@ -65,7 +65,7 @@ _OWNED_CACHE = None
 if _SUITE_CACHE_VAR not in os.environ:
     _OWNED_CACHE = os.environ[_SUITE_CACHE_VAR] = tempfile.mkdtemp(prefix="rljax-suite-cache-")
 if os.environ[_SUITE_CACHE_VAR]:
-    from rljax.cache import enable_compilation_cache
+    from rljax.runtime.cache import enable_compilation_cache
 
     enable_compilation_cache(os.environ[_SUITE_CACHE_VAR])
 

@@ -11,14 +11,14 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
 
 use_cpu_cores(2)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rljax import experiment  # noqa: E402
+from rljax.tools import lecture as experiment  # noqa: E402
 from rljax.algos import q_learning  # noqa: E402
 from tests.tiny import tiny_config  # noqa: E402
 

@@ -1,5 +1,5 @@
 """Runs in a fresh process for tests/test_cache.py: compiles a program through
-`rljax.cache.compile_stored` (or a tiny experiment grid), then prints one JSON line with how
+`rljax.runtime.cache.compile_stored` (or a tiny experiment grid), then prints one JSON line with how
 many times the Python function was traced and a digest of the result's bytes.
 
     python -m tests.stored_program_worker unit|grid CACHE_DIR   (CACHE_DIR "" : no cache)
@@ -14,7 +14,7 @@ import sys
 import jax
 import numpy as np
 
-from rljax import cache
+from rljax.runtime import cache
 
 traces = 0
 
@@ -65,7 +65,7 @@ def unit() -> dict:
 def grid() -> dict:
     """experiment.run_grids on a tiny grid (tabular Q-learning, the cheapest program to build:
     the path is the same for every algorithm) of two learning rates x two seeds."""
-    from rljax import experiment
+    from rljax.tools import lecture as experiment
     from rljax.algos import q_learning
     from tests.tiny import tiny_config
 

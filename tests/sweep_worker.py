@@ -12,7 +12,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from rljax.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
 
 MODE = sys.argv[1]
 # the device count, kept beside the suite's own XLA flags (tests/conftest.py) that this inherits
@@ -28,7 +28,7 @@ if MODE == "distributed":
 
 import numpy as np  # noqa: E402
 
-from rljax import sweep  # noqa: E402
+from rljax.runtime import sweep  # noqa: E402
 from rljax.algos import dqn  # noqa: E402
 from tests.tiny import tiny_config  # noqa: E402
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from rljax import cache
+from rljax.runtime import cache
 from tests.tiny import tiny_flags
 
 ROOT = Path(__file__).resolve().parents[1]

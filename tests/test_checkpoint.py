@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from rljax import checkpoint
+from rljax.runtime import checkpoint
 from rljax.algos import dqn, ppo
 from tests.tiny import raw, tiny_config
 

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rljax import checkpoint, cli
-from rljax import sweep as sweep_lib
+from rljax import cli
+from rljax.runtime import checkpoint
+from rljax.runtime import sweep as sweep_lib
 from rljax.algos import ppo, q_learning
 from tests.tiny import tiny_config, tiny_flags
 

@@ -12,7 +12,9 @@ import pytest
 from gymnax.environments import spaces
 from PIL import Image, ImageSequence
 
-from rljax import checkpoint, cli, render
+from rljax import cli
+from rljax.runtime import checkpoint
+from rljax.tools import render
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("cli_continuous")]  # one worker runs its module fixtures
 

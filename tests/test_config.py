@@ -1,4 +1,4 @@
-"""rljax.config on a toy Config: static/leaf split, validation messages, dict round trip, stack."""
+"""rljax.core.config on a toy Config: static/leaf split, validation messages, dict round trip, stack."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rljax import config as config_lib
-from rljax.config import config_dataclass, leaf, static
+from rljax.core import config as config_lib
+from rljax.algos.registry import check_env_id
+from rljax.core.config import config_dataclass, leaf, static
 
 
 def _define_toy() -> type:
@@ -106,17 +107,17 @@ def test_check_choice_lists_every_allowed_value():
 
 
 def test_check_env_id_accepts_rljax_and_gymnax_ids_only():
-    config_lib.check_env_id(Toy())
-    config_lib.check_env_id(Toy(env_id="Acrobot-v1"))
-    config_lib.check_env_id(Toy(env_id="MountainCar-v0"))  # gymnax's registry
+    check_env_id(Toy())
+    check_env_id(Toy(env_id="Acrobot-v1"))
+    check_env_id(Toy(env_id="MountainCar-v0"))  # gymnax's registry
     with pytest.raises(ValueError) as error:
-        config_lib.check_env_id(Toy(env_id="NoSuchEnv-v0"))
+        check_env_id(Toy(env_id="NoSuchEnv-v0"))
     message = str(error.value)
     assert message.startswith("Toy.env_id = 'NoSuchEnv-v0' is invalid: not a known environment id")
     assert "'CartPole-v1', 'Acrobot-v1'" in message
     assert message.endswith("gymnax's registry the rest")
     with pytest.raises(ValueError, match="Toy.env_id = 3 is invalid"):
-        config_lib.check_env_id(Toy(env_id=3))
+        check_env_id(Toy(env_id=3))
 
 
 @pytest.mark.parametrize("value", [1, 7, np.int64(2), np.int32(5)])

@@ -18,10 +18,10 @@ from gymnax.environments import spaces
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from probe_envs import ProbeEnv
-from rljax import policies
+from rljax.core import policies
 from rljax.algos import dqn, ppo, q_learning, reinforce
 from rljax.envs import register
-from rljax.networks import ActorCritic, flatten_observations
+from rljax.core.networks import ActorCritic, flatten_observations
 
 
 # ---------------------------------------------------------------------------------------------
@@ -260,7 +260,7 @@ register("Probe-DictObservation-v0", DictObservation)
             lambda: q_learning.Config(env_id="Breakout-MinAtar"),
             "Config.env_id = 'Breakout-MinAtar' is invalid for Q-learning: its observation space "
             "is Box(low=0, high=1, shape=(10, 10, 4)) and Q-learning reads only Discrete "
-            "observation spaces; algorithms that can run 'Breakout-MinAtar': PPO, REINFORCE, DQN",
+            "observation spaces; algorithms that can run 'Breakout-MinAtar': DQN, PPO, REINFORCE",
         ),
         (
             lambda: ppo.Config(env_id="Probe-DictActions-v0"),

@@ -13,10 +13,10 @@ import pytest
 
 import dqn_probe_envs  # noqa: F401  (registers the probe environments)
 import rljax
-from rljax import replay
+from rljax.core import replay
 from rljax.algos import dqn
-from rljax.config import stack
-from rljax.rollout import init_runner, step_envs
+from rljax.core.config import stack
+from rljax.core.rollout import init_runner, step_envs
 
 # 100 iterations of 2 vectorised steps of 2 envs; learning from 40 env steps, target every 16.
 TINY = dqn.Config(
@@ -375,7 +375,7 @@ def test_invalid_config_raises_naming_the_field(field, value):
 
 def test_config_round_trips_through_a_dict():
     config = dqn.Config(double_dqn=True, loss="huber", learning_rate=1e-3)
-    assert rljax.config.from_dict(dqn.Config, rljax.config.to_dict(config)) == config
+    assert rljax.core.config.from_dict(dqn.Config, rljax.core.config.to_dict(config)) == config
 
 
 @pytest.mark.timeout(120)
@@ -596,7 +596,7 @@ def test_drawn_noise_is_what_epsilon_greedy_draws_from_the_same_key():
 def test_a_run_does_not_depend_on_how_many_iterations_draw_at_once(monkeypatch, block_size):
     """Block 1 draws every iteration's numbers in that iteration, as a loop would; any block
     size gives the same run bit for bit (the default block is DRAW_BLOCK)."""
-    from rljax import training
+    from rljax.core import training
 
     whole = jax.jit(dqn.train)(jax.random.key(4), TINY)
     monkeypatch.setattr(training, "DRAW_BLOCK", block_size)

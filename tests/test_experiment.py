@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from rljax import experiment
+from rljax.tools import lecture as experiment
 
 
 def test_running_mean_averages_the_previous_window_of_episodes():
@@ -489,7 +489,7 @@ def test_only_rljax_algorithms_get_stored_programs(monkeypatch):
 
     import jax
 
-    from rljax import cache
+    from rljax.runtime import cache
     from rljax.algos import q_learning
     from tests.tiny import tiny_config
 

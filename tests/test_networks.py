@@ -1,4 +1,4 @@
-"""rljax.networks.linear: a dense layer computed for speed must be a dense layer, values and
+"""rljax.core.networks.linear: a dense layer computed for speed must be a dense layer, values and
 gradients, for every shape the algorithms give it."""
 
 import chex
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rljax import networks
+from rljax.core import networks
 
 
 def reference(x, kernel, bias):

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rljax import plotting
-from rljax._atomic import atomic_write
+from rljax.tools import plotting
+from rljax.runtime.atomic import atomic_write
 
 
 # --------------------------------------------------------------------------- bootstrap_ci

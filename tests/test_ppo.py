@@ -13,7 +13,7 @@ import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from rljax.algos import ppo
-from rljax.config import stack
+from rljax.core.config import stack
 
 pytestmark = pytest.mark.xdist_group("ppo")  # one worker runs its module fixtures
 

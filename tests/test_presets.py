@@ -8,7 +8,7 @@ import pytest
 
 from rljax import cli
 from rljax.algos import dqn, ppo, reinforce
-from rljax.config import tuned_config
+from rljax.core.config import tuned_config
 
 # The environments each issue asks a preset for (issue 12: CartPole, Acrobot, MountainCar;
 # issue 13: Pendulum, MountainCarContinuous).

@@ -13,7 +13,7 @@ import pytest
 
 import rljax
 from rljax.algos import q_learning as ql
-from rljax.config import stack
+from rljax.core.config import stack
 
 # One small config for the contract tests, so its programs compile once per test session.
 SMALL = ql.Config(total_timesteps=2_000, num_envs=4, num_steps=10)

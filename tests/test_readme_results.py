@@ -1,6 +1,6 @@
 """README's figures against the results files they are quoted from (benchmarks/readme_figures.py,
 which also rewrites them: `python benchmarks/readme_figures.py --write`), and the provenance block
-(rljax.machine.provenance) that every results file carries.
+(rljax.tools.machine.provenance) that every results file carries.
 
 To re-point a figure after regenerating results, edit its entry in benchmarks/readme_figures.py.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 import rljax
-from rljax import machine
+from rljax.tools import machine
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

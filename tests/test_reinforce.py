@@ -17,8 +17,8 @@ from gymnax.environments import environment, spaces
 
 import rljax
 from rljax import reinforce
-from rljax.config import stack
-from rljax.networks import PolicyNetwork
+from rljax.core.config import stack
+from rljax.core.networks import PolicyNetwork
 
 
 # --- probe environments (gymnax 1.0 API, registered under ids of their own) -------------------
@@ -144,7 +144,7 @@ def policy_gradient(key, config, params, weights_fn):
         batch = reinforce.collect_episodes(key, config, params, env, env_params)
 
         def loss(p):
-            log_probs = rljax.networks.categorical_log_prob(net.apply(p, batch.obs), batch.action)
+            log_probs = rljax.core.networks.categorical_log_prob(net.apply(p, batch.obs), batch.action)
             return reinforce.policy_gradient_loss(
                 log_probs, weights_fn(batch), batch.mask, config.gamma, config.discount_weighting
             )
@@ -278,7 +278,7 @@ def test_baseline_is_fit_to_returns_completed_from_v_only_at_a_time_limit_cut(bo
     reached = np.asarray(batch.reached_limit)
     assert reached.any() and (~reached & (lengths == 5)).any()  # both kinds of length-5 episode
     assert np.all(lengths[reached] == 5)
-    value_net = rljax.networks.ValueNetwork(config.value_hidden, config.activation)
+    value_net = rljax.core.networks.ValueNetwork(config.value_hidden, config.activation)
     v = float(value_net.apply(state.params["value"], jnp.ones((1,))))  # every obs is [1.0]
     t = np.arange(5)[:, None]
     remaining = lengths[None, :] - t
@@ -332,7 +332,7 @@ def test_divergence_is_flagged_and_isolated_in_a_stacked_sweep():
     state, metrics = sweep([0.01, 1e3])
     _, reference = sweep([0.01, 0.01])
     assert bool(metrics["diverged"][1, -1]) and not bool(metrics["diverged"][0, -1])
-    assert rljax.training.all_finite(jax.tree.map(lambda x: x[1], state.params))
+    assert rljax.core.training.all_finite(jax.tree.map(lambda x: x[1], state.params))
     for name in metrics:
         np.testing.assert_array_equal(metrics[name][0], reference[name][0], err_msg=name)
 
@@ -489,7 +489,7 @@ def test_entropy_bonus_adds_minus_ent_coef_times_the_entropy_sum_per_episode_to_
 def test_a_config_saved_before_the_new_fields_loads_as_the_program_it_ran():
     """Run folders and checkpoints written before `ent_coef` and `bootstrap_truncation` existed
     ran without the bonus and the bootstrap; loading them must not switch today's defaults on."""
-    from rljax.config import from_dict, to_dict
+    from rljax.core.config import from_dict, to_dict
 
     saved = to_dict(reinforce.Config(num_envs=8))
     del saved["ent_coef"], saved["bootstrap_truncation"]

@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 import rljax
-from rljax import render
+from rljax.tools import render
 from rljax.envs.acrobot import EnvState as AcrobotState
 from rljax.envs.cartpole import EnvState as CartPoleState
 
@@ -171,7 +171,7 @@ def test_drawing_never_imports_pygame():
         "    env, params = rljax.make(env_id)\n"
         "    _, state = env.reset(jax.random.key(0), params)\n"
         "    assert render.render_frame(env_id, state).ndim == 3\n"
-        "assert 'pygame' not in sys.modules, 'rljax.render imported pygame'\n"
+        "assert 'pygame' not in sys.modules, 'rljax.tools.render imported pygame'\n"
     )
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import rljax
-from rljax import render
+from rljax.tools import render
 from rljax.envs.continuous_mountain_car import EnvState as ContinuousCarState
 from rljax.envs.mountain_car import EnvState as CarState
 from rljax.envs.pendulum import EnvState as PendulumState

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rljax import replay, rollout
+from rljax.core import replay
+from rljax.core import rollout
 
 
 def _items(start: int, count: int) -> replay.Experience:
@@ -95,7 +96,7 @@ def test_buffer_is_vmappable_over_seeds_with_independent_samples():
 
 
 def test_experience_from_transition_keeps_the_real_next_observation():
-    from rljax.rollout import Transition
+    from rljax.core.rollout import Transition
 
     transition = Transition(
         obs=jnp.zeros((2, 1)), action=jnp.zeros((2,), jnp.int32), reward=jnp.ones((2,)),
@@ -108,7 +109,7 @@ def test_experience_from_transition_keeps_the_real_next_observation():
 
 
 def test_experience_from_transition_keeps_every_field():
-    from rljax.rollout import Transition
+    from rljax.core.rollout import Transition
 
     transition = Transition(
         obs=jnp.array([[1.0], [2.0]]), action=jnp.array([3, 4], jnp.int32),

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rljax.returns import discounted_returns, gae
+from rljax.core.returns import discounted_returns, gae
 
 # Two environments, three steps. Env 0 terminates at t=1; env 1 is truncated at t=0.
 REWARDS = jnp.array([[1.0, 1.0], [1.0, 2.0], [1.0, 3.0]])

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import rljax
-from rljax import rollout as rollout_lib
+from rljax.core import rollout as rollout_lib
 from rljax.envs._common import draw_where
-from rljax.rollout import init_runner, mean_completed, rollout, step_envs
+from rljax.core.rollout import init_runner, mean_completed, rollout, step_envs
 
 
 def random_policy(num_actions):

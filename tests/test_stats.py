@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
-from rljax import stats
+from rljax.core import stats
 
 
 def test_iqm_of_eight_scores_averages_the_middle_four():

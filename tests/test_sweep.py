@@ -11,7 +11,7 @@ import jax
 import numpy as np
 import pytest
 
-from rljax import sweep
+from rljax.runtime import sweep
 from rljax.algos import ppo, q_learning
 from tests.tiny import tiny_config
 
@@ -161,7 +161,7 @@ def test_two_sweeps_of_the_same_kind_trace_and_compile_once():
 def test_a_sweep_compiles_with_rljax_compiler_options(monkeypatch):
     """sweep's program goes to XLA with `cache.compiler_options()`: one XLA does not know
     reaches XLA and is refused."""
-    from rljax import cache
+    from rljax.runtime import cache
 
     monkeypatch.setattr(cache, "compiler_options", lambda: {"xla_rljax_test_no_such_option": True})
     with pytest.raises(Exception, match="xla_rljax_test_no_such_option"):

@@ -1,4 +1,4 @@
-"""rljax.training.scan_iterations: random numbers drawn ahead in blocks, as if drawn one by one."""
+"""rljax.core.training.scan_iterations: random numbers drawn ahead in blocks, as if drawn one by one."""
 
 import os
 
@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rljax import training
+from rljax.core import training
 
 
 

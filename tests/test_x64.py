@@ -12,9 +12,9 @@ from pathlib import Path
 import jax
 import pytest
 
-from rljax import checkpoint
+from rljax.runtime import checkpoint
 from rljax.algos import ppo
-from rljax.config import to_dict
+from rljax.core.config import to_dict
 from tests.tiny import tiny_config
 
 WORKER = Path(__file__).with_name("x64_worker.py")

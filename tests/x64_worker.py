@@ -20,7 +20,9 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from rljax import checkpoint, cli, sweep  # noqa: E402
+from rljax import cli
+from rljax.runtime import checkpoint
+from rljax.runtime import sweep  # noqa: E402
 from rljax.algos import dqn, ppo, q_learning, reinforce  # noqa: E402
 from tests.tiny import tiny_config, tiny_flags  # noqa: E402
 

@@ -28,12 +28,12 @@ import jax
 import jax.numpy as jnp
 import optax
 
-import rljax
-from rljax import replay
-from rljax.config import (
+from rljax.envs import make
+from rljax.core import replay
+from rljax.algos.registry import check_env_id
+from rljax.core.config import (
     Preset,
     tuned_config,
-    check_env_id,
     check,
     check_bool,
     check_choice,
@@ -43,10 +43,10 @@ from rljax.config import (
     leaf,
     static,
 )
-from rljax.evaluate import episode_returns
-from rljax.networks import QNetwork
-from rljax.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
-from rljax.training import guarded_update, scan_iterations, sum_is_finite
+from rljax.core.evaluate import episode_returns
+from rljax.core.networks import QNetwork
+from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
+from rljax.core.training import guarded_update, scan_iterations, sum_is_finite
 
 LOSSES = ("mse", "huber")
 
@@ -385,7 +385,7 @@ def td_loss(
 
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh run: network and target (equal), Adam state, reset envs, an empty buffer."""
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     network = _network_for(config, env, env_params)
     param_key, env_key, rng = jax.random.split(rng, 3)
     obs_shape = env.observation_space(env_params).shape
@@ -570,7 +570,7 @@ def run(
     q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts); with
     `gradient_steps` > 1 they are the means over the iteration's gradient steps.
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     network = _network_for(config, env, env_params)
 
     return scan_iterations(
@@ -603,7 +603,7 @@ def act(
 
     Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     q_values = _network_for(config, env, env_params).apply(state.params, obs)
     if greedy:
         return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
@@ -622,6 +622,6 @@ def evaluate(
 
     greedy: argmax Q. Otherwise epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy, epsilon)  # noqa: E731
     return episode_returns(key, policy, state, env, env_params, num_episodes)

@@ -5,7 +5,7 @@ that bootstrap from V(final observation) at a time-limit truncation, then takes
 `update_epochs` passes of minibatch Adam over the batch on one of three surrogate objectives:
 "clip" (L^CLIP), "kl_penalty" (the PPO paper's adaptive KL penalty) or "none" (r·A).
 
-The policy head comes from the env's action space (`rljax.policies`): categorical for
+The policy head comes from the env's action space (`rljax.core.policies`): categorical for
 Discrete, Gaussian with a learned state-independent log-std for a 1-D Box, whose samples are
 clipped to the bounds for the env while the log-prob is of the unclipped sample.
 """
@@ -19,10 +19,10 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from rljax.config import (
+from rljax.algos.registry import check_env_id
+from rljax.core.config import (
     Preset,
     tuned_config,
-    check_env_id,
     check,
     check_choice,
     check_hidden_sizes,
@@ -32,18 +32,18 @@ from rljax.config import (
     static,
 )
 from rljax.envs import make
-from rljax.evaluate import episode_returns
-from rljax.networks import (  # noqa: F401  (the categorical helpers stay importable from here)
+from rljax.core.evaluate import episode_returns
+from rljax.core.networks import (  # noqa: F401  (the categorical helpers stay importable from here)
     ActorCritic,
     categorical_entropy,
     categorical_kl,
     categorical_log_prob,
     categorical_sample,
 )
-from rljax.policies import Categorical, Gaussian, head_for
-from rljax.returns import gae
-from rljax.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
-from rljax.training import all_finite, guarded_update, scan_iterations
+from rljax.core.policies import Categorical, Gaussian, head_for
+from rljax.core.returns import gae
+from rljax.core.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
+from rljax.core.training import all_finite, guarded_update, scan_iterations
 
 OBJECTIVES = ("clip", "kl_penalty", "none")
 
@@ -579,7 +579,7 @@ def run(
 
     Returns the state and metrics with leading axis [num_iterations]. `progress`, if given,
     receives the scalar metrics of about 100 evenly spaced iterations per call (per member under
-    vmap) through `jax.debug.callback` (`rljax.training.scan_iterations`); a program with it is
+    vmap) through `jax.debug.callback` (`rljax.core.training.scan_iterations`); a program with it is
     not written to the persistent compilation cache.
     """
     parts = make_parts(config)

@@ -16,19 +16,19 @@ import numpy as np
 from flax import struct
 
 import rljax.envs
-from rljax.config import (
+from rljax.algos.registry import check_env_id
+from rljax.core.config import (
     check,
     check_choice,
-    check_env_id,
     check_positive_int,
     config_dataclass,
     leaf,
     static,
 )
 from rljax.envs.frozen_lake import MAPS
-from rljax.evaluate import episode_returns
-from rljax.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
-from rljax.training import all_finite, guarded_update, scan_iterations
+from rljax.core.evaluate import episode_returns
+from rljax.core.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
+from rljax.core.training import all_finite, guarded_update, scan_iterations
 
 
 @config_dataclass

@@ -8,7 +8,7 @@ plays ONE complete episode from a fresh reset under the current policy, and the 
     w_t = G_t - V(S_t)         (baseline="value"; V is fit to G_t by least squares)
 
 with G_t = sum_{k>=t} gamma^(k-t) R_{k+1} the exact return-to-go of the episode
-(`rljax.returns.discounted_returns`; with the baseline, a return cut by the time limit is
+(`rljax.core.returns.discounted_returns`; with the baseline, a return cut by the time limit is
 completed from V, below). The gamma^t factor is the textbook's
 (`discount_weighting=True`); most implementations drop it, which `discount_weighting=False` does.
 With `normalize_returns` the weights w_t are shifted and scaled to zero mean and unit standard
@@ -42,7 +42,7 @@ reaches the goal in ~1.5% of episodes, and Adam turns the batches without a succ
 random walk away from exploring) to every one of 32 seeds at -131 or better, on two seed keys
 (results/sweeps/rb_acro_*, with their commands; results/robustness.json for the defaults).
 
-Actions: the policy head comes from the env's action space (`rljax.policies`), categorical for
+Actions: the policy head comes from the env's action space (`rljax.core.policies`), categorical for
 Discrete and Gaussian for a 1-D Box (clipped to the bounds for the env, log-prob of the
 unclipped sample), as in PPO.
 """
@@ -56,11 +56,11 @@ import jax
 import jax.numpy as jnp
 import optax
 
-import rljax.envs
-from rljax.config import (
+from rljax.envs import make
+from rljax.algos.registry import check_env_id
+from rljax.core.config import (
     Preset,
     tuned_config,
-    check_env_id,
     check,
     check_bool,
     check_choice,
@@ -70,12 +70,12 @@ from rljax.config import (
     leaf,
     static,
 )
-from rljax.evaluate import episode_returns
-from rljax.networks import PolicyNetwork, ValueNetwork
-from rljax.policies import Categorical, Gaussian, head_for
-from rljax.returns import discounted_returns
-from rljax.rollout import init_runner, rollout
-from rljax.training import all_finite, guarded_update, scan_iterations
+from rljax.core.evaluate import episode_returns
+from rljax.core.networks import PolicyNetwork, ValueNetwork
+from rljax.core.policies import Categorical, Gaussian, head_for
+from rljax.core.returns import discounted_returns
+from rljax.core.rollout import init_runner, rollout
+from rljax.core.training import all_finite, guarded_update, scan_iterations
 
 
 @config_dataclass
@@ -90,7 +90,7 @@ class Config:
     """
 
     ALGORITHM = "REINFORCE"
-    # What a saved config without these fields ran with (`rljax.config.from_dict`): resuming
+    # What a saved config without these fields ran with (`rljax.core.config.from_dict`): resuming
     # a run saved before they existed continues the same program.
     FIELDS_ADDED_LATER = {"ent_coef": 0.0, "bootstrap_truncation": False}
     ACTION_SPACES = ("Discrete", "Box")  # categorical or Gaussian head
@@ -148,7 +148,7 @@ class Config:
     @property
     def max_steps_in_episode(self) -> int:
         """The env's time limit: the length of the per-update scan."""
-        return int(rljax.make(self.env_id)[1].max_steps_in_episode)
+        return int(make(self.env_id)[1].max_steps_in_episode)
 
     @property
     def steps_per_iteration(self) -> int:
@@ -242,7 +242,7 @@ def _value_optimizer(config: Config) -> optax.GradientTransformation:
 
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh TrainState: initialised networks and optimizers, counters at zero."""
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     _, policy_net, value_net = _networks(config, env, env_params)
     rng, policy_key, value_key = jax.random.split(rng, 3)
     dummy_obs = jnp.zeros(env.observation_space(env_params).shape, jnp.result_type(float))
@@ -496,7 +496,7 @@ def run(
     Besides the scalar metrics, `metrics["episode_returns"]` is float[num_iterations, num_envs]:
     the return of each env's episode in each update (progress gets only the scalar metrics).
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
 
     return scan_iterations(
         lambda s: _iteration(config, env, env_params, s), state, num_iterations, progress
@@ -516,7 +516,7 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
     clipped to the bounds, as in training.
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     head, policy_net, _ = _networks(config, env, env_params)
     return head.act(key, policy_net.apply(state.params["policy"], obs), greedy)
 
@@ -528,6 +528,6 @@ def evaluate(
 
     `greedy` takes the most probable action; otherwise actions are sampled. Jittable, vmappable.
     """
-    env, env_params = rljax.make(config.env_id)
+    env, env_params = make(config.env_id)
     policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy)  # noqa: E731
     return episode_returns(key, policy, state, env, env_params, num_episodes)

@@ -22,9 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from rljax import cache
-from rljax import config as config_lib
-from rljax import stats
+from rljax.runtime import cache
+from rljax.core import config as config_lib
+from rljax.core import stats
 
 MEMBER_AXIS = "members"
 

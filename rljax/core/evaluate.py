@@ -7,7 +7,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from rljax.rollout import init_runner, step_envs
+from rljax.core.rollout import init_runner, step_envs
 
 # act(params, obs [N, *obs_shape], key) -> env action int32[N] or float[N, d] (already clipped)
 Act = Callable[[Any, jax.Array, jax.Array], jax.Array]

@@ -17,10 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 from PIL import Image, ImageDraw
 
-from rljax._atomic import atomic_write
+from rljax.runtime.atomic import atomic_write
 
 # act(params, obs [N, *obs_shape], key) -> action int32[N] (Discrete) or float[N, d] (Box),
-# as in rljax.evaluate
+# as in rljax.core.evaluate
 Act = Callable[[Any, jax.Array, jax.Array], jax.Array]
 
 WHITE = (255, 255, 255)
@@ -264,9 +264,9 @@ def _drawer(env_id: str):
 
 
 def _make(env_id: str) -> tuple[Any, Any]:
-    import rljax  # at call time: rljax's __init__ loads this module lazily
+    from rljax.envs import make
 
-    return rljax.make(env_id)
+    return make(env_id)
 
 
 def _default_params(env_id: str) -> Any:
@@ -356,7 +356,7 @@ def rollout_frames(
 
     `act(params, obs [N, ...], key) -> action` (int32[N] for a Discrete action space, float[N, d]
     for a Box, e.g. an algorithm's `act`) is called with N = 1 (the signature
-    `rljax.evaluate.episode_returns` uses). The episode runs jitted; frames are drawn on host.
+    `rljax.core.evaluate.episode_returns` uses). The episode runs jitted; frames are drawn on host.
     """
     _drawer(env_id)
     if env_params is None:

@@ -7,7 +7,6 @@ metadata; every other field is a numeric leaf, so `jax.vmap` can sweep it.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import numbers
 from typing import Any, Callable, Iterable, NamedTuple
 
@@ -82,84 +81,6 @@ def check_choice(config: Any, name: str, choices: Iterable[Any]) -> None:
             f"{type(config).__name__}.{name} = {value!r} is invalid: allowed values are "
             + ", ".join(repr(c) for c in choices)
         )
-
-
-def check_env_id(config: Any) -> None:
-    """Raise ValueError unless `config.env_id` names an env that `rljax.make` knows and the
-    algorithm can run.
-
-    The algorithm's Config class says what it can run in class attributes: `ALGORITHM` (its
-    name in messages), `ACTION_SPACES` and `OBSERVATION_SPACES` (kinds from
-    `rljax.policies.action_kind` / `observation_kind`: "Discrete", "Box"). A space it cannot
-    act in or read is refused here, before anything is compiled, with the env, the space and the
-    algorithms that can run that env.
-    """
-    from rljax import envs
-
-    name = type(config).__name__
-    if not isinstance(config.env_id, str) or not envs.is_known(config.env_id):
-        raise ValueError(
-            f"{name}.env_id = {config.env_id!r} is invalid: not a known "
-            "environment id; rljax provides " + ", ".join(repr(i) for i in envs.known_ids())
-            + " and gymnax's registry the rest"
-        )
-    if not hasattr(type(config), "ACTION_SPACES"):
-        return
-    kinds = env_space_kinds(config.env_id)
-    algorithm = type(config).ALGORITHM
-    for role, allowed, verb in (
-        ("action", type(config).ACTION_SPACES, "acts only in"),
-        ("observation", type(config).OBSERVATION_SPACES, "reads only"),
-    ):
-        kind, description = kinds[role]
-        if kind in allowed:
-            continue
-        able = [
-            other.ALGORITHM
-            for other in _algorithm_configs()
-            if kinds["action"][0] in other.ACTION_SPACES
-            and kinds["observation"][0] in other.OBSERVATION_SPACES
-            and config.env_id in getattr(other, "ENV_IDS", (config.env_id,))
-        ]
-        raise ValueError(
-            f"{name}.env_id = {config.env_id!r} is invalid for {algorithm}: its {role} space is "
-            f"{description} and {algorithm} {verb} {' or '.join(allowed)} {role} spaces; "
-            + (
-                f"algorithms that can run {config.env_id!r}: {', '.join(able)}"
-                if able
-                else f"no rljax algorithm can run {config.env_id!r}"
-            )
-        )
-
-
-@functools.lru_cache(maxsize=None)
-def env_space_kinds(env_id: str) -> dict[str, tuple[str, str]]:
-    """{"action": (kind, description), "observation": (kind, description)} of an env's spaces.
-
-    Cached: a Config is rebuilt (and so re-validated) every time JAX unflattens it.
-    """
-    from rljax import envs, policies
-
-    try:
-        env, env_params = envs.make(env_id)
-    except Exception as error:  # e.g. gymnax's MNIST bandit, which downloads its data
-        raise ValueError(f"env_id = {env_id!r} is invalid: making it failed ({error})") from None
-    action_space = env.action_space(env_params)
-    observation_space = env.observation_space(env_params)
-    return {
-        "action": (policies.action_kind(action_space), policies.describe_space(action_space)),
-        "observation": (
-            policies.observation_kind(observation_space),
-            policies.describe_space(observation_space),
-        ),
-    }
-
-
-def _algorithm_configs() -> list[type]:
-    """Every registered algorithm's Config class, in registry order."""
-    from rljax import algos
-
-    return [algos.get(name).Config for name in algos.ALGORITHMS]
 
 
 def check_positive_int(config: Any, *names: str) -> None:

@@ -13,8 +13,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from rljax._atomic import atomic_write
-from rljax.stats import bootstrap_ci, iqm, iqm_ci  # noqa: F401 - re-exported
+from rljax.runtime.atomic import atomic_write
+from rljax.core.stats import bootstrap_ci, iqm, iqm_ci  # noqa: F401 - re-exported
 
 # (label, env_steps [seeds, iters] or [iters], returns [seeds, iters])
 Run = tuple[str, np.ndarray, np.ndarray]

@@ -35,7 +35,7 @@ class Experience(NamedTuple):
 
 
 def experience_from_transition(transition: Any, keep_done: bool = False) -> Experience:
-    """The `Experience` fields of a `rljax.rollout.Transition` (any leading shape).
+    """The `Experience` fields of a `rljax.core.rollout.Transition` (any leading shape).
 
     keep_done: also store `done` = terminated | truncated, which `n_step_at` needs.
     """

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Annotated, Any, Callable, Optional
 
-from rljax.machine import machine_info
+from rljax.tools.machine import machine_info
 
 COMMANDS = {
     "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
@@ -238,7 +238,7 @@ def prepare_run_folder(out: str | None, algo: str, env_id: str, overwrite: bool)
 
 
 def write_json(path: Path, data: Any) -> None:
-    from rljax._atomic import atomic_write
+    from rljax.runtime.atomic import atomic_write
 
     text = (json.dumps(data, indent=2, default=_json_default) + "\n").encode()
     atomic_write(path, lambda handle: handle.write(text))
@@ -431,8 +431,8 @@ def _compile_chunk(algo: Any, config: Any, state: Any, size: int, layout: str) -
     import jax
     import jax.numpy as jnp
 
-    from rljax import cache
-    from rljax.config import to_dict
+    from rljax.runtime import cache
+    from rljax.core.config import to_dict
 
     state_leaves, state_tree = jax.tree.flatten(state)
     config_tree = jax.tree.structure(config)
@@ -504,7 +504,7 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
                 target_chunks: int = PROGRESS_CHUNKS) -> tuple[Any, dict, float, float]:
     """vmapped `init` (unless `state` is given) and `run` over seed keys [S], driven from the host.
 
-    The iterations run in chunks (`rljax.training.chunk_sizes`): after each, `progress` is
+    The iterations run in chunks (`rljax.core.training.chunk_sizes`): after each, `progress` is
     updated and `on_chunk(state, metrics so far, iterations done)` may save a checkpoint.
     Chunked runs are bitwise the same as one call of `run`.
     Returns (state [S, ...], metrics [S, iterations], compile seconds, run seconds).
@@ -512,7 +512,7 @@ def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterat
     import jax
     import numpy as np
 
-    from rljax.training import chunk_sizes
+    from rljax.core.training import chunk_sizes
 
     n = config.num_iterations - start_iteration if num_iterations is None else num_iterations
     if state is None:
@@ -551,9 +551,9 @@ def command_train(args: list[str]) -> int:
 
     if not args or args[0].startswith("-"):
         if args and args[0] in ("-h", "--help"):
-            print("usage: rljax train {" + ",".join(algos.ALGORITHMS) + "} [--<Config field> VALUE ...]")
+            print("usage: rljax train {" + ",".join(algos.algorithm_names()) + "} [--<Config field> VALUE ...]")
             return 0
-        raise UsageError("rljax train: name an algorithm: " + ", ".join(algos.ALGORITHMS))
+        raise UsageError("rljax train: name an algorithm: " + ", ".join(algos.algorithm_names()))
     algo_name, rest = args[0], args[1:]
     try:
         algo = algos.get(algo_name)
@@ -635,8 +635,8 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     import jax
     import numpy as np
 
-    from rljax import checkpoint
-    from rljax.config import to_dict
+    from rljax.runtime import checkpoint
+    from rljax.core.config import to_dict
 
     run_info = {
         "algo": algo_name,
@@ -696,7 +696,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     per_seed = returns.mean(axis=1)
     env_steps = int(np.asarray(metrics["env_steps"])[:, -1].sum())
     steps_run = (total - done_before) * steps_per_iteration * options.seeds
-    from rljax import stats
+    from rljax.core import stats
 
     score, low, high = stats.iqm_ci(per_seed)
     rate = steps_run / max(run_s, 1e-9)
@@ -746,7 +746,7 @@ def evaluate_seeds(algo: Any, config: Any, state: Any, num_episodes: int, seed: 
 
 def load_run(folder: str) -> tuple[Path, dict, Any]:
     """(folder, config.json contents, Checkpoint) of a run folder, or UsageError."""
-    from rljax import checkpoint
+    from rljax.runtime import checkpoint
 
     path = Path(folder)
     if not (path / "config.json").is_file():
@@ -788,7 +788,8 @@ def _positional_class(name: str, positional: str, extra: dict[str, tuple[type, A
 
 
 def command_eval(args: list[str]) -> int:
-    from rljax import algos, stats
+    from rljax import algos
+    from rljax.core import stats
 
     values = _parse(
         _positional_class("Eval", "run", {
@@ -816,7 +817,8 @@ def command_eval(args: list[str]) -> int:
 def command_render(args: list[str]) -> int:
     import jax
 
-    from rljax import algos, render
+    from rljax import algos
+    from rljax.tools import render
 
     values = _parse(
         _positional_class("Render", "run", {
@@ -873,7 +875,7 @@ def learning_curve(metrics: dict[str, Any]) -> tuple[Any, Any]:
 
 
 def command_plot(args: list[str]) -> int:
-    from rljax import plotting
+    from rljax.tools import plotting
 
     values = _parse(
         _positional_class("Plot", "runs", {
@@ -908,7 +910,7 @@ def command_plot(args: list[str]) -> int:
 
 
 def command_plot_objective(args: list[str]) -> int:
-    from rljax import plotting
+    from rljax.tools import plotting
 
     values = _parse(
         _options_only("PlotObjective", {
@@ -939,7 +941,7 @@ def _options_only(name: str, extra: dict[str, tuple[type, Any, str]]) -> type:
 
 
 def command_reproduce(args: list[str]) -> int:
-    from rljax import experiment
+    from rljax.tools import lecture as experiment
 
     values = _parse(
         _options_only("Reproduce", {
@@ -967,11 +969,12 @@ def command_sweep(args: list[str]) -> int:
     import jax
     import numpy as np
 
-    from rljax import algos, plotting
-    from rljax import sweep as sweep_lib
+    from rljax import algos
+    from rljax.tools import plotting
+    from rljax.runtime import sweep as sweep_lib
 
     if not args or args[0].startswith("-"):
-        raise UsageError("rljax sweep: name an algorithm: " + ", ".join(algos.ALGORITHMS))
+        raise UsageError("rljax sweep: name an algorithm: " + ", ".join(algos.algorithm_names()))
     algo_name, rest = args[0], args[1:]
     try:
         algo = algos.get(algo_name)
@@ -1003,7 +1006,7 @@ def command_sweep(args: list[str]) -> int:
     except (ValueError, MemoryError) as error:
         shutil.rmtree(folder)
         raise UsageError(f"rljax sweep: {error}") from None
-    from rljax.config import to_dict
+    from rljax.core.config import to_dict
 
     write_json(folder / "config.json", {"algo": algo_name, "config": to_dict(config), "grid": grid,
                                         "seeds": options.seeds, "seed": options.seed,
@@ -1091,7 +1094,7 @@ def _apply_cpu_devices(argv: list[str]) -> list[str]:
         if _runs_several_members(argv) and "xla_force_host_platform_device_count" not in (
             os.environ.get("XLA_FLAGS", "")
         ):
-            from rljax.devices import use_cpu_cores
+            from rljax.runtime.devices import use_cpu_cores
 
             try:
                 use_cpu_cores()
@@ -1103,7 +1106,7 @@ def _apply_cpu_devices(argv: list[str]) -> list[str]:
         count = int(argv[index + 1])
     except (IndexError, ValueError):
         raise UsageError("--cpu-devices needs a positive integer") from None
-    from rljax.devices import use_cpu_cores
+    from rljax.runtime.devices import use_cpu_cores
 
     use_cpu_cores(count)
     return argv[:index] + argv[index + 2:]
@@ -1111,7 +1114,7 @@ def _apply_cpu_devices(argv: list[str]) -> list[str]:
 
 def _apply_cache(argv: list[str]) -> list[str]:
     """The persistent compilation cache, on unless `--no-cache` (any command) or `RLJAX_CACHE_DIR=`."""
-    from rljax import cache
+    from rljax.runtime import cache
 
     if "--no-cache" in argv:
         return [a for a in argv if a != "--no-cache"]

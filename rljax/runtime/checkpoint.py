@@ -26,8 +26,8 @@ import numpy as np
 from flax import serialization
 
 from rljax import algos
-from rljax._atomic import atomic_write
-from rljax.config import from_dict, to_dict
+from rljax.runtime.atomic import atomic_write
+from rljax.core.config import from_dict, to_dict
 
 FORMAT = "rljax-checkpoint"
 VERSION = 1

@@ -30,7 +30,7 @@ PROVENANCE_FIELDS = (
 PUBLIC_HOSTS = ("github.com", "gitlab.com", "bitbucket.org", "codeberg.org")
 """Hosts whose remote URLs name a repository anyone can fetch (others may be local mirrors)."""
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 def _cpu_model() -> str:
@@ -57,9 +57,9 @@ def package_versions() -> dict[str, str | None]:
     """Versions of rljax (the imported package's own) and of `PACKAGES` (None: not installed)."""
     import importlib.metadata as metadata
 
-    import rljax
+    from rljax._version import __version__
 
-    versions: dict[str, str | None] = {"rljax": rljax.__version__}
+    versions: dict[str, str | None] = {"rljax": __version__}
     for package in PACKAGES:
         try:
             versions[package] = metadata.version(package)
@@ -127,7 +127,7 @@ def rljax_source() -> dict[str, Any]:
     The commit is rljax's only where the package folder sits at the top of its git work tree
     (an installed copy inside some other repository reports no commit, with the reason).
     """
-    import rljax
+    from rljax._version import __version__
 
     state = git_state(_PACKAGE_DIR)
     if state["commit"] is not None:
@@ -135,7 +135,7 @@ def rljax_source() -> dict[str, Any]:
         if top != _PACKAGE_DIR.parent:
             state = {"commit": None, "dirty": None,
                      "reason": "the rljax package is not at the top of a git checkout (installed?)"}
-    return {"version": rljax.__version__, **state}
+    return {"version": __version__, **state}
 
 
 def _repository_from_url(url: str) -> str | None:

@@ -3,7 +3,7 @@
 Every network maps observations [..., *obs_shape] to outputs [..., k]; leading axes are free.
 An observation with `obs_ndim` > 1 axes (MinAtar's [10, 10, C]) is flattened to one vector
 first, and a non-float one (bsuite's int32 grids) is cast to float, so an MLP can read it.
-A policy's output is what its head (`rljax.policies`) reads: logits [..., A] for a categorical,
+A policy's output is what its head (`rljax.core.policies`) reads: logits [..., A] for a categorical,
 `GaussianParams(mean, log_std)` [..., d] for a Gaussian (`log_std_init` not None).
 """
 
@@ -16,7 +16,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from rljax.policies import Categorical, GaussianParams
+from rljax.core.policies import Categorical, GaussianParams
 
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": nn.tanh,

@@ -10,7 +10,7 @@ Two details of jax 0.9 decide what is cached:
   to zero so every program is cached (an entry is a few hundred kB to a few MB).
 - a program that contains a host callback (`jax.debug.callback`, e.g. the `progress` hook of
   `algo.run`) is never written to the cache. The command line therefore drives its progress bar
-  from the host between chunks of iterations instead (`rljax.training.run_chunked`).
+  from the host between chunks of iterations instead (`rljax.core.training.run_chunked`).
 
 The XLA cache only skips XLA's compile: jax still traces and lowers the program to find its
 entry, which for a vmapped grid of training runs is most of a warm start (about 1-6 s a grid).
@@ -36,7 +36,7 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable
 
-from rljax._atomic import atomic_write
+from rljax.runtime.atomic import atomic_write
 
 ENV_VAR = "RLJAX_CACHE_DIR"
 
@@ -59,7 +59,7 @@ def default_cache_dir() -> str | None:
 
 def compiler_options() -> dict[str, Any]:
     """The XLA compile options rljax compiles its own programs with; pass them on to compile
-    yours the same way: `jax.jit(ppo.train, compiler_options=rljax.cache.compiler_options())`.
+    yours the same way: `jax.jit(ppo.train, compiler_options=rljax.runtime.cache.compiler_options())`.
 
     `{"xla_backend_optimization_level": 2}`: LLVM -O2 instead of -O3. On XLA:CPU -O3 fully
     unrolls the small loops of jax's threefry kernels, which takes much of a training program's
@@ -166,7 +166,7 @@ def _source_fingerprint() -> str:
     """sha256 of rljax's own source files and of the versions of the libraries it traces
     (read once per process)."""
     digest = hashlib.sha256()
-    root = Path(__file__).resolve().parent
+    root = Path(__file__).resolve().parents[1]  # the rljax package, every subpackage
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0")
         digest.update(path.read_bytes())

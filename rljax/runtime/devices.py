@@ -33,7 +33,7 @@ def use_cpu_cores(count: int | None = None) -> int:
             started = True
         if started:
             raise RuntimeError(
-                "jax has already started its backend; call rljax.devices.use_cpu_cores() "
+                "jax has already started its backend; call rljax.runtime.devices.use_cpu_cores() "
                 "before any jax computation, or set XLA_FLAGS in the shell"
             )
     flags = re.sub(rf"{_FLAG}=\d+", "", os.environ.get("XLA_FLAGS", "")).strip()

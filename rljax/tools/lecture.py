@@ -24,8 +24,8 @@ from typing import Any
 import jax
 import numpy as np
 
-from rljax import machine
-from rljax.config import stack, to_dict
+from rljax.tools import machine
+from rljax.core.config import stack, to_dict
 
 LEARNING_RATES = (0.01, 0.1, 1.0)
 ALGORITHMS = ("reinforce", "reinforce_baseline", "ppo")
@@ -101,7 +101,7 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
     an rljax algorithm's grid goes through `cache.compile_stored`, so with the persistent cache
     on a later process does not trace it again (another module's is traced every time, since
     the stored program's key covers only rljax's own source)."""
-    from rljax import cache
+    from rljax.runtime import cache
 
     seed_data = jax.random.key_data(jax.random.split(key, num_seeds))
     config_leaves, config_tree = jax.tree.flatten(stack(configs))
@@ -116,7 +116,7 @@ def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
     args = (seed_data, *config_leaves)
     if device is not None:
         args = jax.device_put(args, device)
-    spec = {"program": "rljax.experiment.grid", "module": module.__name__,
+    spec = {"program": "rljax.tools.lecture.grid", "module": module.__name__,
             "configs": [to_dict(c) for c in configs], "key_impl": str(jax.random.key_impl(key))}
     start = time.perf_counter()
     if module.__name__.startswith("rljax."):
@@ -180,7 +180,7 @@ def run_grids(cells: list, key: jax.Array, num_seeds: int, seed: int = 0,
     on the other. Run seconds are from dispatch to results either way; overlapped, they overlap
     (and share the cores with) the next grids' compiles. Results do not depend on `overlap`.
 
-    With several jax devices (a CPU split into one per core: `rljax.devices.use_cpu_cores`),
+    With several jax devices (a CPU split into one per core: `rljax.runtime.devices.use_cpu_cores`),
     each grid goes to the device with the fewest env steps queued so far, so grids run side by
     side, one per core; a grid's results do not depend on its device.
     """
