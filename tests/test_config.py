@@ -59,7 +59,7 @@ def test_static_and_leaf_fields_split_the_pytree():
     assert jax.tree.leaves(Plain()) == [1.0]
     for make, is_static in [(static, True), (leaf, False)]:
         field = make(7)
-        assert (field.default, dict(field.metadata)) == (7, {"rljax_static": is_static, "doc": ""})
+        assert (field.default, dict(field.metadata)) == (7, {"rljax_static": is_static, "doc": "", "valid": None})
 
 
 def test_concrete_values_are_arrays_and_tracers_are_not():
@@ -199,3 +199,46 @@ def test_stack_refuses_an_empty_list_and_differing_static_fields():
             "cannot stack configs that differ in static field 'steps' (3 vs 4): "
             "static fields fix the program; run one program per value"
         )
+
+
+def _define_bounded():
+    from rljax.core.config import HIDDEN_SIZES, POSITIVE, POSITIVE_INT, UNIT_INTERVAL
+
+    @config_dataclass
+    class Bounded:
+        steps: int = static(3, "a positive count", POSITIVE_INT)
+        hidden: tuple = static((8,), "layer sizes", HIDDEN_SIZES)
+        mode: str = static("a", "one of two", ("a", "b"))
+        flag: bool = static(True, "a flag", config_lib.BOOL)
+        rate: float = leaf(0.5, "a step size", POSITIVE)
+        gamma: float = leaf(0.9, "a discount", UNIT_INTERVAL)
+
+        def __post_init__(self):
+            # a rule tying two fields: it may assume each is valid on its own (steps > 0)
+            if 12 % self.steps:
+                raise ValueError(f"Bounded.steps = {self.steps} is invalid: must divide 12")
+
+    return Bounded
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("steps", 0, "Bounded.steps = 0 is invalid: must be a positive integer"),
+    ("hidden", (), "Bounded.hidden = () is invalid: must be a non-empty tuple of positive integers"),
+    ("mode", "c", "Bounded.mode = 'c' is invalid: allowed values are 'a', 'b'"),
+    ("flag", 1, "Bounded.flag = 1 is invalid: must be True or False"),
+    ("rate", 0.0, "Bounded.rate = 0.0 is invalid: must be > 0"),
+    ("gamma", 1.5, "Bounded.gamma = 1.5 is invalid: must be in [0, 1]"),
+    ("steps", 5, "Bounded.steps = 5 is invalid: must divide 12"),
+])
+def test_declared_field_rules_are_checked_before_the_class_rules(field, value, message):
+    Bounded = _define_bounded()
+    with pytest.raises(ValueError) as raised:
+        Bounded(**{field: value})
+    assert str(raised.value).startswith(message)
+
+
+def test_declared_rules_skip_traced_leaves_and_pass_valid_values():
+    Bounded = _define_bounded()
+    bounded = Bounded(steps=4, rate=1e-3, gamma=1.0)
+    assert jax.jit(lambda c: c.rate * 2)(bounded) == pytest.approx(2e-3)
+    assert jax.vmap(lambda c: c.gamma)(config_lib.stack([bounded, Bounded(steps=4, gamma=0.0)])).shape == (2,)

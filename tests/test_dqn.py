@@ -15,6 +15,7 @@ import dqn_probe_envs  # noqa: F401  (registers the probe environments)
 import rljax
 from rljax.core import replay
 from rljax.algos import dqn
+from rljax.core import policies
 from rljax.core.config import stack
 from rljax.core.rollout import init_runner, step_envs
 
@@ -575,19 +576,19 @@ def test_epsilon_greedy_from_noise_explores_where_the_uniform_is_below_epsilon()
     q_values = jnp.array([[0.0, 1.0], [2.0, 0.0], [0.0, 3.0]])
     explore = jnp.array([0.05, 0.5, 0.29])
     random_action = jnp.array([0, 1, 0], jnp.int32)
-    actions = dqn.epsilon_greedy_from_noise(q_values, 0.3, explore, random_action)
+    actions = policies.epsilon_greedy_from_noise(q_values, 0.3, explore, random_action)
     # rows 0 and 2 explore (0.05, 0.29 < 0.3) and take the random action; row 1 is greedy
     np.testing.assert_array_equal(actions, [0, 0, 0])
-    np.testing.assert_array_equal(dqn.epsilon_greedy_from_noise(q_values, 0.0, explore, random_action), [1, 0, 1])
+    np.testing.assert_array_equal(policies.epsilon_greedy_from_noise(q_values, 0.0, explore, random_action), [1, 0, 1])
 
 
 def test_drawn_noise_is_what_epsilon_greedy_draws_from_the_same_key():
     q_values = jax.random.normal(jax.random.key(0), (500, 3))
     key = jax.random.key(1)
-    explore, random_action = dqn.exploration_noise(key, (500,), 3)
+    explore, random_action = policies.exploration_noise(key, (500,), 3)
     np.testing.assert_array_equal(
-        dqn.epsilon_greedy(key, q_values, 0.4),
-        dqn.epsilon_greedy_from_noise(q_values, 0.4, explore, random_action))
+        policies.epsilon_greedy(key, q_values, 0.4),
+        policies.epsilon_greedy_from_noise(q_values, 0.4, explore, random_action))
     assert 0.3 < float(jnp.mean(explore < 0.4)) < 0.5 and set(np.unique(random_action)) == {0, 1, 2}
 
 
@@ -642,7 +643,7 @@ def test_n_step_training_targets_on_the_two_step_probe_by_hand(n_step):
                           target_params=_constant_q_params(config, [0.0, 3.0]))
     env, env_params = rljax.make(config.env_id)
     # the 4th iteration's batch: its random words, drawn ahead as the run draws them
-    bits = dqn.draw_noise(state, 4, config, env, env_params).sample_bits[3, 0]
+    bits = dqn.draw_noise(state, 4, config, dqn.make_parts(config)).sample_bits[3, 0]
     slots = np.asarray(replay.indices_from_bits(bits, jnp.int32(4)))
     state, metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 4)
     np.testing.assert_array_equal(np.asarray(state.buffer.storage.obs[:4, 0]), [0, 1, 0, 1])

@@ -13,6 +13,7 @@ import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from rljax.algos import ppo
+from rljax.core.policies import Categorical
 from rljax.core.config import stack
 
 pytestmark = pytest.mark.xdist_group("ppo")  # one worker runs its module fixtures
@@ -380,7 +381,7 @@ def test_policy_loss_of_each_objective_matches_its_formula():
     obs = jnp.array([[0.01, 0.0, 0.02, 0.0], [0.0, -0.01, 0.0, 0.03]])
     logits, values = parts.network.apply(params, obs)
     action = jnp.array([0, 1])
-    new_log_prob = ppo.categorical_log_prob(logits, action)
+    new_log_prob = Categorical(logits.shape[-1]).log_prob(logits, action)
     old_log_prob = new_log_prob - jnp.log(jnp.array([1.5, 0.5]))  # ratios 1.5 and 0.5
     old_logits = jnp.zeros_like(logits)
     advantages = jnp.array([2.0, -2.0])
@@ -441,7 +442,7 @@ def test_kl_penalty_adds_beta_times_the_exact_kl_where_it_is_a_large_part_of_the
     obs = jnp.array([[0.01, 0.0, 0.02, 0.0], [0.0, -0.01, 0.0, 0.03]])
     logits, values = parts.network.apply(params, obs)
     action = jnp.array([0, 1])
-    new_log_prob = ppo.categorical_log_prob(logits, action)
+    new_log_prob = Categorical(logits.shape[-1]).log_prob(logits, action)
     old_log_prob = new_log_prob - jnp.log(jnp.array([1.5, 0.5]))  # ratios 1.5 and 0.5
     old_logits = jnp.array([[2.0, -1.0], [-1.5, 1.0]])  # far from the current policy
     advantages = jnp.array([2.0, -2.0])

@@ -104,7 +104,7 @@ def test_cli_tuned_given_bool_flags_override_too():
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["train", "q_learning", "--tuned"], "no tuned presets"),
+    (["train", "reinforce", "--env", "MountainCar-v0", "--tuned"], "presets exist for"),
     (["train", "ppo", "--env", "FrozenLake-v1", "--tuned"], "presets exist for"),
 ])
 def test_cli_tuned_refusals_print_one_line_and_exit_2(argv, message, tmp_path, capsys):

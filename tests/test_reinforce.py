@@ -19,6 +19,7 @@ import rljax
 from rljax import reinforce
 from rljax.core.config import stack
 from rljax.core.networks import PolicyNetwork
+from rljax.core.policies import Categorical
 
 
 # --- probe environments (gymnax 1.0 API, registered under ids of their own) -------------------
@@ -144,7 +145,7 @@ def policy_gradient(key, config, params, weights_fn):
         batch = reinforce.collect_episodes(key, config, params, env, env_params)
 
         def loss(p):
-            log_probs = rljax.core.networks.categorical_log_prob(net.apply(p, batch.obs), batch.action)
+            log_probs = Categorical(env.num_actions).log_prob(net.apply(p, batch.obs), batch.action)
             return reinforce.policy_gradient_loss(
                 log_probs, weights_fn(batch), batch.mask, config.gamma, config.discount_weighting
             )

@@ -30,23 +30,24 @@ import optax
 
 from rljax.envs import make
 from rljax.core import replay
+from rljax.algos import presets
 from rljax.algos.registry import check_env_id
+from rljax.core import algorithm
 from rljax.core.config import (
-    Preset,
-    tuned_config,
-    check,
-    check_bool,
-    check_choice,
-    check_hidden_sizes,
-    check_positive_int,
+    BOOL,
+    HALF_OPEN_UNIT,
+    HIDDEN_SIZES,
+    POSITIVE,
+    POSITIVE_INT,
+    UNIT_INTERVAL,
     config_dataclass,
     leaf,
     static,
 )
-from rljax.core.evaluate import episode_returns
 from rljax.core.networks import QNetwork
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
-from rljax.core.training import guarded_update, scan_iterations, sum_is_finite
+from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
+from rljax.core.training import adam, guarded_gradient_step, target_update
 
 LOSSES = ("mse", "huber")
 
@@ -69,57 +70,48 @@ class Config:
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
     total_timesteps: int = static(
-        500_000, "env steps in the run, all envs (rounded down to whole iterations)"
+        500_000, "env steps in the run, all envs (rounded down to whole iterations)", POSITIVE_INT
     )
-    num_envs: int = static(10, "environments stepped together")
-    buffer_size: int = static(10_000, "replay capacity in transitions")
+    num_envs: int = static(10, "environments stepped together", POSITIVE_INT)
+    buffer_size: int = static(10_000, "replay capacity in transitions", POSITIVE_INT)
     batch_size: int = static(
-        256, "transitions per gradient step, sampled uniformly with replacement"
+        256, "transitions per gradient step, sampled uniformly with replacement", POSITIVE_INT
     )
     learning_starts: int = static(10_000, "no gradient step until more env steps than this")
     train_frequency: int = static(
-        10, "env steps (all envs) per gradient step; a multiple of num_envs"
+        10, "env steps (all envs) per gradient step; a multiple of num_envs", POSITIVE_INT
     )
     target_update_interval: int = static(
-        500, "env steps between target updates; a multiple of train_frequency"
+        500, "env steps between target updates; a multiple of train_frequency", POSITIVE_INT
     )
     gradient_steps: int = static(
-        1, "gradient steps per iteration (every train_frequency env steps), each on a fresh batch"
+        1, "gradient steps per iteration (every train_frequency env steps), each on a fresh batch",
+        POSITIVE_INT,
     )
-    hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)")
-    double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation")
+    hidden_sizes: tuple[int, ...] = static((120, 84), "Q-network hidden layer sizes (ReLU)", HIDDEN_SIZES)
+    double_dqn: bool = static(False, "Double DQN: online argmax, target evaluation", BOOL)
     n_step: int = static(
-        1, "n-step returns: up to n rewards, then gamma^k Q at the k-th next obs (1: one-step TD)"
+        1, "n-step returns: up to n rewards, then gamma^k Q at the k-th next obs (1: one-step TD)",
+        POSITIVE_INT,
     )
-    loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)")
-    learning_rate: float = leaf(1e-4, "Adam step size (initial value when annealed)")
+    loss: str = static("mse", "TD loss: 'mse' or 'huber' (delta 1)", LOSSES)
+    learning_rate: float = leaf(1e-4, "Adam step size (initial value when annealed)", POSITIVE)
     anneal_lr: bool = static(
-        False, "decay the step size linearly to 0 over the run's gradient steps"
+        False, "decay the step size linearly to 0 over the run's gradient steps", BOOL
     )
     max_grad_norm: float = static(
         0.0, "clip each gradient to this global norm (SB3 uses 10); 0 leaves it unclipped"
     )
-    gamma: float = leaf(0.99, "discount factor in [0, 1]")
-    tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging")
-    epsilon_start: float = leaf(1.0, "exploration epsilon at step 0, in [0, 1]")
-    epsilon_end: float = leaf(0.05, "exploration epsilon after the decay, in [0, 1]")
+    gamma: float = leaf(0.99, "discount factor in [0, 1]", UNIT_INTERVAL)
+    tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging", HALF_OPEN_UNIT)
+    epsilon_start: float = leaf(1.0, "exploration epsilon at step 0, in [0, 1]", UNIT_INTERVAL)
+    epsilon_end: float = leaf(0.05, "exploration epsilon after the decay, in [0, 1]", UNIT_INTERVAL)
     epsilon_decay_steps: int = leaf(
-        250_000, "env steps over which epsilon goes linearly from start to end"
+        250_000, "env steps over which epsilon goes linearly from start to end", POSITIVE
     )
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        check_positive_int(
-            self,
-            "total_timesteps",
-            "num_envs",
-            "buffer_size",
-            "batch_size",
-            "train_frequency",
-            "target_update_interval",
-            "gradient_steps",
-            "n_step",
-        )
         if (
             isinstance(self.learning_starts, bool)
             or not isinstance(self.learning_starts, int)
@@ -154,10 +146,6 @@ class Config:
                 f"Config.total_timesteps = {self.total_timesteps} is invalid: must be >= "
                 f"train_frequency = {self.train_frequency} (at least one iteration)"
             )
-        check_hidden_sizes(self, "hidden_sizes")
-        check_bool(self, "double_dqn", "anneal_lr")
-        check_choice(self, "loss", LOSSES)
-        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
         if isinstance(self.max_grad_norm, bool) or not (
             isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm >= 0
         ):
@@ -165,11 +153,6 @@ class Config:
                 f"Config.max_grad_norm = {self.max_grad_norm!r} is invalid: must be a number >= 0 "
                 "(0: no clipping)"
             )
-        check(self, "gamma", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
-        check(self, "tau", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
-        check(self, "epsilon_start", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
-        check(self, "epsilon_end", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
-        check(self, "epsilon_decay_steps", lambda v: v > 0, "must be > 0")
 
     @property
     def steps_per_iteration(self) -> int:
@@ -194,59 +177,9 @@ class Config:
         return max(learning_iterations, 0) * self.gradient_steps
 
 
-ZOO_DQN = "rl-baselines3-zoo hyperparams/dqn.yml"
-
 REFERENCE_DEFAULTS = dict(learning_rate=2.5e-4, batch_size=128)
 """CleanRL's (`dqn_jax.py`) and PureJaxRL's (`dqn.py`) CartPole values of the fields where
 rljax's defaults depart from them: `Config(**REFERENCE_DEFAULTS)` is their configuration."""
-
-PRESETS: dict[str, Preset] = {
-    "CartPole-v1": Preset(
-        dict(total_timesteps=50_000, num_envs=4, learning_rate=2.3e-3, batch_size=64,
-             buffer_size=100_000, learning_starts=1_000, gamma=0.99, train_frequency=256,
-             gradient_steps=128, target_update_interval=256, epsilon_decay_steps=8_000,
-             epsilon_end=0.04, hidden_sizes=(256, 256), loss="huber", max_grad_norm=10.0,
-             n_step=5, anneal_lr=True),
-        f"{ZOO_DQN} CartPole-v1 (its target sync every 10 steps is, between training phases, "
-        "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults), with "
-        "5-step returns, which a sweep on other seeds chose (results/sweeps/dqn_cp_nstep, key "
-        "7: 5 steps 500.0 on 8 of 8, 3 steps 374.2, the zoo's one step 345.0), and the step "
-        "size decayed linearly to 0, chosen over 24 seeds of keys 7, 9 and 11 "
-        "(results/sweeps/dqn_cp_nstep_anneal*: mean 497.2, lowest seed 449.0; constant 2.3e-3: "
-        "481.8, lowest 274.7; lr 1e-3 constant / decayed: 480.8 / 485.3)",
-    ),
-    "Acrobot-v1": Preset(
-        dict(total_timesteps=100_000, num_envs=4, learning_rate=6.3e-4, batch_size=128,
-             buffer_size=50_000, learning_starts=0, gamma=0.99, train_frequency=4,
-             gradient_steps=4, target_update_interval=248, epsilon_decay_steps=12_000,
-             epsilon_end=0.1, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0),
-        f"{ZOO_DQN} Acrobot-v1 with a 128-128 Q-network instead of 256-256, a quarter of the "
-        "compute (8 other seeds: -76.8; 64-64: -81.7), and target interval 248, the multiple of "
-        "train_frequency nearest its 250",
-    ),
-    "MountainCar-v0": Preset(
-        dict(total_timesteps=120_000, num_envs=4, learning_rate=4e-3, batch_size=128,
-             buffer_size=10_000, learning_starts=1_000, gamma=0.98, train_frequency=16,
-             gradient_steps=8, target_update_interval=608, epsilon_decay_steps=24_000,
-             epsilon_end=0.07, hidden_sizes=(128, 128), loss="huber", max_grad_norm=10.0,
-             n_step=3),
-        f"{ZOO_DQN} MountainCar-v0 with a 128-128 Q-network instead of 256-256 (8 other seeds: "
-        "-115.9; 64-64: -137.4), target interval 608, the multiple of train_frequency "
-        "nearest its 600, and 3-step returns, which a sweep on other seeds chose "
-        "(results/sweeps/dqn_mc_nstep: -111.3 on 16 seeds, against one-step's -122.1 and "
-        "5-step's -142.2)",
-    ),
-}
-"""Tuned Configs per environment (`tuned`); each says where its values come from."""
-
-
-def tuned(env_id: str, **overrides: Any) -> Config:
-    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
-
-    ValueError if `env_id` has no preset (the message lists those that have one).
-    """
-    return tuned_config(Config, PRESETS, env_id, overrides)
-
 
 @flax.struct.dataclass
 class TrainState:
@@ -261,8 +194,8 @@ class TrainState:
     iteration: jax.Array  # int32[]: iterations done so far
     gradient_steps: jax.Array  # int32[]: gradient steps done so far (including discarded ones)
     diverged: jax.Array  # bool[]: a non-finite loss/grad/param was seen; updates stopped
-    episode_return: jax.Array  # float[]: mean return of the last iteration in which episodes ended
-    episode_length: jax.Array  # float[]: likewise, length
+    last_return: jax.Array  # float[]: mean return of the last iteration in which episodes ended
+    last_length: jax.Array  # float[]: likewise, length
 
 
 def make_network(config: Config, num_actions: int, obs_ndim: int = 1) -> QNetwork:
@@ -272,29 +205,28 @@ def make_network(config: Config, num_actions: int, obs_ndim: int = 1) -> QNetwor
     )
 
 
-def _network_for(config: Config, env: Any, env_params: Any) -> QNetwork:
-    """The Q-network for the env's action count and observation shape."""
+class Parts(NamedTuple):
+    """The fixed, non-pytree pieces a config builds: env, Q-network, optimizer."""
+
+    env: Any
+    env_params: Any
+    network: QNetwork
+    optimizer: optax.GradientTransformation
+
+
+def make_parts(config: Config) -> Parts:
+    """The env, the Q-network for its action count and observation shape, the optimizer."""
+    env, env_params = make(config.env_id)
     obs_ndim = len(env.observation_space(env_params).shape)
-    return make_network(config, env.action_space(env_params).n, obs_ndim)
+    network = make_network(config, env.action_space(env_params).n, obs_ndim)
+    return Parts(env, env_params, network, make_optimizer(config))
 
 
 def make_optimizer(config: Config) -> optax.GradientTransformation:
-    """Adam with the (possibly traced) learning rate, after the global-norm clip if one is set.
-
-    With `anneal_lr` the rate after k gradient steps is learning_rate x max(0, 1 - k / K),
-    K = `config.num_gradient_steps` (PureJaxRL's LR_LINEAR_DECAY, counted in gradient steps).
-    """
-    learning_rate = config.learning_rate
-    if config.anneal_lr:
-        total = max(config.num_gradient_steps, 1)
-
-        def learning_rate(count):
-            return config.learning_rate * jnp.maximum(0.0, 1.0 - count / total)
-
-    adam = optax.adam(learning_rate)
-    if config.max_grad_norm > 0:
-        return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
-    return adam
+    """Adam after the global-norm clip if one is set, its step size decayed linearly to 0 over
+    the run's gradient steps with `anneal_lr` (`rljax.core.training.adam`)."""
+    return adam(config.learning_rate, config.max_grad_norm,
+                max(config.num_gradient_steps, 1) if config.anneal_lr else None)
 
 
 def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
@@ -306,28 +238,6 @@ def epsilon_at(config: Config, env_steps: jax.Array) -> jax.Array:
     rate = 1.0 / jnp.asarray(config.epsilon_decay_steps, dtype)
     fraction = jnp.minimum(jnp.asarray(env_steps, dtype) * rate, 1.0)
     return config.epsilon_start + (config.epsilon_end - config.epsilon_start) * fraction
-
-
-def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon: jax.Array) -> jax.Array:
-    """Actions int32[N] from Q [N, A]: uniformly random with probability epsilon, else argmax."""
-    explore, random_action = exploration_noise(key, q_values.shape[:-1], q_values.shape[-1])
-    return epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
-
-
-def exploration_noise(key: jax.Array, batch_shape: tuple[int, ...], num_actions: int):
-    """(uniform float[*batch_shape], random actions int32[*batch_shape]): what
-    `epsilon_greedy` draws from `key`, for drawing ahead."""
-    explore_key, action_key = jax.random.split(key)
-    random_action = jax.random.randint(action_key, batch_shape, 0, num_actions, jnp.int32)
-    return jax.random.uniform(explore_key, batch_shape), random_action
-
-
-def epsilon_greedy_from_noise(
-    q_values: jax.Array, epsilon: jax.Array, explore: jax.Array, random_action: jax.Array
-) -> jax.Array:
-    """`epsilon_greedy` with its noise given: random_action where explore < epsilon, else argmax."""
-    greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-    return jnp.where(explore < epsilon, random_action, greedy)
 
 
 def td_target(
@@ -385,12 +295,11 @@ def td_loss(
 
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh run: network and target (equal), Adam state, reset envs, an empty buffer."""
-    env, env_params = make(config.env_id)
-    network = _network_for(config, env, env_params)
+    parts = make_parts(config)
     param_key, env_key, rng = jax.random.split(rng, 3)
-    obs_shape = env.observation_space(env_params).shape
-    params = network.init(param_key, jnp.zeros(obs_shape, jnp.result_type(float)))
-    runner = init_runner(env_key, env, env_params, config.num_envs)
+    obs_shape = parts.env.observation_space(parts.env_params).shape
+    params = parts.network.init(param_key, jnp.zeros(obs_shape, jnp.result_type(float)))
+    runner = init_runner(env_key, parts.env, parts.env_params, config.num_envs)
     example = replay.Experience(
         obs=runner.obs[0],
         action=jnp.zeros((), jnp.int32),
@@ -399,19 +308,15 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         next_obs=runner.obs[0],
         done=jnp.zeros((), bool) if config.n_step > 1 else None,
     )
-    dtype = jnp.result_type(float)
     return TrainState(
         params=params,
         target_params=params,
-        opt_state=make_optimizer(config).init(params),
+        opt_state=parts.optimizer.init(params),
         runner=runner,
         buffer=replay.init(example, config.buffer_size),
         rng=rng,
-        iteration=jnp.zeros((), jnp.int32),
         gradient_steps=jnp.zeros((), jnp.int32),
-        diverged=jnp.zeros((), bool),
-        episode_return=jnp.zeros((), dtype),
-        episode_length=jnp.zeros((), dtype),
+        **algorithm.bookkeeping(),
     )
 
 
@@ -426,7 +331,7 @@ class IterationNoise(NamedTuple):
     sample_bits: jax.Array  # uint32[G, B]: random words of the G gradient steps' batches
 
 
-def draw_noise(state: TrainState, count: int, config: Config, env: Any, env_params: Any) -> IterationNoise:
+def draw_noise(state: TrainState, count: int, config: Config, parts: Parts) -> IterationNoise:
     """The random numbers of the next `count` iterations from `state.rng`, leaves [count, ...].
 
     Each iteration splits the run key into (next key, collect key, sample key) as one
@@ -438,6 +343,7 @@ def draw_noise(state: TrainState, count: int, config: Config, env: Any, env_para
         rng, collect_key, sample_key = jax.random.split(rng, 3)
         return rng, (rng, collect_key, sample_key)
 
+    env, env_params = parts.env, parts.env_params
     _, (rngs, collect_keys, sample_keys) = jax.lax.scan(advance, state.rng, None, length=count)
     num_vector_steps, num_envs = config.vector_steps_per_iteration, config.num_envs
     step_keys = jax.vmap(lambda k: jax.random.split(k, num_vector_steps))(collect_keys)  # [K, V]
@@ -447,17 +353,20 @@ def draw_noise(state: TrainState, count: int, config: Config, env: Any, env_para
         lambda k: exploration_noise(k, (num_envs,), num_actions)))(act_keys)
     env_keys = jax.vmap(jax.vmap(lambda k: jax.random.split(k, num_envs)))(env_keys)  # [K, V, N]
     env_keys, resets = draw_env_randomness(env_keys, env, env_params)
-    if config.gradient_steps == 1:  # the batch is drawn from the sample key itself
-        sample_bits = jax.vmap(lambda k: replay.index_bits(k, config.batch_size))(sample_keys)[:, None]
-    else:
-        sample_bits = jax.vmap(lambda k: jax.vmap(lambda b: replay.index_bits(b, config.batch_size))(
-            jax.random.split(k, config.gradient_steps)))(sample_keys)
+    sample_bits = jax.vmap(
+        lambda k: replay.batches_bits(k, config.batch_size, config.gradient_steps))(sample_keys)
     return IterationNoise(rngs, explore, random_action, env_keys, resets, sample_bits)
 
 
-def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: Any, env_params: Any,
-               network: QNetwork):
-    """One iteration: act and store `vector_steps_per_iteration` steps, then maybe learn."""
+def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoise | None = None):
+    """One iteration: act and store `vector_steps_per_iteration` steps, then maybe learn.
+
+    `noise` is this iteration's random numbers (`draw_noise`, which `run` draws ahead in blocks);
+    None draws them here. Returns the new state and this iteration's scalar metrics.
+    """
+    if noise is None:
+        noise = jax.tree.map(lambda x: x[0], draw_noise(state, 1, config, parts))
+    env, env_params, network = parts.env, parts.env_params, parts.network
     steps_before = state.iteration * config.steps_per_iteration
 
     def env_step(runner: EnvRunner, inputs):
@@ -484,27 +393,14 @@ def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: An
     env_steps = (state.iteration + 1) * config.steps_per_iteration
     learn = env_steps > config.learning_starts
 
-    optimizer = make_optimizer(config)
+    optimizer = parts.optimizer
     dtype = jnp.result_type(float)
 
     def one_gradient_step(carry, batch_bits):
         params, opt_state, diverged = carry
-        indices = replay.indices_from_bits(batch_bits, buffer.size)
-        if config.n_step == 1:
-            batch = replay.sample_at(buffer, indices)
-        else:  # the buffer holds num_envs items per vector step, step-major
-            batch = replay.n_step_at(buffer, indices, config.n_step, config.num_envs, config.gamma)
-        (loss, q_mean), grads = jax.value_and_grad(td_loss, has_aux=True)(
-            params, state.target_params, batch, network, config
-        )
-        updates, new_opt_state = optimizer.update(grads, opt_state, params)
-        new_params = optax.apply_updates(params, updates)
-        # A finite loss and finite gradients (their sum is finite) with finite params give
-        # finite Adam updates, so this check stands for "loss, grads and new params all
-        # finite" at less cost than a check of every new leaf.
-        finite = jnp.logical_and(jnp.isfinite(loss), sum_is_finite(grads))
-        (params, opt_state), diverged = guarded_update(
-            diverged, finite, (new_params, new_opt_state), (params, opt_state)
+        batch = replay.sample_from_bits(buffer, batch_bits, config.n_step, config.num_envs, config.gamma)
+        params, opt_state, diverged, loss, q_mean = guarded_gradient_step(
+            td_loss, optimizer, params, opt_state, diverged, state.target_params, batch, network, config
         )
         return (params, opt_state, diverged), (loss.astype(dtype), q_mean.astype(dtype))
 
@@ -524,28 +420,13 @@ def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: An
         learn, gradient_step, no_step, (state.params, state.opt_state, state.diverged)
     )
     update_target = jnp.logical_and(learn, env_steps % config.target_update_interval == 0)
-    target_params = jax.lax.cond(
-        update_target,
-        lambda p, t: optax.incremental_update(p, t, config.tau),
-        lambda p, t: t,
-        params,
-        state.target_params,
-    )
-    episode_return, episode_length = mean_completed(
-        completed, state.episode_return, state.episode_length
-    )
-    new_state = TrainState(
-        params=params,
-        target_params=target_params,
-        opt_state=opt_state,
-        runner=runner,
-        buffer=buffer,
-        rng=noise.rng,
-        iteration=state.iteration + 1,
+    target_params = target_update(update_target, params, state.target_params, config.tau)
+    episode_return, episode_length = mean_completed(completed, state.last_return, state.last_length)
+    new_state = state.replace(
+        params=params, target_params=target_params, opt_state=opt_state, runner=runner,
+        buffer=buffer, rng=noise.rng, iteration=state.iteration + 1,
         gradient_steps=state.gradient_steps + learn.astype(jnp.int32) * config.gradient_steps,
-        diverged=diverged,
-        episode_return=episode_return,
-        episode_length=episode_length,
+        diverged=diverged, last_return=episode_return, last_length=episode_length,
     )
     metrics = {
         "env_steps": env_steps,
@@ -559,69 +440,54 @@ def _iteration(state: TrainState, noise: IterationNoise, config: Config, env: An
     return new_state, metrics
 
 
-def run(
-    state: TrainState,
-    config: Config,
-    num_iterations: int,
-    progress: Callable[[dict[str, jax.Array]], Any] | None = None,
-) -> tuple[TrainState, dict[str, jax.Array]]:
+def run(state: TrainState, config: Config, num_iterations: int,
+        progress: Callable[[dict[str, jax.Array]], Any] | None = None) -> tuple[TrainState, dict]:
     """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations].
 
     q_loss and q_mean are 0 in iterations without a gradient step (before learning_starts); with
     `gradient_steps` > 1 they are the means over the iteration's gradient steps.
     """
-    env, env_params = make(config.env_id)
-    network = _network_for(config, env, env_params)
-
-    return scan_iterations(
-        lambda s, noise: _iteration(s, noise, config, env, env_params, network),
-        state,
-        num_iterations,
-        progress,
-        draw=lambda s, count: draw_noise(s, count, config, env, env_params),
+    return algorithm.run_iterations(
+        iterate, make_parts(config), state, config, num_iterations, progress, draw=draw_noise
     )
 
 
 def train(
-    rng: jax.Array,
-    config: Config,
-    progress: Callable[[dict[str, jax.Array]], Any] | None = None,
+    rng: jax.Array, config: Config, progress: Callable[[dict[str, jax.Array]], Any] | None = None
 ) -> tuple[TrainState, dict[str, jax.Array]]:
     """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
-    return run(init(rng, config), config, config.num_iterations, progress)
+    return algorithm.train(init, run, rng, config, progress)
 
 
-def act(
-    config: Config,
-    state: TrainState,
-    obs: jax.Array,
-    key: jax.Array,
-    greedy: bool = True,
-    epsilon: float | jax.Array | None = None,
-) -> jax.Array:
+def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True,
+        epsilon: float | jax.Array | None = None) -> jax.Array:
     """Actions int32[N] for observations [N, ...]: argmax Q, or epsilon-greedy.
 
     Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
-    env, env_params = make(config.env_id)
-    q_values = _network_for(config, env, env_params).apply(state.params, obs)
+    q_values = make_parts(config).network.apply(state.params, obs)
     if greedy:
         return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
     return epsilon_greedy(key, q_values, config.epsilon_end if epsilon is None else epsilon)
 
 
-def evaluate(
-    key: jax.Array,
-    config: Config,
-    state: TrainState,
-    num_episodes: int = 100,
-    greedy: bool = True,
-    epsilon: float | jax.Array | None = None,
-) -> jax.Array:
+def evaluate(key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100,
+             greedy: bool = True, epsilon: float | jax.Array | None = None) -> jax.Array:
     """Undiscounted returns float[num_episodes] of the online Q-network's policy.
 
     greedy: argmax Q. Otherwise epsilon-greedy with `epsilon` (default `config.epsilon_end`).
     """
-    env, env_params = make(config.env_id)
-    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy, epsilon)  # noqa: E731
-    return episode_returns(key, policy, state, env, env_params, num_episodes)
+    return algorithm.evaluate(act, make_parts(config), key, config, state, num_episodes,
+                              greedy=greedy, epsilon=epsilon)
+
+
+PRESETS = presets.for_algorithm("dqn")
+"""Tuned Configs per environment (`tuned`), from `rljax.algos.presets`."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return presets.tuned(Config, "dqn", env_id, overrides)

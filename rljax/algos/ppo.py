@@ -19,38 +19,30 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from rljax.algos import presets
 from rljax.algos.registry import check_env_id
+from rljax.core import algorithm
 from rljax.core.config import (
-    Preset,
-    tuned_config,
-    check,
-    check_choice,
-    check_hidden_sizes,
-    check_positive_int,
+    HALF_OPEN_UNIT,
+    HIDDEN_SIZES,
+    NON_NEGATIVE,
+    POSITIVE,
+    POSITIVE_INT,
+    UNIT_INTERVAL,
     config_dataclass,
     leaf,
+    positive_number,
     static,
 )
 from rljax.envs import make
-from rljax.core.evaluate import episode_returns
-from rljax.core.networks import (  # noqa: F401  (the categorical helpers stay importable from here)
-    ActorCritic,
-    categorical_entropy,
-    categorical_kl,
-    categorical_log_prob,
-    categorical_sample,
-)
+from rljax.core.networks import ActorCritic
 from rljax.core.policies import Categorical, Gaussian, head_for
-from rljax.core.returns import gae
+from rljax.core.returns import gae, standardize
 from rljax.core.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
-from rljax.core.training import all_finite, guarded_update, scan_iterations
+from rljax.core.training import all_finite, guarded_update, linear_decay, shuffled_minibatch_epochs
+
 
 OBJECTIVES = ("clip", "kl_penalty", "none")
-
-
-# ---------------------------------------------------------------------------------------------
-# Configuration
-# ---------------------------------------------------------------------------------------------
 
 
 @config_dataclass
@@ -62,38 +54,41 @@ class Config:
     OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
-    total_timesteps: int = static(500_000, "environment steps over all envs (rounded down to iterations)")
-    num_envs: int = static(4, "parallel environments")
-    num_steps: int = static(128, "steps per environment per iteration (rollout length)")
-    update_epochs: int = static(4, "passes over each batch")
-    num_minibatches: int = static(4, "minibatches per epoch; must divide num_envs * num_steps")
-    objective: str = static("clip", "surrogate: 'clip', 'kl_penalty' or 'none'")
-    clip_value_loss: bool = static(True, "clip V around its rollout value by clip_eps, as the peers do")
-    normalize_advantages: bool = static(True, "standardise advantages per minibatch")
-    anneal_lr: bool = static(True, "decay the learning rate linearly to 0 over the run")
-    actor_hidden: tuple = static((64, 64), "actor torso layer sizes")
-    critic_hidden: tuple = static((64, 64), "critic torso layer sizes")
-    activation: str = static("tanh", "torso activation: 'tanh' or 'relu'")
+    total_timesteps: int = static(
+        500_000, "environment steps over all envs (rounded down to iterations)", POSITIVE_INT
+    )
+    num_envs: int = static(4, "parallel environments", POSITIVE_INT)
+    num_steps: int = static(128, "steps per environment per iteration (rollout length)", POSITIVE_INT)
+    update_epochs: int = static(4, "passes over each batch", POSITIVE_INT)
+    num_minibatches: int = static(
+        4, "minibatches per epoch; must divide num_envs * num_steps", POSITIVE_INT
+    )
+    objective: str = static("clip", "surrogate: 'clip', 'kl_penalty' or 'none'", OBJECTIVES)
+    clip_value_loss: bool = static(
+        True, "clip V around its rollout value by clip_eps, as the peers do", (True, False)
+    )
+    normalize_advantages: bool = static(True, "standardise advantages per minibatch", (True, False))
+    anneal_lr: bool = static(True, "decay the learning rate linearly to 0 over the run", (True, False))
+    actor_hidden: tuple = static((64, 64), "actor torso layer sizes", HIDDEN_SIZES)
+    critic_hidden: tuple = static((64, 64), "critic torso layer sizes", HIDDEN_SIZES)
+    activation: str = static("tanh", "torso activation: 'tanh' or 'relu'", ("tanh", "relu"))
     reward_scale: float = static(
         1.0, "rewards are multiplied by this for learning (Brax's reward_scaling; metrics and "
-        "evaluation see the env's rewards), > 0"
+        "evaluation see the env's rewards), > 0", positive_number
     )
-    learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)")
-    gamma: float = leaf(0.99, "discount, in (0, 1]")
-    gae_lambda: float = leaf(0.95, "GAE lambda, in [0, 1]")
-    clip_eps: float = leaf(0.2, "ratio clip epsilon of L^CLIP (and of the value clip), > 0")
-    ent_coef: float = leaf(0.01, "entropy bonus coefficient")
-    vf_coef: float = leaf(0.5, "value loss coefficient")
-    max_grad_norm: float = leaf(0.5, "global gradient norm clip")
-    adam_eps: float = leaf(1e-5, "Adam epsilon")
-    kl_target: float = leaf(0.01, "'kl_penalty': target KL(pi_old || pi) per update")
-    kl_beta_init: float = leaf(1.0, "'kl_penalty': initial penalty coefficient beta")
+    learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)", POSITIVE)
+    gamma: float = leaf(0.99, "discount, in (0, 1]", HALF_OPEN_UNIT)
+    gae_lambda: float = leaf(0.95, "GAE lambda, in [0, 1]", UNIT_INTERVAL)
+    clip_eps: float = leaf(0.2, "ratio clip epsilon of L^CLIP (and of the value clip), > 0", POSITIVE)
+    ent_coef: float = leaf(0.01, "entropy bonus coefficient", NON_NEGATIVE)
+    vf_coef: float = leaf(0.5, "value loss coefficient", NON_NEGATIVE)
+    max_grad_norm: float = leaf(0.5, "global gradient norm clip", POSITIVE)
+    adam_eps: float = leaf(1e-5, "Adam epsilon", POSITIVE)
+    kl_target: float = leaf(0.01, "'kl_penalty': target KL(pi_old || pi) per update", POSITIVE)
+    kl_beta_init: float = leaf(1.0, "'kl_penalty': initial penalty coefficient beta", NON_NEGATIVE)
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        check_positive_int(
-            self, "total_timesteps", "num_envs", "num_steps", "update_epochs", "num_minibatches"
-        )
         if (self.num_envs * self.num_steps) % self.num_minibatches:
             raise ValueError(
                 f"Config.num_minibatches = {self.num_minibatches!r} is invalid: must divide "
@@ -104,28 +99,6 @@ class Config:
                 f"Config.total_timesteps = {self.total_timesteps!r} is invalid: must be at least "
                 f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
             )
-        check_choice(self, "objective", OBJECTIVES)
-        check_choice(self, "activation", ("tanh", "relu"))
-        for flag in ("clip_value_loss", "normalize_advantages", "anneal_lr"):
-            check_choice(self, flag, (True, False))
-        check_hidden_sizes(self, "actor_hidden")
-        check_hidden_sizes(self, "critic_hidden")
-        if isinstance(self.reward_scale, bool) or not (
-            isinstance(self.reward_scale, (int, float)) and self.reward_scale > 0
-        ):
-            raise ValueError(
-                f"Config.reward_scale = {self.reward_scale!r} is invalid: must be a number > 0"
-            )
-        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
-        check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
-        check(self, "gae_lambda", lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
-        check(self, "clip_eps", lambda v: v > 0, "must be > 0")
-        check(self, "ent_coef", lambda v: v >= 0, "must be >= 0")
-        check(self, "vf_coef", lambda v: v >= 0, "must be >= 0")
-        check(self, "max_grad_norm", lambda v: v > 0, "must be > 0")
-        check(self, "adam_eps", lambda v: v > 0, "must be > 0")
-        check(self, "kl_target", lambda v: v > 0, "must be > 0")
-        check(self, "kl_beta_init", lambda v: v >= 0, "must be >= 0")
 
     @property
     def steps_per_iteration(self) -> int:
@@ -148,56 +121,39 @@ class Config:
         return self.batch_size // self.num_minibatches
 
 
-# ---------------------------------------------------------------------------------------------
-# Pure loss pieces (each tested against hand-computed numbers)
-# ---------------------------------------------------------------------------------------------
+@flax.struct.dataclass
+class TrainState:
+    """Everything a run needs to continue bit-identically."""
+
+    params: Any  # ActorCritic parameters
+    opt_state: Any  # gradient-clip + Adam state
+    runner: EnvRunner  # env states, current observations, episode trackers [num_envs]
+    rng: jax.Array  # key for the next iteration
+    iteration: jax.Array  # int32: iterations done (drives the lr schedule and env_steps)
+    kl_beta: jax.Array  # float: the KL penalty coefficient ("kl_penalty" objective)
+    diverged: jax.Array  # bool: a non-finite loss, gradient or parameter was seen
+    last_return: jax.Array  # float: mean return of the latest completed episodes
+    last_length: jax.Array  # float: their mean length
 
 
-ZOO_PPO = "rl-baselines3-zoo hyperparams/ppo.yml"
+class Batch(NamedTuple):
+    """One iteration's experience flattened to [B] = [num_steps * num_envs]."""
 
-PRESETS: dict[str, Preset] = {
-    "CartPole-v1": Preset(
-        dict(total_timesteps=100_000, num_envs=8, num_steps=32, update_epochs=20,
-             num_minibatches=1, gamma=0.98, gae_lambda=0.8, ent_coef=0.0, learning_rate=1e-3,
-             clip_value_loss=False),
-        f"{ZOO_PPO} CartPole-v1 (lr annealed as the zoo's lin_1e-3; its clip range is not annealed)",
-    ),
-    "Acrobot-v1": Preset(
-        dict(total_timesteps=1_000_000, num_envs=16, num_steps=256, update_epochs=4,
-             num_minibatches=64, gamma=0.99, gae_lambda=0.94, ent_coef=0.0, learning_rate=1e-3,
-             anneal_lr=False, clip_value_loss=False),
-        f"{ZOO_PPO} Acrobot-v1 without its VecNormalize, learning rate 1e-3 instead of 3e-4 "
-        "(results/sweeps/ppo_acro_lr: -72.2 vs -76.4 on 8 other seeds)",
-    ),
-    "MountainCar-v0": Preset(
-        dict(total_timesteps=1_000_000, num_envs=16, num_steps=16, update_epochs=4,
-             num_minibatches=4, gamma=0.99, gae_lambda=0.98, ent_coef=0.0, learning_rate=3e-4,
-             anneal_lr=False, clip_value_loss=False),
-        f"{ZOO_PPO} MountainCar-v0 (without its VecNormalize)",
-    ),
-    "Pendulum-v1": Preset(
-        dict(total_timesteps=500_000, num_envs=4, num_steps=1024, update_epochs=10,
-             num_minibatches=64, gamma=0.9, gae_lambda=0.95, ent_coef=0.0, learning_rate=1e-3,
-             anneal_lr=False, clip_value_loss=False),
-        f"{ZOO_PPO} Pendulum-v1 (without gSDE)",
-    ),
-    "MountainCarContinuous-v0": Preset(
-        dict(total_timesteps=500_000, num_envs=4, num_steps=256, update_epochs=10,
-             num_minibatches=4, gamma=0.9999, gae_lambda=0.9, ent_coef=0.00429,
-             learning_rate=7.77e-5, clip_eps=0.1, max_grad_norm=5.0, vf_coef=0.19,
-             anneal_lr=False, clip_value_loss=False),
-        f"{ZOO_PPO} MountainCarContinuous-v0 (without gSDE and VecNormalize)",
-    ),
-}
-"""Tuned Configs per environment (`tuned`); each says where its values come from."""
+    obs: jax.Array  # [B, *obs_shape]
+    action: jax.Array  # int32[B] (Discrete) or float[B, d] (Box, the unclipped sample)
+    log_prob: jax.Array  # [B] log pi_old(action | obs)
+    value: jax.Array  # [B] V_old(obs)
+    dist: Any  # pi_old's head input, logits [B, A] or GaussianParams [B, d] ("kl_penalty", else None)
+    advantage: jax.Array  # [B] GAE advantage
+    target: jax.Array  # [B] value target = advantage + V_old(obs)
 
 
-def tuned(env_id: str, **overrides: Any) -> Config:
-    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+class Learner(NamedTuple):
+    """The carry of the minibatch updates."""
 
-    ValueError if `env_id` has no preset (the message lists those that have one).
-    """
-    return tuned_config(Config, PRESETS, env_id, overrides)
+    params: Any
+    opt_state: Any
+    finite: jax.Array  # bool: every loss and gradient of this iteration so far was finite
 
 
 def clipped_surrogate(ratio: jax.Array, advantages: jax.Array, clip_eps: float | jax.Array) -> jax.Array:
@@ -253,49 +209,50 @@ def approx_kl(log_ratio: jax.Array) -> jax.Array:
     return jnp.mean(jnp.expm1(log_ratio) - log_ratio)
 
 
-def normalize(advantages: jax.Array) -> jax.Array:
-    """(A - mean A) / (std A + 1e-8) over the minibatch."""
-    return (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+def ppo_loss(
+    params: Any,
+    minibatch: Batch,
+    kl_beta: jax.Array,
+    config: Config,
+    network: ActorCritic,
+    head: Categorical | Gaussian | None = None,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Scalar loss to minimise and its parts:
 
+        loss = -E[surrogate] (+ beta·E[KL(pi_old || pi)]) + vf_coef·L^VF - ent_coef·E[H(pi)]
 
-# ---------------------------------------------------------------------------------------------
-# State
-# ---------------------------------------------------------------------------------------------
+    `head` is the policy head of the network's output (default: categorical).
+    """
+    if head is None:
+        head = Categorical(network.num_actions)
+    dist, values = network.apply(params, minibatch.obs)
+    log_prob = head.log_prob(dist, minibatch.action)
+    log_ratio = log_prob - minibatch.log_prob
+    ratio = jnp.exp(log_ratio)
+    advantages = minibatch.advantage
+    if config.normalize_advantages:
+        advantages = standardize(advantages)
 
+    if config.objective == "clip":
+        policy_loss = -clipped_surrogate(ratio, advantages, config.clip_eps).mean()
+    else:
+        policy_loss = -importance_weighted_surrogate(ratio, advantages).mean()
+    if config.objective == "kl_penalty":
+        policy_loss = policy_loss + kl_beta * head.kl(minibatch.dist, dist).mean()
 
-@flax.struct.dataclass
-class TrainState:
-    """Everything a run needs to continue bit-identically."""
-
-    params: Any  # ActorCritic parameters
-    opt_state: Any  # gradient-clip + Adam state
-    runner: EnvRunner  # env states, current observations, episode trackers [num_envs]
-    rng: jax.Array  # key for the next iteration
-    iteration: jax.Array  # int32: iterations done (drives the lr schedule and env_steps)
-    kl_beta: jax.Array  # float: the KL penalty coefficient ("kl_penalty" objective)
-    diverged: jax.Array  # bool: a non-finite loss, gradient or parameter was seen
-    last_return: jax.Array  # float: mean return of the latest completed episodes
-    last_length: jax.Array  # float: their mean length
-
-
-class Batch(NamedTuple):
-    """One iteration's experience flattened to [B] = [num_steps * num_envs]."""
-
-    obs: jax.Array  # [B, *obs_shape]
-    action: jax.Array  # int32[B] (Discrete) or float[B, d] (Box, the unclipped sample)
-    log_prob: jax.Array  # [B] log pi_old(action | obs)
-    value: jax.Array  # [B] V_old(obs)
-    dist: Any  # pi_old's head input, logits [B, A] or GaussianParams [B, d] ("kl_penalty", else None)
-    advantage: jax.Array  # [B] GAE advantage
-    target: jax.Array  # [B] value target = advantage + V_old(obs)
-
-
-class Learner(NamedTuple):
-    """The carry of the minibatch updates."""
-
-    params: Any
-    opt_state: Any
-    finite: jax.Array  # bool: every loss and gradient of this iteration so far was finite
+    v_loss = value_loss(
+        values, minibatch.value, minibatch.target, config.clip_eps, config.clip_value_loss
+    )
+    entropy = head.entropy(dist).mean()
+    loss = policy_loss + config.vf_coef * v_loss - config.ent_coef * entropy
+    aux = {
+        "policy_loss": policy_loss,
+        "value_loss": v_loss,
+        "entropy": entropy,
+        "approx_kl": approx_kl(log_ratio),
+        "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(ratio.dtype)),
+    }
+    return loss, aux
 
 
 class Parts(NamedTuple):
@@ -336,23 +293,14 @@ def init(rng: jax.Array, config: Config) -> TrainState:
     params_key, env_key, run_key = jax.random.split(rng, 3)
     obs_shape = parts.env.observation_space(parts.env_params).shape
     params = parts.network.init(params_key, jnp.zeros(obs_shape, jnp.result_type(float)))
-    dtype = jnp.result_type(float)
     return TrainState(
         params=params,
         opt_state=parts.optimizer.init(params),
         runner=init_runner(env_key, parts.env, parts.env_params, config.num_envs),
         rng=run_key,
-        iteration=jnp.zeros((), jnp.int32),
-        kl_beta=jnp.asarray(config.kl_beta_init, dtype),
-        diverged=jnp.zeros((), bool),
-        last_return=jnp.zeros((), dtype),
-        last_length=jnp.zeros((), dtype),
+        kl_beta=jnp.asarray(config.kl_beta_init, jnp.result_type(float)),
+        **algorithm.bookkeeping(),
     )
-
-
-# ---------------------------------------------------------------------------------------------
-# One iteration: collect, estimate advantages, update
-# ---------------------------------------------------------------------------------------------
 
 
 def collect(
@@ -413,60 +361,6 @@ def flatten_batch(transitions: Transition, advantages: jax.Array, targets: jax.A
     return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
 
 
-def ppo_loss(
-    params: Any,
-    minibatch: Batch,
-    kl_beta: jax.Array,
-    config: Config,
-    network: ActorCritic,
-    head: Categorical | Gaussian | None = None,
-) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Scalar loss to minimise and its parts:
-
-        loss = -E[surrogate] (+ beta·E[KL(pi_old || pi)]) + vf_coef·L^VF - ent_coef·E[H(pi)]
-
-    `head` is the policy head of the network's output (default: categorical).
-    """
-    if head is None:
-        head = Categorical(network.num_actions)
-    dist, values = network.apply(params, minibatch.obs)
-    log_prob = head.log_prob(dist, minibatch.action)
-    log_ratio = log_prob - minibatch.log_prob
-    ratio = jnp.exp(log_ratio)
-    advantages = minibatch.advantage
-    if config.normalize_advantages:
-        advantages = normalize(advantages)
-
-    if config.objective == "clip":
-        policy_loss = -clipped_surrogate(ratio, advantages, config.clip_eps).mean()
-    else:
-        policy_loss = -importance_weighted_surrogate(ratio, advantages).mean()
-    if config.objective == "kl_penalty":
-        policy_loss = policy_loss + kl_beta * head.kl(minibatch.dist, dist).mean()
-
-    v_loss = value_loss(
-        values, minibatch.value, minibatch.target, config.clip_eps, config.clip_value_loss
-    )
-    entropy = head.entropy(dist).mean()
-    loss = policy_loss + config.vf_coef * v_loss - config.ent_coef * entropy
-    aux = {
-        "policy_loss": policy_loss,
-        "value_loss": v_loss,
-        "entropy": entropy,
-        "approx_kl": approx_kl(log_ratio),
-        "clip_fraction": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(ratio.dtype)),
-    }
-    return loss, aux
-
-
-def learning_rate_at(iteration: jax.Array, config: Config) -> jax.Array:
-    """The step size of iteration `iteration` (0-based): lr·(1 - iteration/num_iterations)."""
-    if not config.anneal_lr:
-        return jnp.asarray(config.learning_rate, jnp.result_type(float))
-    fraction = 1.0 - iteration / config.num_iterations
-    return (config.learning_rate * fraction).astype(jnp.result_type(float))
-
-
 def update(
     key: jax.Array,
     learner: Learner,
@@ -494,17 +388,9 @@ def update(
         finite = learner.finite & jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
         return Learner(params, opt_state, finite), aux
 
-    def epoch(learner: Learner, permutation: jax.Array):
-        minibatches = jax.tree.map(
-            lambda x: x[permutation].reshape((config.num_minibatches, -1) + x.shape[1:]), batch
-        )
-        return jax.lax.scan(minibatch_step, learner, minibatches)
-
-    # every epoch's shuffle drawn at once: one random draw per update instead of one per epoch
-    permutations = jax.vmap(lambda k: jax.random.permutation(k, config.batch_size))(
-        jax.random.split(key, config.update_epochs)
+    learner, aux = shuffled_minibatch_epochs(
+        minibatch_step, learner, batch, key, config.update_epochs, config.num_minibatches
     )
-    learner, aux = jax.lax.scan(epoch, learner, permutations)
     return learner, jax.tree.map(jnp.mean, aux)
 
 
@@ -515,7 +401,7 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         rollout_key, state.params, state.runner, config, parts
     )
     batch = flatten_batch(transitions, advantages, targets)
-    lr = learning_rate_at(state.iteration, config)
+    lr = linear_decay(config.learning_rate, state.iteration, config.num_iterations, config.anneal_lr)
     learner, losses = update(
         update_key,
         Learner(state.params, state.opt_state, jnp.ones((), bool)),
@@ -550,23 +436,11 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         "kl_beta": kl_beta,
         "diverged": diverged,
     }
-    new_state = TrainState(
-        params=params,
-        opt_state=opt_state,
-        runner=runner,
-        rng=rng,
-        iteration=iteration,
-        kl_beta=kl_beta,
-        diverged=diverged,
-        last_return=episode_return,
-        last_length=episode_length,
+    new_state = state.replace(
+        params=params, opt_state=opt_state, runner=runner, rng=rng, iteration=iteration,
+        kl_beta=kl_beta, diverged=diverged, last_return=episode_return, last_length=episode_length,
     )
     return new_state, metrics
-
-
-# ---------------------------------------------------------------------------------------------
-# The contract: run, train, evaluate
-# ---------------------------------------------------------------------------------------------
 
 
 def run(
@@ -575,23 +449,16 @@ def run(
     num_iterations: int,
     progress: Callable[[dict], Any] | None = None,
 ) -> tuple[TrainState, dict[str, jax.Array]]:
-    """`num_iterations` (a Python int) iterations as one `lax.scan`.
-
-    Returns the state and metrics with leading axis [num_iterations]. `progress`, if given,
-    receives the scalar metrics of about 100 evenly spaced iterations per call (per member under
-    vmap) through `jax.debug.callback` (`rljax.core.training.scan_iterations`); a program with it is
-    not written to the persistent compilation cache.
-    """
-    parts = make_parts(config)
-
-    return scan_iterations(lambda s: iterate(s, config, parts), state, num_iterations, progress)
+    """`num_iterations` (a Python int) iterations as one `lax.scan`: (state, metrics
+    [num_iterations]); `progress` as in `rljax.core.algorithm.run_iterations`."""
+    return algorithm.run_iterations(iterate, make_parts(config), state, config, num_iterations, progress)
 
 
 def train(
     rng: jax.Array, config: Config, progress: Callable[[dict], Any] | None = None
 ) -> tuple[TrainState, dict[str, jax.Array]]:
     """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
-    return run(init(rng, config), config, config.num_iterations, progress)
+    return algorithm.train(init, run, rng, config, progress)
 
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
@@ -612,11 +479,18 @@ def evaluate(
     num_episodes: int = 100,
     greedy: bool = True,
 ) -> jax.Array:
-    """Undiscounted returns float[num_episodes] of complete episodes under the trained policy.
+    """Undiscounted returns float[num_episodes] of complete episodes, acting greedily (the most
+    probable action) or sampling; jittable (`num_episodes`, `greedy` static), vmappable."""
+    return algorithm.evaluate(act, make_parts(config), key, config, state, num_episodes, greedy=greedy)
 
-    `greedy` takes the most probable action, otherwise actions are sampled. Jittable with
-    `num_episodes` and `greedy` static, and vmappable over states.
+
+PRESETS = presets.for_algorithm("ppo")
+"""Tuned Configs per environment (`tuned`), from `rljax.algos.presets`."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
     """
-    parts = make_parts(config)
-    policy = lambda trained, obs, key: act(config, trained, obs, key, greedy)  # noqa: E731
-    return episode_returns(key, policy, state, parts.env, parts.env_params, num_episodes)
+    return presets.tuned(Config, "ppo", env_id, overrides)

@@ -12,23 +12,25 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
-import rljax.envs
+from rljax.envs import make
+from rljax.algos import presets
 from rljax.algos.registry import check_env_id
+from rljax.core import algorithm
 from rljax.core.config import (
-    check,
+    FINITE,
+    HALF_OPEN_UNIT,
+    POSITIVE_INT,
+    UNIT_INTERVAL,
     check_choice,
-    check_positive_int,
     config_dataclass,
     leaf,
     static,
 )
 from rljax.envs.frozen_lake import MAPS
-from rljax.core.evaluate import episode_returns
 from rljax.core.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
-from rljax.core.training import all_finite, guarded_update, scan_iterations
+from rljax.core.training import all_finite, guarded_update
 
 
 @config_dataclass
@@ -53,18 +55,20 @@ class Config:
     """
 
     env_id: str = static("FrozenLake-v1", "the environment (discrete observations)")
-    map_name: str = static("4x4", "FrozenLake map: '4x4' or '8x8'")
-    is_slippery: bool = static(True, "slippery lake (moves slip sideways w.p. 2/3)")
-    total_timesteps: int = static(400_000, "environment steps, all envs")
-    num_envs: int = static(16, "N environments in lock-step")
-    num_steps: int = static(25, "steps per env per iteration")
-    gamma: float = leaf(0.99, "discount factor")
-    learning_rate: float = leaf(0.1, "alpha at the start")
-    final_learning_rate: float = leaf(0.01, "alpha at the end (linear schedule)")
-    start_epsilon: float = leaf(1.0, "epsilon at the start")
-    end_epsilon: float = leaf(0.05, "epsilon after the decay")
-    exploration_fraction: float = leaf(0.5, "fraction of the run over which epsilon decays")
-    initial_q: float = leaf(0.0, "initial value of every Q(s, a)")
+    map_name: str = static("4x4", "FrozenLake map: '4x4' or '8x8'", tuple(MAPS))
+    is_slippery: bool = static(True, "slippery lake (moves slip sideways w.p. 2/3)", (True, False))
+    total_timesteps: int = static(400_000, "environment steps, all envs", POSITIVE_INT)
+    num_envs: int = static(16, "N environments in lock-step", POSITIVE_INT)
+    num_steps: int = static(25, "steps per env per iteration", POSITIVE_INT)
+    gamma: float = leaf(0.99, "discount factor", UNIT_INTERVAL)
+    learning_rate: float = leaf(0.1, "alpha at the start", HALF_OPEN_UNIT)
+    final_learning_rate: float = leaf(0.01, "alpha at the end (linear schedule)", UNIT_INTERVAL)
+    start_epsilon: float = leaf(1.0, "epsilon at the start", UNIT_INTERVAL)
+    end_epsilon: float = leaf(0.05, "epsilon after the decay", UNIT_INTERVAL)
+    exploration_fraction: float = leaf(
+        0.5, "fraction of the run over which epsilon decays", HALF_OPEN_UNIT
+    )
+    initial_q: float = leaf(0.0, "initial value of every Q(s, a)", FINITE)
 
     ALGORITHM = "Q-learning"
     ACTION_SPACES = ("Discrete",)  # a table row per state, a column per action
@@ -74,21 +78,11 @@ class Config:
     def __post_init__(self) -> None:
         check_env_id(self)
         check_choice(self, "env_id", self.ENV_IDS)
-        check_choice(self, "map_name", tuple(MAPS))
-        check_choice(self, "is_slippery", (True, False))
-        check_positive_int(self, "total_timesteps", "num_envs", "num_steps")
         if self.total_timesteps < self.steps_per_iteration:
             raise ValueError(
                 f"Config.total_timesteps = {self.total_timesteps} is invalid: must be at least "
                 f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
             )
-        check(self, "gamma", lambda g: (g >= 0) & (g <= 1), "must be in [0, 1]")
-        check(self, "learning_rate", lambda a: (a > 0) & (a <= 1), "must be in (0, 1]")
-        check(self, "final_learning_rate", lambda a: (a >= 0) & (a <= 1), "must be in [0, 1]")
-        for name in ("start_epsilon", "end_epsilon"):
-            check(self, name, lambda e: (e >= 0) & (e <= 1), "must be in [0, 1]")
-        check(self, "exploration_fraction", lambda f: (f > 0) & (f <= 1), "must be in (0, 1]")
-        check(self, "initial_q", np.isfinite, "must be a finite number")
 
     @property
     def steps_per_iteration(self) -> int:
@@ -110,8 +104,8 @@ class TrainState:
     rng: jax.Array  # typed key; split once per iteration
     iteration: jax.Array  # int32 []: iterations done so far
     diverged: jax.Array  # bool []: a non-finite Q value was seen; the table stopped updating
-    episode_return: jax.Array  # float []: mean return of the last episodes that ended
-    episode_length: jax.Array  # float []: their mean length
+    last_return: jax.Array  # float []: mean return of the last episodes that ended
+    last_length: jax.Array  # float []: their mean length
 
     @property
     def params(self) -> jax.Array:
@@ -121,12 +115,24 @@ class TrainState:
 
 @functools.lru_cache(maxsize=None)
 def _cached_env(env_id: str, map_name: str, is_slippery: bool) -> tuple[Any, Any]:
-    return rljax.envs.make(env_id, map_name=map_name, is_slippery=is_slippery)
+    return make(env_id, map_name=map_name, is_slippery=is_slippery)
 
 
 def make_env(config: Config) -> tuple[Any, Any]:
     """`(env, env_params)` for the config's env_id, map and slipperiness (one object per kind)."""
     return _cached_env(config.env_id, config.map_name, bool(config.is_slippery))
+
+
+class Parts(NamedTuple):
+    """The fixed, non-pytree pieces a config builds: the env and its parameters."""
+
+    env: Any
+    env_params: Any
+
+
+def make_parts(config: Config) -> Parts:
+    """The config's FrozenLake (`make_env`)."""
+    return Parts(*make_env(config))
 
 
 def linear_schedule(start: jax.Array, end: jax.Array, fraction: jax.Array) -> jax.Array:
@@ -184,18 +190,14 @@ def q_update(
 
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh run: Q = initial_q everywhere, N environments reset from `rng`."""
-    env, env_params = make_env(config)
+    env, env_params = make_parts(config)
     reset_key, rng = jax.random.split(rng)
-    dtype = jnp.result_type(float)
-    q_table = jnp.full((env_params.num_states, env.num_actions), config.initial_q, dtype)
+    q_table = jnp.full((env_params.num_states, env.num_actions), config.initial_q, jnp.result_type(float))
     return TrainState(
         q_table=q_table,
         runner=init_runner(reset_key, env, env_params, config.num_envs),
         rng=rng,
-        iteration=jnp.zeros((), jnp.int32),
-        diverged=jnp.zeros((), bool),
-        episode_return=jnp.zeros((), dtype),
-        episode_length=jnp.zeros((), dtype),
+        **algorithm.bookkeeping(),
     )
 
 
@@ -216,9 +218,10 @@ class StepOutput(NamedTuple):
     learning_rate: jax.Array  # float []: alpha used at this step
 
 
-def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str, jax.Array]]:
-    """`num_steps` lock-step steps of the N envs, each followed by a table update."""
-    env, env_params = make_env(config)
+def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState, dict[str, jax.Array]]:
+    """`num_steps` lock-step steps of the N envs, each followed by a table update; returns the
+    new state and this iteration's scalar metrics."""
+    env, env_params = parts.env, parts.env_params
     keys = jax.random.split(state.rng, config.num_steps + 1)
     rng, step_keys = keys[0], keys[1:]
     first_step = state.iteration * config.num_steps  # steps per env before this iteration
@@ -259,9 +262,7 @@ def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str,
         StepCarry(state.q_table, state.runner, state.diverged),
         (step_keys, step_indices),
     )
-    episode_return, episode_length = mean_completed(
-        steps.completed, state.episode_return, state.episode_length
-    )
+    episode_return, episode_length = mean_completed(steps.completed, state.last_return, state.last_length)
     iteration = state.iteration + 1
     new_state = state.replace(
         q_table=carry.q_table,
@@ -269,8 +270,8 @@ def _iteration(state: TrainState, config: Config) -> tuple[TrainState, dict[str,
         rng=rng,
         iteration=iteration,
         diverged=carry.diverged,
-        episode_return=episode_return,
-        episode_length=episode_length,
+        last_return=episode_return,
+        last_length=episode_length,
     )
     metrics = {
         "env_steps": iteration * config.steps_per_iteration,
@@ -298,8 +299,7 @@ def run(
     evenly spaced iterations per call (per member under vmap) through `jax.debug.callback`; it
     does not change results, but keeps the program out of the persistent compilation cache.
     """
-
-    return scan_iterations(lambda s: _iteration(s, config), state, num_iterations, progress)
+    return algorithm.run_iterations(iterate, make_parts(config), state, config, num_iterations, progress)
 
 
 def train(
@@ -308,7 +308,7 @@ def train(
     progress: Callable[[dict[str, jax.Array]], Any] | None = None,
 ) -> tuple[TrainState, dict[str, jax.Array]]:
     """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
-    return run(init(rng, config), config, config.num_iterations, progress)
+    return algorithm.train(init, run, rng, config, progress)
 
 
 def greedy_policy(q_table: jax.Array) -> jax.Array:
@@ -335,9 +335,22 @@ def evaluate(
     greedy=True acts by argmax Q (first maximiser on ties); greedy=False is epsilon-greedy with
     `config.end_epsilon`. Jittable and vmappable over states.
     """
-    env, env_params = make_env(config)
-    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy)  # noqa: E731
-    return episode_returns(key, policy, state, env, env_params, num_episodes)
+    return algorithm.evaluate(act, make_parts(config), key, config, state, num_episodes, greedy=greedy)
+
+
+PRESETS = presets.for_algorithm("q_learning")
+"""Tuned Configs per environment (`tuned`), from `rljax.algos.presets`."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return presets.tuned(Config, "q_learning", env_id, overrides)
+
+
+# The exact solution the learned table is checked against (tests, benchmarks/q_learning.py).
 
 
 def bellman_backup(env_params: Any, values: jax.Array, gamma: jax.Array) -> jax.Array:

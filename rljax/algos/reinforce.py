@@ -36,11 +36,8 @@ no episode of a batch reaches Acrobot's goal every return-to-go is a function of
 -(1 - gamma^(T-t)) / (1 - gamma), which a baseline of the state cannot fit; with it they are all
 about V's -1 / (1 - gamma).
 
-The defaults (2 episodes per update, `ent_coef` 0.01, the bootstrap) are what took REINFORCE +
-baseline on Acrobot-v1 from seeds that never leave -500 (8 episodes, neither: a uniform policy
-reaches the goal in ~1.5% of episodes, and Adam turns the batches without a success into a
-random walk away from exploring) to every one of 32 seeds at -131 or better, on two seed keys
-(results/sweeps/rb_acro_*, with their commands; results/robustness.json for the defaults).
+The defaults (2 episodes per update, `ent_coef` 0.01, the bootstrap) and how they were chosen:
+docs/preset_sources.md.
 
 Actions: the policy head comes from the env's action space (`rljax.core.policies`), categorical for
 Discrete and Gaussian for a 1-D Box (clipped to the bounds for the env, log-prob of the
@@ -57,37 +54,30 @@ import jax.numpy as jnp
 import optax
 
 from rljax.envs import make
+from rljax.algos import presets
 from rljax.algos.registry import check_env_id
+from rljax.core import algorithm
 from rljax.core.config import (
-    Preset,
-    tuned_config,
-    check,
-    check_bool,
-    check_choice,
-    check_hidden_sizes,
-    check_positive_int,
+    BOOL,
+    HALF_OPEN_UNIT,
+    HIDDEN_SIZES,
+    NON_NEGATIVE,
+    POSITIVE,
+    POSITIVE_INT,
     config_dataclass,
     leaf,
     static,
 )
-from rljax.core.evaluate import episode_returns
 from rljax.core.networks import PolicyNetwork, ValueNetwork
 from rljax.core.policies import Categorical, Gaussian, head_for
 from rljax.core.returns import discounted_returns
 from rljax.core.rollout import init_runner, rollout
-from rljax.core.training import all_finite, guarded_update, scan_iterations
+from rljax.core.training import all_finite, guarded_update
 
 
 @config_dataclass
 class Config:
-    """REINFORCE hyperparameters. Static fields fix the program; the others are vmappable leaves.
-
-    env_id, num_envs (episodes per update), total_timesteps (step slots: num_envs x 500 per
-    update), optimizer ("adam" or "sgd", for the policy), baseline ("none" or "value"),
-    normalize_returns, discount_weighting (the textbook's gamma^t factor), bootstrap_truncation,
-    network sizes and activation are static; learning_rate, value_learning_rate, gamma and
-    ent_coef are leaves.
-    """
+    """REINFORCE hyperparameters: `static` fields fix the program, `leaf` fields are vmappable."""
 
     ALGORITHM = "REINFORCE"
     # What a saved config without these fields ran with (`rljax.core.config.from_dict`): resuming
@@ -97,53 +87,49 @@ class Config:
     OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     env_id: str = static("CartPole-v1", "environment id (rljax.make)")
-    num_envs: int = static(2, "parallel environments = complete episodes per update")
+    num_envs: int = static(2, "parallel environments = complete episodes per update", POSITIVE_INT)
     total_timesteps: int = static(
-        1_000_000, "budget of env-step slots; each update uses num_envs x max_steps_in_episode"
+        1_000_000, "budget of env-step slots; each update uses num_envs x max_steps_in_episode",
+        POSITIVE_INT,
     )
-    optimizer: str = static("adam", "policy optimizer: 'adam' or 'sgd' (plain gradient ascent)")
-    baseline: str = static("value", "'none' (plain REINFORCE) or 'value' (learned V(s) baseline)")
+    optimizer: str = static(
+        "adam", "policy optimizer: 'adam' or 'sgd' (plain gradient ascent)", ("adam", "sgd")
+    )
+    baseline: str = static(
+        "value", "'none' (plain REINFORCE) or 'value' (learned V(s) baseline)", ("none", "value")
+    )
     normalize_returns: bool = static(
-        True, "standardise the weights G_t (- V(S_t)) over the batch's real steps"
+        True, "standardise the weights G_t (- V(S_t)) over the batch's real steps", BOOL
     )
     discount_weighting: bool = static(
-        True, "multiply step t's term by gamma^t as in Sutton and Barto (False: drop it)"
+        True, "multiply step t's term by gamma^t as in Sutton and Barto (False: drop it)", BOOL
     )
-    policy_hidden: tuple = static((64, 64), "policy MLP hidden sizes")
-    value_hidden: tuple = static((64, 64), "baseline MLP hidden sizes")
-    activation: str = static("tanh", "hidden activation: 'tanh' or 'relu'")
-    learning_rate: float = leaf(3e-3, "policy step size alpha")
+    policy_hidden: tuple = static((64, 64), "policy MLP hidden sizes", HIDDEN_SIZES)
+    value_hidden: tuple = static((64, 64), "baseline MLP hidden sizes", HIDDEN_SIZES)
+    activation: str = static("tanh", "hidden activation: 'tanh' or 'relu'", ("tanh", "relu"))
+    learning_rate: float = leaf(3e-3, "policy step size alpha", POSITIVE)
     value_learning_rate: float = leaf(
-        3e-3, "baseline step size (always Adam, so a policy step-size sweep leaves V sane)"
+        3e-3, "baseline step size (always Adam, so a policy step-size sweep leaves V sane)", POSITIVE
     )
-    gamma: float = leaf(0.99, "discount factor in (0, 1]")
+    gamma: float = leaf(0.99, "discount factor in (0, 1]", HALF_OPEN_UNIT)
     bootstrap_truncation: bool = static(
         True,
         "baseline='value': complete a return cut by the time limit with gamma^(T-t) V(final obs)"
         " (plain REINFORCE has no V and never bootstraps)",
+        BOOL,
     )
     ent_coef: float = leaf(
-        0.01, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0"
+        0.01, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0",
+        NON_NEGATIVE,
     )
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        check_positive_int(self, "num_envs", "total_timesteps")
-        check_choice(self, "optimizer", ("adam", "sgd"))
-        check_choice(self, "baseline", ("none", "value"))
-        check_bool(self, "normalize_returns", "discount_weighting", "bootstrap_truncation")
-        check_choice(self, "activation", ("tanh", "relu"))
-        check_hidden_sizes(self, "policy_hidden")
-        check_hidden_sizes(self, "value_hidden")
         if self.total_timesteps < self.steps_per_iteration:
             raise ValueError(
                 f"Config.total_timesteps = {self.total_timesteps} is invalid: must be at least "
                 f"num_envs x max_steps_in_episode = {self.steps_per_iteration} (one update)"
             )
-        check(self, "learning_rate", lambda v: v > 0, "must be > 0")
-        check(self, "value_learning_rate", lambda v: v > 0, "must be > 0")
-        check(self, "gamma", lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
-        check(self, "ent_coef", lambda v: v >= 0, "must be >= 0")
 
     @property
     def max_steps_in_episode(self) -> int:
@@ -161,41 +147,10 @@ class Config:
         return self.total_timesteps // self.steps_per_iteration
 
 
-EARLIER_DEFAULTS = dict(num_envs=8, ent_coef=0.0, bootstrap_truncation=False)
+EARLIER_DEFAULTS = presets.REINFORCE_EARLIER_DEFAULTS
 """The fields whose defaults changed on 2026-12-18, at their earlier values: the notes' REINFORCE
 (no entropy bonus, pure Monte-Carlo returns, 8 episodes per update), which the lecture's
 experiment and the CartPole preset keep."""
-
-PRESETS: dict[str, Preset] = {
-    "CartPole-v1": Preset(
-        dict(total_timesteps=240_000, baseline="value", **EARLIER_DEFAULTS),
-        "rljax's defaults before 2026-12-18 (8 episodes per update, no entropy bonus, no "
-        "bootstrap) at 240k step slots, the smallest budget at which every one of 8 other seeds "
-        "(results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean first "
-        "reaches 475 at 160k, the lowest seed at 240k); today's defaults (2 episodes per update) "
-        "need 320k for that (results/budget_reinforce_CartPole-v1_2episodes.json)",
-    ),
-    "Acrobot-v1": Preset(
-        dict(total_timesteps=880_000, baseline="value"),
-        "rljax's defaults at 880k step slots, the smallest budget from which every one of 8 other "
-        "seeds (results/budget_reinforce_Acrobot-v1.json, key 7) stays at -100 or better (CartPole's "
-        "rule; the mean first reaches -100 at 480k and stays from 720k, which gave -120.6 on the "
-        "presets' seeds; lr 0.01 stays far below)",
-    ),
-    "Pendulum-v1": Preset(
-        dict(total_timesteps=1_000_000, baseline="value", gamma=0.9),
-        "rljax's defaults with the zoo's PPO discount for Pendulum-v1",
-    ),
-}
-"""Tuned Configs per environment (`tuned`); each says where its values come from."""
-
-
-def tuned(env_id: str, **overrides: Any) -> Config:
-    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
-
-    ValueError if `env_id` has no preset (the message lists those that have one).
-    """
-    return tuned_config(Config, PRESETS, env_id, overrides)
 
 
 @flax.struct.dataclass
@@ -230,38 +185,45 @@ def _networks(
     return head, policy, value
 
 
-def _policy_optimizer(config: Config) -> optax.GradientTransformation:
-    if config.optimizer == "adam":
-        return optax.adam(config.learning_rate)
-    return optax.sgd(config.learning_rate)
+class Parts(NamedTuple):
+    """The fixed, non-pytree pieces a config builds: env, policy head, networks, optimizers."""
+
+    env: Any
+    env_params: Any
+    head: Categorical | Gaussian
+    policy: PolicyNetwork
+    value: ValueNetwork
+    policy_optimizer: optax.GradientTransformation  # Adam or SGD at learning_rate
+    value_optimizer: optax.GradientTransformation  # Adam at value_learning_rate
 
 
-def _value_optimizer(config: Config) -> optax.GradientTransformation:
-    return optax.adam(config.value_learning_rate)
+def make_parts(config: Config) -> Parts:
+    """The env, the policy head of its action space, the two networks and their optimizers."""
+    env, env_params = make(config.env_id)
+    head, policy, value = _networks(config, env, env_params)
+    sgd_or_adam = optax.adam if config.optimizer == "adam" else optax.sgd
+    return Parts(env, env_params, head, policy, value, sgd_or_adam(config.learning_rate),
+                 optax.adam(config.value_learning_rate))
 
 
 def init(rng: jax.Array, config: Config) -> TrainState:
     """A fresh TrainState: initialised networks and optimizers, counters at zero."""
-    env, env_params = make(config.env_id)
-    _, policy_net, value_net = _networks(config, env, env_params)
+    parts = make_parts(config)
     rng, policy_key, value_key = jax.random.split(rng, 3)
-    dummy_obs = jnp.zeros(env.observation_space(env_params).shape, jnp.result_type(float))
-    params = {"policy": policy_net.init(policy_key, dummy_obs)}
+    obs_shape = parts.env.observation_space(parts.env_params).shape
+    dummy_obs = jnp.zeros(obs_shape, jnp.result_type(float))
+    params = {"policy": parts.policy.init(policy_key, dummy_obs)}
     value_opt_state = None
     if config.baseline == "value":
-        params["value"] = value_net.init(value_key, dummy_obs)
-        value_opt_state = _value_optimizer(config).init(params["value"])
-    dtype = jnp.result_type(float)
+        params["value"] = parts.value.init(value_key, dummy_obs)
+        value_opt_state = parts.value_optimizer.init(params["value"])
     return TrainState(
         params=params,
-        opt_state=_policy_optimizer(config).init(params["policy"]),
+        opt_state=parts.policy_optimizer.init(params["policy"]),
         value_opt_state=value_opt_state,
         rng=rng,
-        iteration=jnp.zeros((), jnp.int32),
         env_steps=jnp.zeros((), jnp.int32),
-        diverged=jnp.zeros((), bool),
-        last_return=jnp.zeros((), dtype),
-        last_length=jnp.zeros((), dtype),
+        **algorithm.bookkeeping(),
     )
 
 
@@ -428,9 +390,11 @@ def loss_gradients(
     return Gradients(policy_loss, entropy, value_loss, policy_grads, value_grads)
 
 
-def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
-    """One update: N fresh episodes, returns-to-go, one guarded gradient step."""
-    policy_opt, value_opt = _policy_optimizer(config), _value_optimizer(config)
+def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState, dict]:
+    """One update: N fresh episodes, returns-to-go, one guarded gradient step; returns the new
+    state and this update's metrics."""
+    env, env_params = parts.env, parts.env_params
+    policy_opt, value_opt = parts.policy_optimizer, parts.value_optimizer
     rng, episodes_key = jax.random.split(state.rng)
     batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
     real_steps = jnp.sum(batch.episode_length).astype(jnp.int32)
@@ -485,29 +449,21 @@ def _iteration(config: Config, env: Any, env_params: Any, state: TrainState):
     return state, metrics
 
 
-def run(
-    state: TrainState,
-    config: Config,
-    num_iterations: int,
-    progress: Callable[[dict], Any] | None = None,
-) -> tuple[TrainState, dict]:
+def run(state: TrainState, config: Config, num_iterations: int,
+        progress: Callable[[dict], Any] | None = None) -> tuple[TrainState, dict]:
     """`num_iterations` updates as one `lax.scan`; metrics have leading axis [num_iterations].
 
     Besides the scalar metrics, `metrics["episode_returns"]` is float[num_iterations, num_envs]:
     the return of each env's episode in each update (progress gets only the scalar metrics).
     """
-    env, env_params = make(config.env_id)
-
-    return scan_iterations(
-        lambda s: _iteration(config, env, env_params, s), state, num_iterations, progress
-    )
+    return algorithm.run_iterations(iterate, make_parts(config), state, config, num_iterations, progress)
 
 
 def train(
     rng: jax.Array, config: Config, progress: Callable[[dict], Any] | None = None
 ) -> tuple[TrainState, dict]:
     """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
-    return run(init(rng, config), config, config.num_iterations, progress)
+    return algorithm.train(init, run, rng, config, progress)
 
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:
@@ -516,9 +472,8 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
     clipped to the bounds, as in training.
     """
-    env, env_params = make(config.env_id)
-    head, policy_net, _ = _networks(config, env, env_params)
-    return head.act(key, policy_net.apply(state.params["policy"], obs), greedy)
+    parts = make_parts(config)
+    return parts.head.act(key, parts.policy.apply(state.params["policy"], obs), greedy)
 
 
 def evaluate(
@@ -528,6 +483,16 @@ def evaluate(
 
     `greedy` takes the most probable action; otherwise actions are sampled. Jittable, vmappable.
     """
-    env, env_params = make(config.env_id)
-    policy = lambda trained, obs, act_key: act(config, trained, obs, act_key, greedy)  # noqa: E731
-    return episode_returns(key, policy, state, env, env_params, num_episodes)
+    return algorithm.evaluate(act, make_parts(config), key, config, state, num_episodes, greedy=greedy)
+
+
+PRESETS = presets.for_algorithm("reinforce")
+"""Tuned Configs per environment (`tuned`), from `rljax.algos.presets`."""
+
+
+def tuned(env_id: str, **overrides: Any) -> Config:
+    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
+
+    ValueError if `env_id` has no preset (the message lists those that have one).
+    """
+    return presets.tuned(Config, "reinforce", env_id, overrides)

@@ -16,18 +16,79 @@ import numpy as np
 _STATIC = "rljax_static"
 
 
-def static(default: Any, doc: str = "") -> Any:
+class Bound(NamedTuple):
+    """A rule a numeric field obeys on its own: `predicate(value as numpy)`, and the words that
+    say it in the ValueError ("must be > 0")."""
+
+    predicate: Callable[[np.ndarray], Any]
+    allowed: str
+
+
+POSITIVE = Bound(lambda v: v > 0, "must be > 0")
+NON_NEGATIVE = Bound(lambda v: v >= 0, "must be >= 0")
+UNIT_INTERVAL = Bound(lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]")
+HALF_OPEN_UNIT = Bound(lambda v: (v > 0) & (v <= 1), "must be in (0, 1]")
+FINITE = Bound(np.isfinite, "must be a finite number")
+POSITIVE_INT = "positive int"
+BOOL = "bool"
+HIDDEN_SIZES = "hidden sizes"
+
+# What a field's `valid=` may be: a Bound (numeric, checked where the value is concrete), a tuple
+# of the allowed values, POSITIVE_INT, BOOL, HIDDEN_SIZES, or a function (config, name) -> None
+# that raises. Checked in field order before the class's own __post_init__, which keeps the rules
+# that tie fields together (and so can rely on each field being valid on its own).
+Valid = Any
+
+
+def static(default: Any, doc: str = "", valid: Valid = None) -> Any:
     """A Config field that fixes shapes or code paths (pytree metadata, never vmapped)."""
-    return dataclasses.field(default=default, metadata={_STATIC: True, "doc": doc})
+    return dataclasses.field(default=default, metadata={_STATIC: True, "doc": doc, "valid": valid})
 
 
-def leaf(default: Any, doc: str = "") -> Any:
+def leaf(default: Any, doc: str = "", valid: Valid = None) -> Any:
     """A numeric Config field that is a pytree leaf (vmappable, e.g. a learning rate)."""
-    return dataclasses.field(default=default, metadata={_STATIC: False, "doc": doc})
+    return dataclasses.field(default=default, metadata={_STATIC: False, "doc": doc, "valid": valid})
+
+
+def positive_number(config: Any, name: str) -> None:
+    """A static number field's rule: a Python int or float > 0 (not a bool)."""
+    value = getattr(config, name)
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and value > 0):
+        raise ValueError(f"{type(config).__name__}.{name} = {value!r} is invalid: must be a number > 0")
+
+
+def check_declared(config: Any) -> None:
+    """Raise ValueError naming the first field whose value breaks its declared `valid=` rule."""
+    for f in dataclasses.fields(config):
+        valid = f.metadata.get("valid")
+        if valid is None:
+            continue
+        if isinstance(valid, Bound):
+            check(config, f.name, valid.predicate, valid.allowed)
+        elif isinstance(valid, tuple):
+            check_choice(config, f.name, valid)
+        elif valid == POSITIVE_INT:
+            check_positive_int(config, f.name)
+        elif valid == BOOL:
+            check_bool(config, f.name)
+        elif valid == HIDDEN_SIZES:
+            check_hidden_sizes(config, f.name)
+        else:
+            valid(config, f.name)
 
 
 def config_dataclass(cls: type) -> type:
-    """Make `cls` a frozen dataclass registered as a pytree with static and leaf fields."""
+    """Make `cls` a frozen dataclass registered as a pytree with static and leaf fields, whose
+    construction checks each field's declared rule (`check_declared`), then runs the class's own
+    `__post_init__`."""
+    own_post_init = cls.__dict__.get("__post_init__")
+
+    def __post_init__(self) -> None:
+        check_declared(self)
+        if own_post_init is not None:
+            own_post_init(self)
+
+    cls.__post_init__ = __post_init__
     cls = dataclasses.dataclass(frozen=True)(cls)
     fields = dataclasses.fields(cls)
     meta = [f.name for f in fields if f.metadata.get(_STATIC, False)]

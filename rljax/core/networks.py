@@ -236,26 +236,3 @@ class QNetwork(nn.Module):
         return MLP(
             self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal
         )(flatten_observations(obs, self.obs_ndim))
-
-
-_CATEGORICAL = Categorical(num_actions=0)  # the functions below read only the logits' shape
-
-
-def categorical_sample(key: jax.Array, logits: jax.Array) -> jax.Array:
-    """Sample actions int32[...] from logits [..., A]."""
-    return _CATEGORICAL.sample(key, logits)
-
-
-def categorical_log_prob(logits: jax.Array, actions: jax.Array) -> jax.Array:
-    """log pi(action) float[...] for logits [..., A] and integer actions [...]."""
-    return _CATEGORICAL.log_prob(logits, actions)
-
-
-def categorical_entropy(logits: jax.Array) -> jax.Array:
-    """Entropy of the categorical distribution, float[...]."""
-    return _CATEGORICAL.entropy(logits)
-
-
-def categorical_kl(old_logits: jax.Array, new_logits: jax.Array) -> jax.Array:
-    """KL(pi_old || pi_new) per state, float[...]."""
-    return _CATEGORICAL.kl(old_logits, new_logits)

@@ -194,6 +194,28 @@ class Gaussian(PolicyHead):
 # ---------------------------------------------------------------------------------------------
 
 
+def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon: jax.Array) -> jax.Array:
+    """Actions int32[N] from Q [N, A]: uniformly random with probability epsilon, else argmax."""
+    explore, random_action = exploration_noise(key, q_values.shape[:-1], q_values.shape[-1])
+    return epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
+
+
+def exploration_noise(key: jax.Array, batch_shape: tuple[int, ...], num_actions: int):
+    """(uniform float[*batch_shape], random actions int32[*batch_shape]): what
+    `epsilon_greedy` draws from `key`, for drawing ahead."""
+    explore_key, action_key = jax.random.split(key)
+    random_action = jax.random.randint(action_key, batch_shape, 0, num_actions, jnp.int32)
+    return jax.random.uniform(explore_key, batch_shape), random_action
+
+
+def epsilon_greedy_from_noise(
+    q_values: jax.Array, epsilon: jax.Array, explore: jax.Array, random_action: jax.Array
+) -> jax.Array:
+    """`epsilon_greedy` with its noise given: random_action where explore < epsilon, else argmax."""
+    greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+    return jnp.where(explore < epsilon, random_action, greedy)
+
+
 def _bound(values: Any) -> str:
     """A Box bound in 6 significant digits: one number if every entry is the same, else a list."""
     array = np.asarray(values, dtype=float)

@@ -137,6 +137,26 @@ def index_bits(key: jax.Array, batch_size: int) -> jax.Array:
     return jax.random.bits(key, (batch_size,), jnp.uint32)
 
 
+def batches_bits(key: jax.Array, batch_size: int, num_batches: int) -> jax.Array:
+    """uint32[num_batches, batch_size]: the random words of `num_batches` batches (one per
+    gradient step) drawn from `key`; a single batch is drawn from `key` itself."""
+    if num_batches == 1:
+        return index_bits(key, batch_size)[None]
+    return jax.vmap(lambda k: index_bits(k, batch_size))(jax.random.split(key, num_batches))
+
+
+def sample_from_bits(
+    buffer: ReplayBuffer, bits: jax.Array, n_step: int = 1, num_envs: int = 1, gamma: Any = 1.0
+) -> Any:
+    """The batch [B] that random words `bits` uint32[B] pick from what the buffer holds: the
+    stored items (`n_step` 1), or `n_step_at`'s n-step experience, for a buffer filled with
+    `num_envs` items per vector step, step-major."""
+    indices = indices_from_bits(bits, buffer.size)
+    if n_step == 1:
+        return sample_at(buffer, indices)
+    return n_step_at(buffer, indices, n_step, num_envs, gamma)
+
+
 def indices_from_bits(bits: jax.Array, size: jax.Array) -> jax.Array:
     """Slot indices int32[B] in [0, max(size, 1)) from uint32 words: bits mod size.
 

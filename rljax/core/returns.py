@@ -81,3 +81,8 @@ def gae(
         backward, jnp.zeros_like(deltas[0]), (deltas, done), reverse=True
     )
     return advantages, advantages + values
+
+
+def standardize(x: jax.Array) -> jax.Array:
+    """(x - mean x) / (std x + 1e-8) over all of `x` (a minibatch's advantages), float[...]."""
+    return (x - x.mean()) / (x.std() + 1e-8)

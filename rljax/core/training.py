@@ -1,4 +1,5 @@
-"""Conventions every `train` shares: the divergence rule and metric helpers."""
+"""Conventions every `train` shares: the divergence rule, the scan over iterations, minibatch
+epochs and the chunking of a run into host calls."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
+import optax
 
 
 def _float_leaves(*trees: Any) -> list[jax.Array]:
@@ -50,6 +52,100 @@ def guarded_update(diverged: jax.Array, finite: jax.Array, new: Any, old: Any) -
     """
     diverged = jnp.logical_or(diverged, jnp.logical_not(finite))
     return select_tree(diverged, old, new), diverged
+
+
+def adam(
+    learning_rate: Any, max_grad_norm: float = 0.0, decay_steps: int | None = None
+) -> optax.GradientTransformation:
+    """Adam (optax defaults) with `learning_rate` (a float or a traced Config leaf), after a
+    global-norm clip where `max_grad_norm` > 0; with `decay_steps` the rate after k updates is
+    learning_rate x max(0, 1 - k / decay_steps) (PureJaxRL's LR_LINEAR_DECAY, in updates)."""
+    rate = learning_rate
+    if decay_steps is not None:
+
+        def rate(count):
+            return learning_rate * jnp.maximum(0.0, 1.0 - count / decay_steps)
+
+    optimizer = optax.adam(rate)
+    if max_grad_norm > 0:
+        return optax.chain(optax.clip_by_global_norm(max_grad_norm), optimizer)
+    return optimizer
+
+
+def linear_decay(value: Any, step: jax.Array, num_steps: int, anneal: bool = True) -> jax.Array:
+    """float[]: `value`·(1 - step/num_steps) at `step` (0-based) with `anneal`, else `value`.
+
+    Computed from the step counter in the state, so a run cut into chunks follows the same
+    schedule as a whole one, and `value` may be a vmapped Config leaf.
+    """
+    if not anneal:
+        return jnp.asarray(value, jnp.result_type(float))
+    fraction = 1.0 - step / num_steps
+    return (value * fraction).astype(jnp.result_type(float))
+
+
+def shuffled_minibatch_epochs(
+    step: Callable[[Any, Any], tuple[Any, Any]],
+    carry: Any,
+    batch: Any,
+    key: jax.Array,
+    num_epochs: int,
+    num_minibatches: int,
+) -> tuple[Any, Any]:
+    """`num_epochs` passes over `batch` (leaves [B, ...]), each a fresh shuffle cut into
+    `num_minibatches` minibatches [B / num_minibatches, ...], with `step(carry, minibatch) ->
+    (carry, aux)` on each in turn: two nested `lax.scan`s. Returns (carry, aux with leading axes
+    [num_epochs, num_minibatches]). Every epoch's permutation is drawn from `key` up front: one
+    random draw per call instead of one per epoch.
+    """
+    batch_size = jax.tree.leaves(batch)[0].shape[0]
+
+    def epoch(carry: Any, permutation: jax.Array):
+        minibatches = jax.tree.map(
+            lambda x: x[permutation].reshape((num_minibatches, -1) + x.shape[1:]), batch
+        )
+        return jax.lax.scan(step, carry, minibatches)
+
+    permutations = jax.vmap(lambda k: jax.random.permutation(k, batch_size))(
+        jax.random.split(key, num_epochs)
+    )
+    return jax.lax.scan(epoch, carry, permutations)
+
+
+def guarded_gradient_step(
+    loss_fn: Callable[..., tuple[jax.Array, Any]],
+    optimizer: optax.GradientTransformation,
+    params: Any,
+    opt_state: Any,
+    diverged: jax.Array,
+    *args: Any,
+) -> tuple[Any, Any, jax.Array, jax.Array, Any]:
+    """One optimizer step on `loss_fn(params, *args) -> (loss float[], aux)` under the divergence
+    rule (`guarded_update`): returns (params, opt_state, diverged, loss, aux), the step kept only
+    while its loss and gradients are finite and the run has not diverged."""
+    (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, *args)
+    updates, new_opt_state = optimizer.update(grads, opt_state, params)
+    new_params = optax.apply_updates(params, updates)
+    # A finite loss and finite gradients (their sum is finite) with finite params give finite
+    # Adam updates, so this check stands for "loss, grads and new params all finite" at less
+    # cost than a check of every new leaf.
+    finite = jnp.logical_and(jnp.isfinite(loss), sum_is_finite(grads))
+    (params, opt_state), diverged = guarded_update(
+        diverged, finite, (new_params, new_opt_state), (params, opt_state)
+    )
+    return params, opt_state, diverged, loss, aux
+
+
+def target_update(update: jax.Array, params: Any, target_params: Any, tau: Any) -> Any:
+    """The target network after a step: where `update` (bool[]), tau·params + (1 - tau)·target
+    (tau = 1 copies; optax.incremental_update), else the target unchanged (a `lax.cond`)."""
+    return jax.lax.cond(
+        update,
+        lambda p, t: optax.incremental_update(p, t, tau),
+        lambda p, t: t,
+        params,
+        target_params,
+    )
 
 
 # At most this many progress callbacks per `run` call and member: each is a host round trip,
