@@ -1,0 +1,62 @@
+"""The divergence rule, for every algorithm: an iteration whose update is not finite leaves what the
+run learns (parameters, optimizer state, the Q table) as it was at the end of the iteration
+before, not as it was at the start of the run, sets `diverged`, and every later iteration keeps
+it so. The update is poisoned with a NaN discount, a leaf every algorithm has: every TD target,
+return and advantage it touches is NaN, so the loss (or the table) is."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rljax import algos
+from tiny import raw, tiny_config
+
+NAMES = algos.algorithm_names()
+
+
+def learned(state):
+    """What a run learns: its parameters (the Q table) and optimizer states. (DQN's target
+    network is not in it: a sync copies the kept online parameters, as the rule intends.)"""
+    return {name: getattr(state, name) for name in ("params", "opt_state", "value_opt_state", "q_table")
+            if name in {f.name for f in dataclasses.fields(state)}}
+
+
+def poisoned_run(module, state, config, num_iterations):
+    """`module.run` with gamma NaN: built inside the trace, where Config checks skip tracers."""
+
+    def run(state, gamma):
+        return module.run(state, dataclasses.replace(config, gamma=gamma), num_iterations)
+
+    return jax.jit(run)(state, jnp.asarray(jnp.nan, jnp.result_type(float)) + 0 * config.gamma)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_non_finite_update_keeps_the_previous_iterations_state_for_good(name):
+    module = algos.get(name)
+    # Q-learning's table moves from the first step only where Q starts off the rewards' scale
+    config = tiny_config(name, **({"initial_q": 0.5} if name == "q_learning" else {}))
+    run = jax.jit(module.run, static_argnums=2)
+    initial = module.init(jax.random.key(0), config)
+    # enough iterations for learning to have started (DQN's learning_starts) and moved the state
+    before, _ = run(initial, config, config.num_iterations - 1)
+    assert not bool(before.diverged)
+    changed = jax.tree.leaves(jax.tree.map(
+        lambda a, b: bool(np.any(np.asarray(a) != np.asarray(b))),
+        raw(learned(before)), raw(learned(initial))))
+    assert any(changed), "the iterations before the poisoned one changed nothing"
+
+    after, metrics = poisoned_run(module, before, config, 1)
+    assert bool(after.diverged) and bool(metrics["diverged"][-1])
+    chex.assert_trees_all_equal(raw(learned(after)), raw(learned(before)))
+    chex.assert_tree_all_finite(learned(after))
+
+    # sticky: healthy iterations afterwards do not update either
+    later, metrics = run(after, config, 1)
+    assert bool(later.diverged) and bool(metrics["diverged"][-1])
+    chex.assert_trees_all_equal(raw(learned(later)), raw(learned(before)))
