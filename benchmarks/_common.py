@@ -12,9 +12,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from benchmarks import provenance as records
 from rljax.core import stats
-from rljax.tools import machine
-from rljax.tools.machine import machine_info as rljax_machine_info
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
 
@@ -48,23 +47,17 @@ def summarize(values: np.ndarray) -> dict[str, Any]:
     }
 
 
-machine_info = rljax_machine_info
-
-PUREJAXRL_REPOSITORY = "github.com/luchris429/purejaxrl"
-"""The peer the PPO and DQN benchmarks load from a local checkout (recorded by its commit)."""
-
-
 def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
-    """The results file's provenance block (rljax.tools.machine.provenance), taken before the work.
+    """The results file's provenance block (benchmarks/provenance.py), taken before the work.
 
     `purejaxrl`: the checkout path given on the command line, if any; it is recorded as
     PureJaxRL's repository and commit, never as the path. Call `finish(block)` after the work.
     """
-    peers = {} if purejaxrl is None else {"purejaxrl": (purejaxrl, PUREJAXRL_REPOSITORY)}
-    return machine.provenance(peers=peers)
+    peers = {} if purejaxrl is None else {"purejaxrl": (purejaxrl, records.PUREJAXRL_REPOSITORY)}
+    return records.provenance(peers=peers)
 
 
-finish = machine.finish
+finish = records.finish
 
 
 def usable_cores() -> int:

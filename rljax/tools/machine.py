@@ -1,9 +1,8 @@
 """Where a result came from: the machine, package versions, rljax's commit and the command line.
 
 `machine_info()` is the machine record of a run folder's summary.json. `provenance()` is the
-block every benchmark writes into its results/*.json (`finish()` adds the load average after the
-measured work); `peer_source()` names a peer implementation by repository and commit, never by
-the local folder it was loaded from.
+block a results file carries (`finish()` adds the load average after the measured work); the
+benchmarks fill its `peers` with the peer implementations they load (benchmarks/provenance.py).
 """
 
 from __future__ import annotations
@@ -11,12 +10,11 @@ from __future__ import annotations
 import datetime
 import os
 import platform
-import re
 import shlex
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "chex", "gymnax", "gymnasium", "numpy")
 """The distributions whose versions every record carries (rljax's own comes from the package)."""
@@ -26,9 +24,6 @@ PROVENANCE_FIELDS = (
     "load_average_before", "load_average_after", "peers",
 )
 """The keys of a provenance block (`provenance()` then `finish()`)."""
-
-PUBLIC_HOSTS = ("github.com", "gitlab.com", "bitbucket.org", "codeberg.org")
-"""Hosts whose remote URLs name a repository anyone can fetch (others may be local mirrors)."""
 
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
@@ -138,59 +133,14 @@ def rljax_source() -> dict[str, Any]:
     return {"version": __version__, **state}
 
 
-def _repository_from_url(url: str) -> str | None:
-    """"host/owner/name" from a public host's URL (https, ssh or scp-like), else None."""
-    match = re.match(r"^(?:[a-z+]+://)?(?:[^@/]+@)?([A-Za-z0-9.-]+)[:/]+(.+?)/*$", url)
-    if not match or match.group(1) not in PUBLIC_HOSTS:
-        return None
-    path = match.group(2)
-    if path.endswith(".git"):
-        path = path[: -len(".git")]
-    return f"{match.group(1)}/{path}"
-
-
-def peer_source(path: str | os.PathLike, repository: str) -> dict[str, Any]:
-    """A peer implementation by repository and commit: {"repository", "commit", "dirty", "reason"}.
-
-    `path` is the local checkout (or a folder inside it, or a bare mirror) the peer was loaded
-    from; it is read for its commit and never recorded. `repository` is what the caller knows it
-    to be (e.g. "github.com/luchris429/purejaxrl"); where the checkout's origin is a public
-    host's URL naming another repository (a fork), that one is recorded instead.
-    """
-    state = git_state(path)
-    if state["commit"] is not None:
-        try:
-            remote = _repository_from_url(_git(Path(path), "remote", "get-url", "origin"))
-        except (RuntimeError, subprocess.TimeoutExpired):
-            remote = None
-        if remote is not None:
-            repository = remote
-    return {"repository": repository, **state}
-
-
-def _command_line(argv: Sequence[str], hidden: Mapping[str, str | os.PathLike]) -> str:
-    """argv as a shell line: a script relative to the repository (or by its name: never a
-    local path), a console script or `python -m` by name, peer paths replaced."""
-    replace = {}
-    for name, path in hidden.items():
-        for form in (str(path), os.path.abspath(path), os.path.realpath(path)):
-            replace[form.rstrip("/") or form] = f"<{name} checkout>"
-
-    def hide(word: str) -> str | None:
-        for form in (word.rstrip("/") or word, os.path.realpath(word)):
-            if form in replace:
-                return replace[form]
-        return None
-
-    words = []
-    for word in argv[1:]:
-        flag, equals, value = word.partition("=")
-        if hide(word) is not None:
-            word = hide(word)
-        elif equals and flag.startswith("-") and hide(value) is not None:
-            word = f"{flag}={hide(value)}"
-        words.append(word)
+def _command_line(argv: Sequence[str]) -> str:
+    """argv as a shell line: `python -m NAME` for the module `python -m` ran, a script relative
+    to the repository (or by its name: never a local path), a console script by name."""
+    words = list(argv[1:])
     program = Path(argv[0]).resolve() if argv else Path("python")
+    module = _main_module()
+    if module is not None and module[1] == program:  # python -m benchmarks.ppo, python -m rljax
+        return shlex.join(["python", "-m", module[0], *words])
     if program.name == "__main__.py":  # python -m package
         return shlex.join(["python", "-m", program.parent.name, *words])
     if program.suffix != ".py":  # a console script such as `rljax`
@@ -202,23 +152,25 @@ def _command_line(argv: Sequence[str], hidden: Mapping[str, str | os.PathLike]) 
     return shlex.join(["python", script, *words])
 
 
-def provenance(
-    peers: Mapping[str, tuple[str | os.PathLike, str]] | None = None,
-    argv: Sequence[str] | None = None,
-) -> dict[str, Any]:
+def _main_module() -> tuple[str, Path] | None:
+    """(the name `python -m` was given, the file it ran), or None where no module was run so."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is None or not spec.origin:
+        return None
+    name = spec.name[: -len(".__main__")] if spec.name.endswith(".__main__") else spec.name
+    return name, Path(spec.origin).resolve()
+
+
+def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """The provenance block of a results file, taken before the measured work.
 
-    peers: name -> (local path it was loaded from, repository such as
-    "github.com/luchris429/purejaxrl"); each is recorded by repository and commit, and its path
-    is replaced in the command line by "<name checkout>". argv: the command line (sys.argv).
-    Call `finish(block)` after the work to record the load average after it. Keys:
-    `PROVENANCE_FIELDS`.
+    argv: the command line (sys.argv). Call `finish(block)` after the work to record the load
+    average after it. Keys: `PROVENANCE_FIELDS`; `peers` is empty (a caller that loaded peer
+    implementations records them there, by repository and commit).
     """
-    peers = dict(peers or {})
     machine = machine_info()
     return {
-        "command": _command_line(sys.argv if argv is None else argv,
-                                 {name: path for name, (path, _) in peers.items()}),
+        "command": _command_line(sys.argv if argv is None else argv),
         "date": machine["date"],
         "rljax": rljax_source(),
         "python": machine["python"],
@@ -229,7 +181,7 @@ def provenance(
         "devices": machine["devices"],
         "load_average_before": machine["load_average_1_5_15min"],
         "load_average_after": None,
-        "peers": {name: peer_source(path, repository) for name, (path, repository) in peers.items()},
+        "peers": {},
     }
 
 
