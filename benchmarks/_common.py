@@ -148,11 +148,12 @@ def floor_rows(walls: dict[str, list[float]], seeds: dict[str, int], env_steps: 
     return rows
 
 
-def floor_arguments(doc: str, total_timesteps: int, out_name: str) -> Any:
-    """The command line both floor scripts take (dqn_roofline.py, ppo_roofline.py), parsed."""
+def floor_arguments(prog: str, doc: str, total_timesteps: int, out_name: str) -> Any:
+    """The command line both floor scripts take (dqn_roofline.py, ppo_roofline.py), parsed;
+    `prog` is how the script is run (`python -m benchmarks.NAME`)."""
     import argparse
 
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=prog, description=doc.splitlines()[0])
     parser.add_argument("--total-timesteps", type=int, default=total_timesteps)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--purejaxrl", default=None, help="path of a PureJaxRL checkout")
@@ -181,12 +182,14 @@ def peer_over_floors(rows: dict[str, dict], peer: str, floors: Sequence[str],
             "fastest_rounds": ratio(lambda row: min(row["run_s"]))}
 
 
-def run_worker(script: str, args: Sequence[str], env: dict | None = None, timeout: int = 1800) -> dict:
-    """Run `python script --worker ARGS` in a fresh process (the repository on its path) and
-    return the JSON object its last stdout line holds; RuntimeError with its stderr if it fails."""
+def run_worker(module: str, args: Sequence[str], env: dict | None = None, timeout: int = 1800) -> dict:
+    """Run `python -m module --worker ARGS` in a fresh process (the repository on its path; a
+    script passes its own `__spec__.name`) and return the JSON object its last stdout line
+    holds; RuntimeError with its stderr if it fails."""
     root = Path(__file__).resolve().parent.parent
-    done = subprocess.run([sys.executable, script, "--worker", *args], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {}), "PYTHONPATH": str(root)})
+    done = subprocess.run([sys.executable, "-m", module, "--worker", *args], capture_output=True,
+                          text=True, timeout=timeout,
+                          env={**os.environ, **(env or {}), "PYTHONPATH": str(root)})
     if done.returncode != 0:
         raise RuntimeError(f"worker {list(args)} failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -204,7 +207,7 @@ def lowered_train(program: str, seeds: int, purejaxrl: str | None) -> tuple[Any,
     from rljax import algos
 
     if program == "purejaxrl_ppo":
-        import ppo as ppo_benchmark  # benchmarks/ppo.py: the PureJaxRL adapter
+        from benchmarks import ppo as ppo_benchmark  # the PureJaxRL adapter
 
         module, _ = ppo_benchmark.load_purejaxrl(purejaxrl)
         config = algos.get("ppo").Config(env_id="CartPole-v1")

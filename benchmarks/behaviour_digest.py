@@ -105,7 +105,8 @@ def differences(stored: dict, fresh: dict) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.behaviour_digest",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="store the digests (before a change)")
     parser.add_argument("--set", choices=("short", "default", "both"), default="both")
     args = parser.parse_args(argv)

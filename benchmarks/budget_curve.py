@@ -8,7 +8,7 @@ depends on the total budget, the point at N env steps is what a run with total_t
 ends with. This is how REINFORCE's presets got their budgets: the smallest budget at which the
 mean over seeds reaches the target.
 
-    python benchmarks/budget_curve.py --algo reinforce --env CartPole-v1 \\
+    python -m benchmarks.budget_curve --algo reinforce --env CartPole-v1 \\
         --grid learning_rate=0.003,0.01 --max-timesteps 600000
 
 Writes results/budget_<algo>_<env>.json. Not for configs whose schedule depends on the budget
@@ -19,21 +19,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
-from rljax import algos  # noqa: E402
-from rljax.core.config import stack, to_dict  # noqa: E402
+from benchmarks._common import RESULTS_DIR, finish, provenance, write_json
+from rljax import algos
+from rljax.core.config import stack, to_dict
 
 
 def parse_grid(config, items: list[str]) -> list:
@@ -48,7 +43,8 @@ def parse_grid(config, items: list[str]) -> list:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.budget_curve",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--algo", required=True, choices=("reinforce", "dqn"))
     parser.add_argument("--env", required=True)
     parser.add_argument("--tuned", action="store_true", help="start from the algorithm's preset")

@@ -26,7 +26,7 @@ A variant is compiled beside the default in the same rounds and writes
 results/compile_anatomy_<variant>.json; `--seeds N` (N > 1) compiles N vmapped seeds and adds
 `_N_seeds` to the file's name.
 
-    python benchmarks/compile_anatomy.py --purejaxrl /path/to/purejaxrl [--repeats 3] [--seeds 1]
+    python -m benchmarks.compile_anatomy --purejaxrl /path/to/purejaxrl [--repeats 3] [--seeds 1]
         [--variant unrolled-threefry|dense-layers|no-divergence-guard]
 """
 
@@ -42,10 +42,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # XLA's trace event names (jaxlib 0.9) -> the phase they are summed into
 PHASES = {
@@ -101,8 +97,9 @@ def _apply_variant(variant: str) -> None:
 
 def worker(program: str, seeds: int, purejaxrl: str | None, variant: str = "default") -> dict:
     import jax
-    from _common import lowered_train
     from jax._src.profiler import ProfileData  # reads the trace's XSpace (no public reader yet)
+
+    from benchmarks._common import lowered_train
 
     _apply_variant(variant)
     os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
@@ -137,7 +134,8 @@ def worker(program: str, seeds: int, purejaxrl: str | None, variant: str = "defa
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_anatomy",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--purejaxrl", default=None, help="path to a PureJaxRL checkout")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, default=1)
@@ -147,9 +145,9 @@ def main() -> None:
     args = parser.parse_args()
     suffix = "" if args.variant == "default" else "_" + args.variant.replace("-", "_")
     suffix += "" if args.seeds == 1 else f"_{args.seeds}_seeds"
-    out = Path(args.out or ROOT / "results" / f"compile_anatomy{suffix}.json")
+    from benchmarks import _common
 
-    import _common
+    out = Path(args.out or _common.RESULTS_DIR / f"compile_anatomy{suffix}.json")
 
     provenance = _common.provenance(args.purejaxrl)
     programs = ["ppo"] + (["purejaxrl_ppo"] if args.purejaxrl else []) + ["dqn", "reinforce"]
@@ -160,7 +158,7 @@ def main() -> None:
     samples: dict[tuple[str, str], list[dict]] = {case: [] for case in cases}
     for _ in range(args.repeats):
         for program, variant in cases:
-            row = _common.run_worker(__file__, [program, str(args.seeds), args.purejaxrl or "", variant],
+            row = _common.run_worker(__spec__.name, [program, str(args.seeds), args.purejaxrl or "", variant],
                                      timeout=1200)
             samples[(program, variant)].append(row)
             print(f"{program} [{variant}]: XLA {row['total_xla_s']:.2f} s (HLO passes "

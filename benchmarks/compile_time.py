@@ -20,7 +20,7 @@ Every measurement runs in a fresh process, so no in-memory cache of jax serves i
    one core. Each call records its process CPU time over its wall time (cores busy).
 Writes results/compile_time.json with the provenance block.
 
-    python benchmarks/compile_time.py --purejaxrl /path/to/purejaxrl [--repeats 3] [--skip-cli]
+    python -m benchmarks.compile_time --purejaxrl /path/to/purejaxrl [--repeats 3] [--skip-cli]
 """
 
 from __future__ import annotations
@@ -37,8 +37,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -49,7 +47,7 @@ OPTIONS = ("xla_default", "rljax")
 
 
 def compile_worker(program: str, seeds: int, purejaxrl: str | None, options: str) -> dict:
-    from _common import lowered_train
+    from benchmarks._common import lowered_train
 
     from rljax.runtime import cache
 
@@ -73,7 +71,7 @@ def sweep_worker(devices: int, seeds: int = 8, one_core: bool = False) -> dict:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     import hashlib
 
-    from _common import usable_cores
+    from benchmarks._common import usable_cores
 
     import jax
     import numpy as np
@@ -168,7 +166,8 @@ def cli_cold_warm(name: str, command: list[str], metrics_file: str, workdir: Pat
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_time",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--purejaxrl", default=None, help="path to a PureJaxRL checkout")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-cli", action="store_true")
@@ -176,7 +175,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "results" / "compile_time.json"))
     args = parser.parse_args()
 
-    import _common
+    from benchmarks import _common
 
     provenance = _common.provenance(args.purejaxrl)
     result: dict = {"provenance": provenance}
@@ -187,8 +186,8 @@ def main() -> None:
         for seeds in (1, 8):
             for options in OPTIONS:
                 for program in programs:  # alternating: PPO, PureJaxRL, ... in each round
-                    row = _common.run_worker(__file__, ["compile", program, str(seeds),
-                                                        args.purejaxrl or "", options])
+                    row = _common.run_worker(__spec__.name, ["compile", program, str(seeds),
+                                                              args.purejaxrl or "", options])
                     samples.setdefault((program, seeds, options), []).append(row)
                     print(f"{program} x{seeds} ({options} options): trace+lower "
                           f"{row['trace_lower_s']:.1f} s, XLA {row['xla_compile_s']:.1f} s", flush=True)
@@ -241,8 +240,8 @@ def main() -> None:
         # varies by up to 40% between runs on this machine
         sweeps, bounds = [], []
         for _ in range(args.repeats):
-            sweeps += [_common.run_worker(__file__, ["sweep", str(devices)]) for devices in (1, 2)]
-            bounds.append(_common.run_worker(__file__, ["sweep", "1", "4", "one-core"]))
+            sweeps += [_common.run_worker(__spec__.name, ["sweep", str(devices)]) for devices in (1, 2)]
+            bounds.append(_common.run_worker(__spec__.name, ["sweep", "1", "4", "one-core"]))
         second = {d: statistics.median(s["calls"][1]["wall_s"] for s in sweeps if s["devices"] == d)
                   for d in (1, 2)}
         bound = statistics.median(b["calls"][1]["wall_s"] for b in bounds)

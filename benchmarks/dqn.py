@@ -1,7 +1,7 @@
 """DQN benchmark: 8 vmapped seeds at the default Config, greedy evaluation, speed and memory.
 
-    python benchmarks/dqn.py --env CartPole-v1
-    python benchmarks/dqn.py --env Acrobot-v1 --purejaxrl /path/to/purejaxrl   # side by side
+    python -m benchmarks.dqn --env CartPole-v1
+    python -m benchmarks.dqn --env Acrobot-v1 --purejaxrl /path/to/purejaxrl   # side by side
 
 Writes results/dqn_<env>.json and results/dqn_<env>.png. `--purejaxrl` runs PureJaxRL's
 `dqn.py` from that checkout on the same rljax environment in the same process (needs flashbax:
@@ -13,23 +13,20 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import sys
 import time
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import rljax
+from benchmarks._common import finish, provenance
+from benchmarks._common import summarize as summary
+from rljax.algos import dqn
+from rljax.core.evaluate import episode_returns
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import rljax  # noqa: E402
-from _common import finish, provenance  # noqa: E402
-from _common import summarize as summary  # noqa: E402
-from rljax.algos import dqn  # noqa: E402
-from rljax.core.evaluate import episode_returns  # noqa: E402
 
 
 CPU_SECONDS: dict[str, float] = {}
@@ -117,7 +114,7 @@ def run_rljax(config: dqn.Config, num_seeds: int, eval_episodes: int) -> dict:
 
 
 def run_purejaxrl(path: str, config: dqn.Config, num_seeds: int, eval_episodes: int) -> dict:
-    import _purejaxrl_dqn
+    from benchmarks import _purejaxrl_dqn
 
     module = _purejaxrl_dqn.load(path)
     train = module.make_train(_purejaxrl_dqn.config_from(config))
@@ -187,7 +184,7 @@ def plot(result: dict, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.dqn", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="CartPole-v1", choices=["CartPole-v1", "Acrobot-v1"])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--eval-episodes", type=int, default=100)

@@ -1,8 +1,8 @@
 #!/usr/bin/env python
 """How fast DQN could run if an iteration were only its gradient step: a bound for the speed work.
 
-    python benchmarks/dqn_roofline.py            # writes results/dqn_roofline.json
-    python benchmarks/dqn_roofline.py --purejaxrl PATH --repeats 5   # and PureJaxRL's run beside
+    python -m benchmarks.dqn_roofline            # writes results/dqn_roofline.json
+    python -m benchmarks.dqn_roofline --purejaxrl PATH --repeats 5   # and PureJaxRL's run beside
 
 Times, in one process, alternating, median of `--repeats` rounds, at the config of
 `benchmarks/speed.py` (PureJaxRL's CartPole DQN, `dqn.REFERENCE_DEFAULTS`, 100k env steps):
@@ -28,18 +28,13 @@ its floor allows: PureJaxRL's run time over the floor's.
 
 from __future__ import annotations
 
-import os
-import sys
+import jax
+import jax.numpy as jnp
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-
-import _common  # noqa: E402
-from rljax.core import replay  # noqa: E402
-from rljax.algos import dqn  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+from benchmarks import _common
+from rljax.core import replay
+from rljax.algos import dqn
+from rljax.core.config import to_dict
 
 POOL = 64  # distinct batches the gradient-only loop cycles through
 
@@ -117,7 +112,7 @@ def products_only(config: dqn.Config, num_steps: int):
 
 
 def main() -> None:
-    args = _common.floor_arguments(__doc__, 100_000, "dqn_roofline.json")
+    args = _common.floor_arguments("python -m benchmarks.dqn_roofline", __doc__, 100_000, "dqn_roofline.json")
 
     config = dqn.Config(env_id="CartPole-v1", total_timesteps=args.total_timesteps,
                         **dqn.REFERENCE_DEFAULTS)
@@ -127,7 +122,7 @@ def main() -> None:
     block = _common.provenance(args.purejaxrl)
     peer_train = None
     if args.purejaxrl:
-        import _purejaxrl_dqn
+        from benchmarks import _purejaxrl_dqn
 
         peer_train = _purejaxrl_dqn.load(args.purejaxrl).make_train(
             _purejaxrl_dqn.config_from(config))

@@ -4,7 +4,7 @@ Loads `rljax/envs/<module>.py` as committed at REV (default HEAD) next to the wo
 steps both through the same random-action trajectories (jit + scan, vmapped and not, with
 auto-reset) and compares every output bitwise:
 
-    python benchmarks/env_bitwise_check.py --module acrobot --rev HEAD [--x64]
+    python -m benchmarks.env_bitwise_check --module acrobot --rev HEAD [--x64]
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import sys
 import tempfile
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO_ROOT))
 
 CLASS_NAMES = {"cartpole": "CartPole", "acrobot": "Acrobot"}
 
@@ -71,7 +70,8 @@ def trajectories(env, num_envs: int | None, num_steps: int, seed: int):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.env_bitwise_check",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--module", choices=tuple(CLASS_NAMES), required=True)
     parser.add_argument("--rev", default="HEAD")
     parser.add_argument("--x64", action="store_true")

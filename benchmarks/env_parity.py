@@ -7,7 +7,7 @@ MountainCarContinuous-v0 (tests/test_envs_classic.py's: relative obs, state and 
 Box envs against Gymnasium under ClipAction, rljax's action rule). Writes results/env_parity.json
 (or --out). Needs the test extra (gymnasium).
 
-    python benchmarks/env_parity.py [--steps 5000] [--env Pendulum-v1 ...] [--out PATH]
+    python -m benchmarks.env_parity [--steps 5000] [--env Pendulum-v1 ...] [--out PATH]
 """
 
 from __future__ import annotations
@@ -15,20 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
+
+import jax
+
+from rljax.tools import machine
+from tests import test_envs_classic as classic
+from tests.test_envs import POLICIES, compare_with_gymnasium
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-
-import jax  # noqa: E402
-
-from rljax.tools import machine  # noqa: E402
-from tests import test_envs_classic as classic  # noqa: E402
-from tests.test_envs import POLICIES, compare_with_gymnasium  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.env_parity", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="transitions per policy")
     parser.add_argument("--env", action="append", default=None,
                         help="only this env id (repeatable); default: all five")

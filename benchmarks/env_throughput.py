@@ -17,11 +17,11 @@ For each env and N every implementation is prepared (compiled, made) first; then
 time every implementation once, in turn, and each rate is the median over the rounds, so that
 the host's drift falls on all of them alike.
 
-    python benchmarks/env_throughput.py                 # full table, a few minutes
-    python benchmarks/env_throughput.py --steps-budget 8388608 --repeats 5   # steadier figures
-    python benchmarks/env_throughput.py --quick         # small N, short runs (~30 s)
-    python benchmarks/env_throughput.py --envs CartPole-v1 --num-envs 1 1024
-    python benchmarks/env_throughput.py --reset-crossover   # the rollout's two reset draws, 16..4096 envs
+    python -m benchmarks.env_throughput                 # full table, a few minutes
+    python -m benchmarks.env_throughput --steps-budget 8388608 --repeats 5   # steadier figures
+    python -m benchmarks.env_throughput --quick         # small N, short runs (~30 s)
+    python -m benchmarks.env_throughput --envs CartPole-v1 --num-envs 1 1024
+    python -m benchmarks.env_throughput --reset-crossover   # the rollout's two reset draws, 16..4096 envs
 
 Prints a table and writes results/env_throughput.json (provenance: command, commit, versions,
 machine, load before and after; every figure). `--reset-crossover` instead times
@@ -39,14 +39,13 @@ import sys
 import time
 from typing import Any, Callable, NamedTuple
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rljax.tools import machine as provenance_lib
+
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO_ROOT))
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from rljax.tools import machine as provenance_lib  # noqa: E402
 
 ENV_IDS = ("CartPole-v1", "Acrobot-v1")
 NUM_ENVS = (1, 64, 1024, 4096)
@@ -370,7 +369,8 @@ def print_table(results: list[dict[str, Any]]) -> None:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.env_throughput",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="N in {1, 64}, short runs (~30 s)")
     parser.add_argument("--envs", nargs="+", default=list(ENV_IDS), choices=ENV_IDS)
     parser.add_argument("--num-envs", nargs="+", type=int, default=None, help="N values")

@@ -10,7 +10,7 @@ starts three fresh processes, in turn, that time with `time.perf_counter` inside
 - `import jax`, then `import seaborn, matplotlib.pyplot` alone.
 Writes the median of `--rounds` rounds per case to results/import_time.json with the provenance.
 
-    python benchmarks/import_time.py [--rounds 7]
+    python -m benchmarks.import_time [--rounds 7]
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 _CHILD = """
 import json, sys, time
@@ -56,7 +55,7 @@ def run_case(steps: list[tuple[str, str]]) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.import_time", description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "import_time.json")
     args = parser.parse_args()

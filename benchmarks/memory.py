@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Memory of 64 vmapped seeds: XLA's buffer sizes of the compiled program and the peak RSS.
 
-    python benchmarks/memory.py                 # PPO and DQN, 64 seeds, CartPole-v1
-    python benchmarks/memory.py --seeds 64 --out results/memory.json
-    python benchmarks/memory.py --baseline before.json   # embed an earlier commit's run beside
+    python -m benchmarks.memory                 # PPO and DQN, 64 seeds, CartPole-v1
+    python -m benchmarks.memory --seeds 64 --out results/memory.json
+    python -m benchmarks.memory --baseline before.json   # embed an earlier commit's run beside
 
 Each algorithm runs in a fresh child process (so the peak resident set size is that program's
 alone): it compiles `jit(vmap(train))` for the seeds, reads XLA's memory analysis (argument,
@@ -20,10 +20,6 @@ import resource
 import subprocess
 import sys
 from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 BUDGETS = {"ppo": 51_200, "dqn": 20_000}
 
@@ -61,7 +57,7 @@ def child(algo_name: str, num_seeds: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.memory", description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=64)
     parser.add_argument("--algos", nargs="+", default=["ppo", "dqn"], choices=["ppo", "dqn"])
     parser.add_argument("--out", default=None)
@@ -74,12 +70,12 @@ def main() -> None:
         child(args.child, args.seeds)
         return
 
-    import _common
+    from benchmarks import _common
 
     provenance = _common.provenance()
     results = {}
     for algo_name in args.algos:
-        done = subprocess.run([sys.executable, __file__, "--child", algo_name, "--seeds",
+        done = subprocess.run([sys.executable, "-m", __spec__.name, "--child", algo_name, "--seeds",
                                str(args.seeds)], capture_output=True, text=True, check=True)
         line = next(x for x in done.stdout.splitlines() if x.startswith("MEMORY "))
         results[algo_name] = json.loads(line[len("MEMORY "):])

@@ -2,8 +2,8 @@
 """rljax's training programs compiled with XLA's default options and with rljax's own
 (`rljax.runtime.cache.compiler_options()`: LLVM -O2 instead of -O3): compile time, run time, same bits?
 
-    python benchmarks/opt_level.py [--repeats 3] [--seeds 1 8]
-    python benchmarks/opt_level.py --ir-sizes --seeds 8   # what LLVM makes of each program
+    python -m benchmarks.opt_level [--repeats 3] [--seeds 1 8]
+    python -m benchmarks.opt_level --ir-sizes --seeds 8   # what LLVM makes of each program
 
 `--ir-sizes` runs nothing: it compiles each program with XLA's dump on (`xla_dump_to`, as a
 compile option of that program only) and records the size of the optimised LLVM IR of all its
@@ -26,20 +26,16 @@ import argparse
 import hashlib
 import re
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import numpy as np
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-import _common  # noqa: E402
-from rljax.runtime import cache  # noqa: E402
-from rljax.algos import dqn, ppo, reinforce  # noqa: E402
+from benchmarks import _common
+from rljax.runtime import cache
+from rljax.algos import dqn, ppo, reinforce
 
 CONFIGS = {
     "ppo": (ppo, dict(total_timesteps=204_800)),
@@ -70,7 +66,7 @@ def llvm_ir_sizes(fn, keys, options: dict) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.opt_level", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
     parser.add_argument("--algos", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))

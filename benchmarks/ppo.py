@@ -1,10 +1,10 @@
 #!/usr/bin/env python
 """PPO at the defaults: 8 vmapped seeds, greedy evaluation, throughput, and PureJaxRL beside it.
 
-    python benchmarks/ppo.py --env CartPole-v1
-    python benchmarks/ppo.py --env Acrobot-v1 --purejaxrl /work/peers/purejaxrl
-    python benchmarks/ppo.py --env CartPole-v1 --profile      # where an iteration's time goes
-    python benchmarks/ppo.py --env CartPole-v1 --objective kl_penalty   # or --objective none
+    python -m benchmarks.ppo --env CartPole-v1
+    python -m benchmarks.ppo --env Acrobot-v1 --purejaxrl /work/peers/purejaxrl
+    python -m benchmarks.ppo --env CartPole-v1 --profile      # where an iteration's time goes
+    python -m benchmarks.ppo --env CartPole-v1 --objective kl_penalty   # or --objective none
 
 Writes results/ppo_<env>.json (figures + provenance) and results/ppo_<env>.png (learning curve);
 with an --objective other than clip, results/ppo_<env>_<objective>.{json,png}.
@@ -21,18 +21,14 @@ import time
 import types
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import _common  # noqa: E402
-import rljax  # noqa: E402
-from rljax.algos import ppo  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+import rljax
+from benchmarks import _common
+from rljax.algos import ppo
+from rljax.core.config import to_dict
 
 
 # ---------------------------------------------------------------------------------------------
@@ -130,6 +126,14 @@ def _stub_missing_modules() -> list[str]:
     return stubbed
 
 
+def _load_file(name: str, path: Path) -> types.ModuleType:
+    """The module `name` executed from the file `path` (a peer's file, outside the repository)."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def load_purejaxrl(path: str):
     """(PureJaxRL's ppo module with the adapter env injected, the stubbed module names)."""
     folder = Path(path)
@@ -138,10 +142,9 @@ def load_purejaxrl(path: str):
     if not (folder / "ppo.py").exists():
         raise SystemExit(f"--purejaxrl {path}: no ppo.py there or in its purejaxrl/ folder")
     stubbed = _stub_missing_modules()
-    sys.path.insert(0, str(folder))
-    spec = importlib.util.spec_from_file_location("purejaxrl_ppo", folder / "ppo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    if (folder / "wrappers.py").exists():  # the one sibling ppo.py imports (`from wrappers import`)
+        sys.modules["wrappers"] = _load_file("wrappers", folder / "wrappers.py")
+    module = _load_file("purejaxrl_ppo", folder / "ppo.py")
 
     def make(env_id, **kwargs):
         env, env_params = rljax.make(env_id, **kwargs)
@@ -282,7 +285,7 @@ def plot_curve(path: Path, env_id: str, steps, curves, label, extra=None) -> Non
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.ppo", description=__doc__.split("\n")[0])
     parser.add_argument("--env", default="CartPole-v1", choices=["CartPole-v1", "Acrobot-v1"])
     parser.add_argument("--num-seeds", type=int, default=8)
     parser.add_argument("--total-timesteps", type=int, default=500_000)

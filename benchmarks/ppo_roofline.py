@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """How fast PPO could run if an iteration were only its network's matrix products: a floor.
 
-    python benchmarks/ppo_roofline.py --purejaxrl PATH --repeats 5   # writes results/ppo_roofline.json
+    python -m benchmarks.ppo_roofline --purejaxrl PATH --repeats 5   # writes results/ppo_roofline.json
 
 Times, in one process, alternating, median of `--repeats` rounds, at the config of
 `benchmarks/speed.py` (PureJaxRL's CartPole PPO, rljax's defaults, 204,800 env steps):
@@ -21,17 +21,12 @@ and beside PureJaxRL as the ratio the floor allows: PureJaxRL's run time over th
 
 from __future__ import annotations
 
-import os
-import sys
+import jax
+import jax.numpy as jnp
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-
-import _common  # noqa: E402
-from rljax.algos import ppo  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+from benchmarks import _common
+from rljax.algos import ppo
+from rljax.core.config import to_dict
 
 SEED_COUNTS = (1, 8)
 
@@ -94,7 +89,7 @@ def products_only(config: ppo.Config):
 
 
 def main() -> None:
-    args = _common.floor_arguments(__doc__, 204_800, "ppo_roofline.json")
+    args = _common.floor_arguments("python -m benchmarks.ppo_roofline", __doc__, 204_800, "ppo_roofline.json")
 
     config = ppo.Config(env_id="CartPole-v1", total_timesteps=args.total_timesteps)
     env_steps = config.num_iterations * config.steps_per_iteration
@@ -102,7 +97,7 @@ def main() -> None:
     block = _common.provenance(args.purejaxrl)
     peer_train = None
     if args.purejaxrl:
-        import ppo as ppo_benchmark  # benchmarks/ppo.py: PureJaxRL's PPO on rljax's envs
+        from benchmarks import ppo as ppo_benchmark  # PureJaxRL's PPO on rljax's envs
 
         peer_module, _ = ppo_benchmark.load_purejaxrl(args.purejaxrl)
         peer_train = peer_module.make_train(ppo_benchmark.purejaxrl_config(config))

@@ -8,9 +8,9 @@ reaches 475; beside it, with `--sb3-python PATH` (a Python with stable-baselines
 never a dependency of rljax), SB3's PPO and DQN with rl-baselines3-zoo's CartPole-v1
 hyperparameters, 8 seeds one after another in one process (benchmarks/sb3_cartpole.py).
 
-    python benchmarks/presets.py                                  # every preset
-    python benchmarks/presets.py --cells dqn/CartPole-v1 --sb3-python ../sb3/bin/python
-    python benchmarks/presets.py --figures-only                   # redraw the figures, no training
+    python -m benchmarks.presets                                  # every preset
+    python -m benchmarks.presets --cells dqn/CartPole-v1 --sb3-python ../sb3/bin/python
+    python -m benchmarks.presets --figures-only                   # redraw the figures, no training
 
 Writes results/presets.json (cells given with --cells replace their entries) and
 results/presets_<env>.png (mean return against env steps with a 95% CI band over seeds, each
@@ -23,21 +23,16 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # (imports no jax)
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
     use_cpu_cores()
 
 import numpy as np  # noqa: E402
 
-from _common import (  # noqa: E402
+from benchmarks._common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
 from rljax.tools import plotting  # noqa: E402
@@ -87,9 +82,8 @@ def run_cell(name: str, num_seeds: int, seed: int, eval_episodes: int) -> dict:
 
 
 def run_sb3(python: str, num_seeds: int, eval_episodes: int) -> dict:
-    """benchmarks/sb3_cartpole.py under `python` (a separate venv); its JSON output."""
-    script = Path(__file__).resolve().parent / "sb3_cartpole.py"
-    out = subprocess.run([python, str(script), "--seeds", str(num_seeds),
+    """`python -m benchmarks.sb3_cartpole` under `python` (a separate venv); its JSON output."""
+    out = subprocess.run([python, "-m", "benchmarks.sb3_cartpole", "--seeds", str(num_seeds),
                           "--eval-episodes", str(eval_episodes)],
                          check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -117,7 +111,7 @@ def figures(cells: dict, robustness: dict, folder: Path) -> list[Path]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.presets", description=__doc__.split("\n\n")[0])
     parser.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--seed", type=int, default=0)

@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Where a training program's time goes on XLA:CPU, thunk by thunk (jax.profiler).
 
-    python benchmarks/profile_thunks.py --algo ppo                 # 1 seed, CartPole-v1
-    python benchmarks/profile_thunks.py --algo dqn --seeds 8 --top 30
-    python benchmarks/profile_thunks.py --algo dqn --reference      # at PureJaxRL's DQN config
+    python -m benchmarks.profile_thunks --algo ppo                 # 1 seed, CartPole-v1
+    python -m benchmarks.profile_thunks --algo dqn --seeds 8 --top 30
+    python -m benchmarks.profile_thunks --algo dqn --reference      # at PureJaxRL's DQN config
 
 XLA's CPU runtime executes a compiled program as a sequence of "thunks" (a fusion, a dot, a
 copy, a loop); the profiler records each one. This compiles `train` (vmapped over `--seeds`
@@ -18,15 +18,12 @@ from __future__ import annotations
 
 import argparse
 import collections
-import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import jax
 
-import jax  # noqa: E402
-
-from rljax.algos import dqn, ppo, reinforce  # noqa: E402
+from rljax.algos import dqn, ppo, reinforce
 
 ALGOS = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
 NESTED = ("while", "cond", "conditional")
@@ -44,7 +41,7 @@ def kind(name: str) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.profile_thunks", description=__doc__.splitlines()[0])
     parser.add_argument("--algo", choices=sorted(ALGOS), default="ppo")
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--seeds", type=int, default=1)

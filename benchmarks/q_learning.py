@@ -1,7 +1,7 @@
 """Tabular Q-learning on slippery FrozenLake 4x4 and 8x8: success of the learned greedy policy
 against the optimal policy's, over seeds trained as one vmapped program per map.
 
-    python benchmarks/q_learning.py            # 8 seeds, writes results/q_learning.json
+    python -m benchmarks.q_learning            # 8 seeds, writes results/q_learning.json
 
 For each seed it reports the greedy policy's exact probability of reaching the goal within the
 step limit (finite-horizon evaluation on the transition table) and its empirical success rate
@@ -16,18 +16,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from rljax.algos import q_learning as ql  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
-from rljax.tools import machine  # noqa: E402
+from rljax.algos import q_learning as ql
+from rljax.core.config import to_dict
+from rljax.tools import machine
 
 CONFIGS = {
     "4x4": ql.Config(map_name="4x4", total_timesteps=400_000),
@@ -142,7 +139,7 @@ def print_table(results: dict) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.q_learning", description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--episodes", type=int, default=1000, help="evaluation episodes per seed")
     parser.add_argument("--seed", type=int, default=0)

@@ -6,28 +6,24 @@ QUICK_SEEDS, and gives every group the quick run's verdicts (rljax.tools.lecture
 a quick run with other seed keys. Writes results/quick_verdicts.json: per claim, every group's
 verdict and how many groups decided it (a verdict other than "undecided").
 
-    python benchmarks/quick_verdicts.py [--groups 8] [--seed 1]
+    python -m benchmarks.quick_verdicts [--groups 8] [--seed 1]
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import jax
 
-import jax  # noqa: E402
-
-from benchmarks._common import RESULTS_DIR, write_json  # noqa: E402
+from benchmarks._common import RESULTS_DIR, write_json
 from rljax.tools import lecture as experiment
-from rljax.tools import machine  # noqa: E402
+from rljax.tools import machine
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.quick_verdicts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--groups", type=int, default=8)
     parser.add_argument("--seed", type=int, default=1, help="base key (the quick run uses 0)")
     parser.add_argument("--out", type=Path, default=RESULTS_DIR / "quick_verdicts.json")

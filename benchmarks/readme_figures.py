@@ -1,7 +1,7 @@
 """README.md's figures, each tied to the results/*.json values it shows: check them or rewrite them.
 
-    python benchmarks/readme_figures.py --check   # exit 1 listing every figure README gets wrong
-    python benchmarks/readme_figures.py --write   # rewrite every figure in README.md from results/
+    python -m benchmarks.readme_figures --check   # exit 1 listing every figure README gets wrong
+    python -m benchmarks.readme_figures --write   # rewrite every figure in README.md from results/
 
 A figure sits in README either in a table cell (`Cell`: the table whose header line starts with
 `table`, the row whose first cells are `row`, the column headed `column`) or in running text
@@ -541,7 +541,7 @@ def throughput_figures(results: Path) -> list[Figure]:
                                          holds(b4 > v4 and a4 > av4, f"{b4 / v4:.2f}x",
                                                "step_batch beats vmap(env.step) at 4 envs"),
                                          f"{a4 / av4:.2f}x"]))
-    figures.append(Figure(Phrase("(`python benchmarks/env_throughput.py --steps-budget {}`: random"),
+    figures.append(Figure(Phrase("(`python -m benchmarks.env_throughput --steps-budget {}`: random"),
                           ("env_throughput.json:settings.steps_budget",)))
     figures.append(Figure(Phrase("timed once per round, in turn, median of {} rounds;"),
                           ("env_throughput.json:settings.repeats",)))
@@ -627,7 +627,7 @@ def ppo_figures(results: Path) -> list[Figure]:
             holds(anneal and clip_value, sci(lr), "PPO anneals lr and clips the value loss"),
             *rest]))
     figures.append(Figure(
-        Phrase("`python benchmarks/ppo.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps;"),
+        Phrase("`python -m benchmarks.ppo --env <env> --purejaxrl <checkout>` ({} seeds x {} steps;"),
         (c + "timing.rljax_8_seeds.num_seeds", c + "config.total_timesteps"),
         lambda seeds, total: [seeds, steps(total)]))
     figures.append(Figure(
@@ -690,7 +690,7 @@ def reinforce_figures(results: Path) -> list[Figure]:
               for b in ("value", "none")),
         lambda cv, cn, av, an: [f"{cv - cn:+.1f}", f"{av - an:+.1f}"]))
     figures.append(Figure(
-        Phrase("`python benchmarks/reinforce.py --env <env>` ({} seeds, {} step slots,"),
+        Phrase("`python -m benchmarks.reinforce --env <env>` ({} seeds, {} step slots,"),
         (v + "num_seeds", v + "config.total_timesteps"),
         lambda seeds, total: [seeds, steps(total)]))
     figures.append(Figure(
@@ -827,7 +827,7 @@ def dqn_figures(results: Path) -> list[Figure]:
             envs, steps(buffer), batch, sci(lr), start, end, steps(decay), steps(starts), every,
             target, "-".join(map(str, hidden))]))
     figures.append(Figure(
-        Phrase("`python benchmarks/dqn.py --env <env> --purejaxrl <checkout>` ({} seeds x {} steps, "
+        Phrase("`python -m benchmarks.dqn --env <env> --purejaxrl <checkout>` ({} seeds x {} steps, "
                "{} greedy episodes per seed;"),
         (d + "num_seeds", d + "config.total_timesteps", d + "eval_episodes"),
         lambda seeds, total, episodes: [seeds, steps(total), episodes]))
@@ -881,7 +881,7 @@ def q_learning_figures(results: Path) -> list[Figure]:
                    (r + "finite_horizon_optimum",), "{:.3f}"),
         ]
     q = "q_learning.json:results."
-    figures.append(Figure(Phrase("`python benchmarks/q_learning.py` ({} seeds, gamma {:g};"),
+    figures.append(Figure(Phrase("`python -m benchmarks.q_learning` ({} seeds, gamma {:g};"),
                           (q + "4x4.num_seeds", q + "4x4.config.gamma")))
     figures.append(Figure(
         Phrase("On 8x8 the learned policies reach the goal {} than Q*'s own greedy policy:"),
@@ -913,7 +913,7 @@ def sweep_figures(results: Path) -> list[Figure]:
                 Figure(Cell(SWEEP, row, "speed-up"), (at(2, "speedup_vs_1_device"),), "{:.2f}x"),
             ]
     figures.append(Figure(
-        Phrase("(`python benchmarks/sweep_scaling.py`: defaults, {} env steps per seed,"),
+        Phrase("(`python -m benchmarks.sweep_scaling`: defaults, {} env steps per seed,"),
         ("sweep_scaling.json:scaling.0.steps_per_seed",), lambda n: [steps(n)]))
     if _has_provenance("sweep_scaling.json", results):  # files written before had no end load
         figures.append(Figure(
@@ -1077,7 +1077,7 @@ def robustness_figures(results: Path) -> list[Figure]:
         row = (ROBUSTNESS_ROWS[algo], env)
         r = f"robustness.json:cells.{name}."
         figures += seed_summary_cells(ROBUSTNESS, row, r, "worst seed")
-    figures += [Figure(Phrase("(`python benchmarks/robustness.py`; 1-minute load average {:.1f} at "
+    figures += [Figure(Phrase("(`python -m benchmarks.robustness`; 1-minute load average {:.1f} at "
                               "the start, {:.1f} at the end;"), load_keys("robustness.json", results))]
     if (results / "reinforce_noise_drift.json").exists():
         n = "reinforce_noise_drift.json:"
@@ -1119,7 +1119,7 @@ def preset_figures(results: Path) -> list[Figure]:
     for algo in data.get("stable_baselines3", {}).get("algorithms", {}):
         figures += time_to_solve_row(f"SB3 {algo.upper()} (zoo)",
                                      f"presets.json:stable_baselines3.algorithms.{algo}.", "timesteps")
-    figures += [Figure(Phrase("(`python benchmarks/presets.py --sb3-python <venv>`; 1-minute load "
+    figures += [Figure(Phrase("(`python -m benchmarks.presets --sb3-python <venv>`; 1-minute load "
                               "average {:.1f} at the start, {:.1f} at the end;"),
                        load_keys("presets.json", results))]
     return figures
@@ -1204,7 +1204,7 @@ def figures(results: Path = RESULTS) -> list[Figure]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.readme_figures", description=__doc__.splitlines()[0])
     action = parser.add_mutually_exclusive_group(required=True)
     action.add_argument("--check", action="store_true",
                         help="list the figures README gets wrong or cannot place, exit 1 if any "

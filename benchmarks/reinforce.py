@@ -5,7 +5,7 @@ Prints mean, min, max and IQM (bootstrap 95% CI) of the per-seed mean evaluation
 compile and run time, env steps/s (real steps and step slots); writes
 results/reinforce_<env>.json and results/reinforce_<env>.png (mean and CI band over seeds).
 
-    python benchmarks/reinforce.py --env CartPole-v1
+    python -m benchmarks.reinforce --env CartPole-v1
 """
 
 from __future__ import annotations
@@ -13,17 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
 from rljax import reinforce
-from rljax.tools import machine  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+from rljax.tools import machine
+from rljax.core.config import to_dict
 
 
 def iqm(x: np.ndarray) -> float:
@@ -75,7 +72,7 @@ def bench(config: reinforce.Config, num_seeds: int, eval_episodes: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.reinforce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="CartPole-v1", choices=("CartPole-v1", "Acrobot-v1"))
     parser.add_argument("--steps", type=int, default=1_000_000, help="env-step slots per seed")
     parser.add_argument("--seeds", type=int, default=8)

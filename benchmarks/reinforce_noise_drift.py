@@ -9,7 +9,7 @@ returns (and, first, how often a uniformly random policy reaches the goal in 500
 and the policy random-walks away from uniform, the way the failing seeds of
 results/robustness.json do with their real weights.
 
-    python benchmarks/reinforce_noise_drift.py --seeds 8
+    python -m benchmarks.reinforce_noise_drift --seeds 8
 
 Writes results/reinforce_noise_drift.json.
 """
@@ -17,20 +17,14 @@ Writes results/reinforce_noise_drift.json.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from _common import RESULTS_DIR, finish, provenance, write_json  # noqa: E402
-from rljax.algos import reinforce  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+from benchmarks._common import RESULTS_DIR, finish, provenance, write_json
+from rljax.algos import reinforce
+from rljax.core.config import to_dict
 
 
 def noise_weights(x: jax.Array, mask: jax.Array) -> jax.Array:
@@ -66,7 +60,8 @@ def uniform_policy_success_rate(num_episodes: int, seed: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.reinforce_noise_drift",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--seed", type=int, default=3)
     args = parser.parse_args()

@@ -7,8 +7,8 @@ no other benchmark uses, so no default was tuned on them. Prints and records, pe
 with its stratified-bootstrap 95% CI, the worst and best seed, how many seeds fall below the
 issue's floor, and whether the cell meets its target.
 
-    python benchmarks/robustness.py                       # all eight cells
-    python benchmarks/robustness.py --cells dqn/CartPole-v1 --seeds 32
+    python -m benchmarks.robustness                       # all eight cells
+    python -m benchmarks.robustness --cells dqn/CartPole-v1 --seeds 32
 
 Writes results/robustness.json (cells given with --cells replace their entries, the others are
 kept).
@@ -18,21 +18,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from rljax.runtime.devices import use_cpu_cores  # noqa: E402  (imports no jax)
+from rljax.runtime.devices import use_cpu_cores  # (imports no jax)
 
 if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
     use_cpu_cores()
 
 import numpy as np  # noqa: E402
 
-from _common import (  # noqa: E402
+from benchmarks._common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
@@ -79,7 +74,7 @@ def run_cell(name: str, num_seeds: int, seed: int, eval_episodes: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.robustness", description=__doc__.split("\n\n")[0])
     parser.add_argument("--cells", nargs="+", default=list(CELLS), choices=list(CELLS))
     parser.add_argument("--seeds", type=int, default=32)
     parser.add_argument("--seed", type=int, default=20_261_215,

@@ -8,7 +8,7 @@ machine, the load). Prints one JSON line: per algorithm the per-seed mean evalua
 all seeds (construction, training and evaluation; the time to a solved CartPole when every
 seed reaches 475), and the versions used.
 
-    python benchmarks/sb3_cartpole.py --seeds 8
+    python -m benchmarks.sb3_cartpole --seeds 8
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ def run(algo: str, seeds: int, episodes: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.sb3_cartpole", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--algos", nargs="+", default=list(SETTINGS), choices=list(SETTINGS))

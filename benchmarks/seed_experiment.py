@@ -1,11 +1,11 @@
 """The lecture's experiment as one command: REINFORCE, REINFORCE + baseline and PPO on
 CartPole-v1 and Acrobot-v1, learning rates {0.01, 0.1, 1.0} x 8 seeds, each algorithm's grid one
 vmapped program. Writes results/seed_experiment.json and results/seed_experiment_<env>.png and
-prints the table and the notes' claims with verdicts. The library side is rljax/experiment.py.
+prints the table and the notes' claims with verdicts. The library side is rljax/tools/lecture.py.
 
-    python benchmarks/seed_experiment.py            # the full grid
-    python benchmarks/seed_experiment.py --quick    # 3 seeds, small budgets (rljax reproduce --quick)
-    python benchmarks/seed_experiment.py --reverdict  # today's verdict rules on the stored runs
+    python -m benchmarks.seed_experiment            # the full grid
+    python -m benchmarks.seed_experiment --quick    # 3 seeds, small budgets (rljax reproduce --quick)
+    python -m benchmarks.seed_experiment --reverdict  # today's verdict rules on the stored runs
 
 `--reverdict` trains nothing: it applies rljax.tools.lecture.claims (the verdict rules as they are
 now) to the summary stored in OUT_DIR/seed_experiment.json and rewrites its claims and report,
@@ -16,11 +16,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-from rljax.tools import lecture as experiment  # noqa: E402
+from rljax.tools import lecture as experiment
 
 
 def reverdict(path: str) -> None:
@@ -49,7 +46,7 @@ def reverdict(path: str) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.seed_experiment", description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 seeds, small budgets")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (8; quick: 3)")
     parser.add_argument("--reverdict", action="store_true",

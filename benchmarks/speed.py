@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Training throughput of rljax beside PureJaxRL: PPO or DQN, 1 and N vmapped seeds, one process.
 
-    python benchmarks/speed.py --algo ppo --purejaxrl /path/to/purejaxrl
-    python benchmarks/speed.py --algo dqn --purejaxrl /path/to/purejaxrl   # needs flashbax
-    python benchmarks/speed.py --algo ppo --env Acrobot-v1 --seeds 1 8
+    python -m benchmarks.speed --algo ppo --purejaxrl /path/to/purejaxrl
+    python -m benchmarks.speed --algo dqn --purejaxrl /path/to/purejaxrl   # needs flashbax
+    python -m benchmarks.speed --algo ppo --env Acrobot-v1 --seeds 1 8
 
 Every program is compiled ahead of time (`jit(...).lower(...).compile()`), then the programs
 are run in turn, round after round (alternating, so that a change in the machine's load falls
@@ -19,18 +19,14 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jax
 
-import jax  # noqa: E402
-
-import _common  # noqa: E402
-from rljax.algos import dqn, ppo  # noqa: E402
-from rljax.core.config import to_dict  # noqa: E402
+from benchmarks import _common
+from rljax.algos import dqn, ppo
+from rljax.core.config import to_dict
 
 DEFAULT_TIMESTEPS = {"ppo": 204_800, "dqn": 100_000}
 
@@ -41,12 +37,12 @@ def programs_for(algo: str, config, seed_counts: list[int], purejaxrl: str | Non
     peer_train = None
     if purejaxrl:
         if algo == "ppo":
-            import ppo as ppo_benchmark  # benchmarks/ppo.py: PureJaxRL's PPO on our envs
+            from benchmarks import ppo as ppo_benchmark  # PureJaxRL's PPO on our envs
 
             peer_module, _ = ppo_benchmark.load_purejaxrl(purejaxrl)
             peer_train = peer_module.make_train(ppo_benchmark.purejaxrl_config(config))
         else:
-            import _purejaxrl_dqn
+            from benchmarks import _purejaxrl_dqn
 
             peer_train = _purejaxrl_dqn.load(purejaxrl).make_train(
                 _purejaxrl_dqn.config_from(config))
@@ -69,7 +65,7 @@ def programs_for(algo: str, config, seed_counts: list[int], purejaxrl: str | Non
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.speed", description=__doc__.splitlines()[0])
     parser.add_argument("--algo", choices=["ppo", "dqn"], default="ppo")
     parser.add_argument("--env", default="CartPole-v1", choices=["CartPole-v1", "Acrobot-v1"])
     parser.add_argument("--total-timesteps", type=int, default=None,
@@ -87,7 +83,7 @@ def main() -> None:
     config = module.Config(env_id=args.env, total_timesteps=total, **reference)
     steps = config.num_iterations * config.steps_per_iteration
     provenance = _common.provenance(args.purejaxrl)
-    # cores this process may run on: `taskset -c 0 python benchmarks/speed.py ...` gives 1
+    # cores this process may run on: `taskset -c 0 python -m benchmarks.speed ...` gives 1
     settings = {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count(),
                 "cpu_affinity": _common.usable_cores()}
     programs = programs_for(args.algo, config, args.seeds, args.purejaxrl)

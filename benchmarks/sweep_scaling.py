@@ -4,7 +4,7 @@ Each measurement runs in a fresh process (XLA's device count is fixed when jax s
 `--xla_force_host_platform_device_count=D` splits this CPU into D devices and `rljax.runtime.sweep`
 shards the vmapped seeds over them. Writes results/sweep_scaling.json.
 
-    python benchmarks/sweep_scaling.py [--seeds 8 32] [--ppo-steps 100000] [--dqn-steps 100000]
+    python -m benchmarks.sweep_scaling [--seeds 8 32] [--ppo-steps 100000] [--dqn-steps 100000]
         [--out results/sweep_scaling.json]
 """
 
@@ -22,7 +22,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: bool) -> dict:
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
-    sys.path.insert(0, ROOT)
     import dataclasses
 
     import jax
@@ -66,14 +65,15 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
 
 
 def measure(*args: str) -> dict:
-    done = subprocess.run([sys.executable, __file__, "--worker", *args], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", __spec__.name, "--worker", *args], capture_output=True,
+                          text=True)
     if done.returncode != 0:
         raise RuntimeError(done.stderr[-3000:])
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.sweep_scaling", description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[8, 32])
     parser.add_argument("--ppo-steps", type=int, default=100_000, help="env steps per seed for PPO")
     parser.add_argument("--dqn-steps", type=int, default=100_000, help="env steps per seed for DQN")
@@ -89,7 +89,6 @@ def main() -> None:
         print(json.dumps(worker(args.algo, args.devices, args.seeds[0], args.steps, args.compile_only)))
         return
 
-    sys.path.insert(0, ROOT)
     from rljax.tools import machine
 
     provenance = machine.provenance()

@@ -2,8 +2,8 @@
 """PPO's update phase (4 epochs x 4 minibatches at the CartPole defaults) under other program
 structures: what each costs per iteration on this CPU, 1 seed.
 
-    python benchmarks/update_variants.py            # every variant, 3 rounds
-    python benchmarks/update_variants.py --rounds 5
+    python -m benchmarks.update_variants            # every variant, 3 rounds
+    python -m benchmarks.update_variants --rounds 5
 
 The batch is one real rollout's; each variant is `ppo.update` (or a copy with one piece
 changed) scanned over `--updates` iterations as one compiled program, timed in alternating
@@ -23,18 +23,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+import jax
+import jax.numpy as jnp
+import optax
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import optax  # noqa: E402
-
-from rljax.core import networks  # noqa: E402
-from rljax.algos import ppo  # noqa: E402
+from rljax.core import networks
+from rljax.algos import ppo
 
 
 class ForwardOnly:
@@ -147,7 +143,7 @@ def contiguous_update(key, learner, batch, kl_beta, lr, config, parts):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.update_variants", description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--updates", type=int, default=100, help="iterations per timed program")
     args = parser.parse_args()

@@ -88,7 +88,7 @@ def step_envs(
 # From this many environments on, on a CPU, rljax's environments draw an auto-reset state only
 # for the envs whose episode ended (`env.step_batch`), instead of one for every env at every
 # step drawn ahead of the rollout; below it the one vectorized draw ahead is faster
-# (`python benchmarks/env_throughput.py --reset-crossover`, benchmarks/README.md section 9).
+# (`python -m benchmarks.env_throughput --reset-crossover`, benchmarks/README.md section 9).
 RESETS_WHERE_DONE_MIN_ENVS = 256
 # A step at a time (`step_envs`: evaluation, Q-learning) nothing is drawn ahead, and
 # `env.step_batch` is faster than `vmap(env.step)` from a handful of envs on

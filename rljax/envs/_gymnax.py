@@ -2,7 +2,7 @@
 
 gymnax's package `__init__` imports every gymnax environment, and a few of them (Pong, Catch,
 the mazes) import seaborn and matplotlib.pyplot at module level for their `render` only. seaborn
-brings scipy.stats and pandas: `python benchmarks/import_time.py` measured `import rljax.envs`
+brings scipy.stats and pandas: `python -m benchmarks.import_time` measured `import rljax.envs`
 after jax at 0.44 s this way and 1.85 s with gymnax imported whole (2-core AMD EPYC,
 results/import_time.json), paid by every process that imports rljax's environments, for modules
 they never use. So while gymnax is first imported, those two names are stand-ins that import the
