@@ -16,6 +16,8 @@ from benchmarks import provenance as records
 from rljax.core import stats
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
+PROBE_RESULTS_DIR = RESULTS_DIR / "probes"
+"""Where the probes (benchmarks/probes/: one-off measurements behind a finding) write."""
 
 
 def iqm(values: np.ndarray) -> float:
@@ -197,8 +199,8 @@ def run_worker(module: str, args: Sequence[str], env: dict | None = None, timeou
 
 def lowered_train(program: str, seeds: int, purejaxrl: str | None) -> tuple[Any, float]:
     """(the lowered train program, trace + lower seconds) that compile_time.py times and
-    compile_anatomy.py takes apart: one CartPole-v1 run of `program` ("ppo", "dqn", "reinforce"
-    or "purejaxrl_ppo"), `seeds` > 1 vmapped over keys. rljax's as README calls it,
+    probes/compile_anatomy.py takes apart: one CartPole-v1 run of `program` ("ppo", "dqn",
+    "reinforce" or "purejaxrl_ppo"), `seeds` > 1 vmapped over keys. rljax's as README calls it,
     `jax.jit(algo.train)(key, config)` (the config an argument, its leaves traced), DQN at
     PureJaxRL's config (`dqn.REFERENCE_DEFAULTS`); PureJaxRL's PPO as its own `make_train` gives
     it, on the PPO config (benchmarks/ppo.py's adapter, `purejaxrl` its checkout)."""

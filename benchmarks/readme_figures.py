@@ -948,7 +948,7 @@ def compile_time_figures(results: Path) -> list[Figure]:
     ppo = lambda seeds, options: f"{c}compile[program=ppo,seeds={seeds},options={options}].median_total_s"  # noqa: E731
     ratio = lambda name, seeds: f"{c}{name}.{seeds}"  # noqa: E731
     over_default = lambda program: f"{c}compile_rljax_options_over_xla_default.{program}"  # noqa: E731
-    ir = lambda options: f"opt_level_ir.json:programs.dqn_8_{options}.total_bytes"  # noqa: E731
+    ir = lambda options: f"probes/opt_level_ir.json:programs.dqn_8_{options}.total_bytes"  # noqa: E731
     return [
         Figure(Phrase("compile_time: 1-minute load average {:.1f} at the start, {:.1f} at the end;"),
                load_keys("compile_time.json", results)),
@@ -977,12 +977,12 @@ def compile_time_figures(results: Path) -> list[Figure]:
                      for seeds in (1, 8))),
         Figure(Phrase("medians of 3 alternating rounds in one process): PPO {:.2f}x and {:.2f}x,\nREINFORCE "
                       "{:.2f}x and {:.2f}x, DQN {:.2f}x and {:.2f}x. The 8-seed"),
-               tuple(f"opt_level.json:comparison.{program}_{seeds}.run_rljax_over_default"
+               tuple(f"probes/opt_level.json:comparison.{program}_{seeds}.run_rljax_over_default"
                      for program in ("ppo", "reinforce", "dqn") for seeds in (1, 8))),
-        Figure(Phrase("`results/opt_level_dqn_8_seeds.json`), gave {:.2f}x, and"),
-               ("opt_level_dqn_8_seeds.json:comparison.dqn_8.run_rljax_over_default",)),
+        Figure(Phrase("`results/probes/opt_level_dqn_8_seeds.json`), gave {:.2f}x, and"),
+               ("probes/opt_level_dqn_8_seeds.json:comparison.dqn_8.run_rljax_over_default",)),
         Figure(Phrase("They give the same bits, except {} vmapped DQN seeds, whose last bits differ (the same\n"
-                      "HLO;"), ("opt_level.json:comparison",),
+                      "HLO;"), ("probes/opt_level.json:comparison",),
                lambda comparison: [holds(
                    [k for k, v in comparison.items() if not v["same_bits"]] == ["dqn_8"]
                    and all(v["same_optimised_hlo"] for v in comparison.values()), "8",
@@ -1022,9 +1022,9 @@ def import_time_figures(results: Path) -> list[Figure]:
 
 
 def compile_anatomy_figures(results: Path) -> list[Figure]:
-    if not (results / "compile_anatomy.json").exists():
+    if not (results / "probes" / "compile_anatomy.json").exists():
         return []
-    a = "compile_anatomy.json:programs[program={},variant=default].{}"
+    a = "probes/compile_anatomy.json:programs[program={},variant=default].{}"
     return [
         Figure(Phrase("of PPO's {:.1f} s in XLA, {:.1f} s is generating\nthe kernels' machine code, against "
                       "{:.1f} s of PureJaxRL's {:.1f} s;"),
@@ -1079,8 +1079,8 @@ def robustness_figures(results: Path) -> list[Figure]:
         figures += seed_summary_cells(ROBUSTNESS, row, r, "worst seed")
     figures += [Figure(Phrase("(`python -m benchmarks.robustness`; 1-minute load average {:.1f} at "
                               "the start, {:.1f} at the end;"), load_keys("robustness.json", results))]
-    if (results / "reinforce_noise_drift.json").exists():
-        n = "reinforce_noise_drift.json:"
+    if (results / "probes" / "reinforce_noise_drift.json").exists():
+        n = "probes/reinforce_noise_drift.json:"
         figures += [
             Figure(Phrase("reaches the goal in about {:.1%} of 500-step episodes"),
                    (n + "uniform_policy_success_rate",)),

@@ -56,7 +56,7 @@ class Config:
     """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting, except a
     smaller step (1e-4, theirs 2.5e-4) on twice their batch (256, theirs 128): with theirs, 4
     of 32 seeds ended under 400 on CartPole (results/robustness.json of 2026-12-18); chosen on
-    seed keys 7, 8, 9 and 11 (results/sweeps/README.md). `REFERENCE_DEFAULTS` holds their
+    seed keys 7, 8, 9 and 11 (results/probes/sweeps/README.md). `REFERENCE_DEFAULTS` holds their
     values, which the speed comparisons with PureJaxRL use.
 
     Counts (`total_timesteps`, `learning_starts`, `train_frequency`, `target_update_interval`,
@@ -209,10 +209,10 @@ PRESETS: dict[str, Preset] = {
              n_step=5, anneal_lr=True),
         f"{ZOO_DQN} CartPole-v1 (its target sync every 10 steps is, between training phases, "
         "a sync before each phase; Huber loss and grad norm 10 are SB3's DQN defaults), with "
-        "5-step returns, which a sweep on other seeds chose (results/sweeps/dqn_cp_nstep, key "
+        "5-step returns, which a sweep on other seeds chose (results/probes/sweeps/dqn_cp_nstep, key "
         "7: 5 steps 500.0 on 8 of 8, 3 steps 374.2, the zoo's one step 345.0), and the step "
         "size decayed linearly to 0, chosen over 24 seeds of keys 7, 9 and 11 "
-        "(results/sweeps/dqn_cp_nstep_anneal*: mean 497.2, lowest seed 449.0; constant 2.3e-3: "
+        "(results/probes/sweeps/dqn_cp_nstep_anneal*: mean 497.2, lowest seed 449.0; constant 2.3e-3: "
         "481.8, lowest 274.7; lr 1e-3 constant / decayed: 480.8 / 485.3)",
     ),
     "Acrobot-v1": Preset(
@@ -233,7 +233,7 @@ PRESETS: dict[str, Preset] = {
         f"{ZOO_DQN} MountainCar-v0 with a 128-128 Q-network instead of 256-256 (8 other seeds: "
         "-115.9; 64-64: -137.4), target interval 608, the multiple of train_frequency "
         "nearest its 600, and 3-step returns, which a sweep on other seeds chose "
-        "(results/sweeps/dqn_mc_nstep: -111.3 on 16 seeds, against one-step's -122.1 and "
+        "(results/probes/sweeps/dqn_mc_nstep: -111.3 on 16 seeds, against one-step's -122.1 and "
         "5-step's -142.2)",
     ),
 }

@@ -167,7 +167,7 @@ PRESETS: dict[str, Preset] = {
              num_minibatches=64, gamma=0.99, gae_lambda=0.94, ent_coef=0.0, learning_rate=1e-3,
              anneal_lr=False, clip_value_loss=False),
         f"{ZOO_PPO} Acrobot-v1 without its VecNormalize, learning rate 1e-3 instead of 3e-4 "
-        "(results/sweeps/ppo_acro_lr: -72.2 vs -76.4 on 8 other seeds)",
+        "(results/probes/sweeps/ppo_acro_lr: -72.2 vs -76.4 on 8 other seeds)",
     ),
     "MountainCar-v0": Preset(
         dict(total_timesteps=1_000_000, num_envs=16, num_steps=16, update_epochs=4,

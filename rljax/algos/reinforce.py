@@ -40,7 +40,7 @@ The defaults (2 episodes per update, `ent_coef` 0.01, the bootstrap) are what to
 baseline on Acrobot-v1 from seeds that never leave -500 (8 episodes, neither: a uniform policy
 reaches the goal in ~1.5% of episodes, and Adam turns the batches without a success into a
 random walk away from exploring) to every one of 32 seeds at -131 or better, on two seed keys
-(results/sweeps/rb_acro_*, with their commands; results/robustness.json for the defaults).
+(results/probes/sweeps/rb_acro_*, with their commands; results/robustness.json for the defaults).
 
 Actions: the policy head comes from the env's action space (`rljax.core.policies`), categorical for
 Discrete and Gaussian for a 1-D Box (clipped to the bounds for the env, log-prob of the
@@ -171,14 +171,14 @@ PRESETS: dict[str, Preset] = {
         dict(total_timesteps=240_000, baseline="value", **EARLIER_DEFAULTS),
         "rljax's defaults before 2026-12-18 (8 episodes per update, no entropy bonus, no "
         "bootstrap) at 240k step slots, the smallest budget at which every one of 8 other seeds "
-        "(results/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean first "
+        "(results/probes/budget_reinforce_CartPole-v1.json, key 7) is at 475 or more (the mean first "
         "reaches 475 at 160k, the lowest seed at 240k); today's defaults (2 episodes per update) "
-        "need 320k for that (results/budget_reinforce_CartPole-v1_2episodes.json)",
+        "need 320k for that (results/probes/budget_reinforce_CartPole-v1_2episodes.json)",
     ),
     "Acrobot-v1": Preset(
         dict(total_timesteps=880_000, baseline="value"),
         "rljax's defaults at 880k step slots, the smallest budget from which every one of 8 other "
-        "seeds (results/budget_reinforce_Acrobot-v1.json, key 7) stays at -100 or better (CartPole's "
+        "seeds (results/probes/budget_reinforce_Acrobot-v1.json, key 7) stays at -100 or better (CartPole's "
         "rule; the mean first reaches -100 at 480k and stays from 720k, which gave -120.6 on the "
         "presets' seeds; lr 0.01 stays far below)",
     ),

@@ -63,10 +63,10 @@ def compiler_options() -> dict[str, Any]:
 
     `{"xla_backend_optimization_level": 2}`: LLVM -O2 instead of -O3. On XLA:CPU -O3 fully
     unrolls the small loops of jax's threefry kernels, which takes much of a training program's
-    compile (`python -m benchmarks.opt_level --ir-sizes`); at -O2 compiles are shorter
+    compile (`python -m benchmarks.probes.opt_level --ir-sizes`); at -O2 compiles are shorter
     (`python -m benchmarks.compile_time`). PPO and REINFORCE run as fast, within the host's
     round-to-round spread, and 1-seed DQN faster; whether 8 vmapped DQN seeds run slower is
-    not settled on the development host (`python -m benchmarks.opt_level`, and the same with
+    not settled on the development host (`python -m benchmarks.probes.opt_level`, and the same with
     `--algos dqn --seeds 8 --repeats 5`, gave 1.14x and 0.94x). The HLO is the same; PPO's,
     REINFORCE's and 1-seed DQN's results were the same bits at both levels there, 8 vmapped DQN
     seeds' were not (LLVM's code differs, not the program). Empty when `XLA_FLAGS` sets the

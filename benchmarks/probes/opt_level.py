@@ -2,12 +2,12 @@
 """rljax's training programs compiled with XLA's default options and with rljax's own
 (`rljax.runtime.cache.compiler_options()`: LLVM -O2 instead of -O3): compile time, run time, same bits?
 
-    python -m benchmarks.opt_level [--repeats 3] [--seeds 1 8]
-    python -m benchmarks.opt_level --ir-sizes --seeds 8   # what LLVM makes of each program
+    python -m benchmarks.probes.opt_level [--repeats 3] [--seeds 1 8]
+    python -m benchmarks.probes.opt_level --ir-sizes --seeds 8   # what LLVM makes of each program
 
 `--ir-sizes` runs nothing: it compiles each program with XLA's dump on (`xla_dump_to`, as a
 compile option of that program only) and records the size of the optimised LLVM IR of all its
-kernels and its largest kernel, for each option set (results/opt_level_ir.json).
+kernels and its largest kernel, for each option set (results/probes/opt_level_ir.json).
 
 PPO and DQN at PureJaxRL's CartPole-v1 configs as benchmarks/speed.py runs them (PPO 204,800 and
 DQN 100,000 env steps per seed), REINFORCE at its defaults for 102,400 env steps; 1 and 8
@@ -16,8 +16,8 @@ round after round (alternating), and each one's median wall time is kept. Whethe
 option sets give the same bits is decided on every output leaf of the run, and whether XLA
 made the same optimised HLO of them (metadata dropped). Compile times
 here are only indicative (the second compile of a program reuses jax's trace of it, which
-favours XLA's defaults, compiled second); compile_time.py times compiles in fresh processes. Writes
-results/opt_level.json with the machine.
+favours XLA's defaults, compiled second); benchmarks/compile_time.py times compiles in fresh processes. Writes
+results/probes/opt_level.json with the machine.
 """
 
 from __future__ import annotations
@@ -66,14 +66,16 @@ def llvm_ir_sizes(fn, keys, options: dict) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.opt_level", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.opt_level",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
     parser.add_argument("--algos", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     parser.add_argument("--ir-sizes", action="store_true", help="record LLVM IR sizes; run nothing")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    out = Path(args.out or _common.RESULTS_DIR / ("opt_level_ir.json" if args.ir_sizes else "opt_level.json"))
+    out = Path(args.out or _common.PROBE_RESULTS_DIR
+               / ("opt_level_ir.json" if args.ir_sizes else "opt_level.json"))
 
     provenance = _common.provenance()
     # rljax's options compile first, so the order can only favour XLA's defaults

@@ -4,7 +4,7 @@ Loads `rljax/envs/<module>.py` as committed at REV (default HEAD) next to the wo
 steps both through the same random-action trajectories (jit + scan, vmapped and not, with
 auto-reset) and compares every output bitwise:
 
-    python -m benchmarks.env_bitwise_check --module acrobot --rev HEAD [--x64]
+    python -m benchmarks.probes.env_bitwise_check --module acrobot --rev HEAD [--x64]
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import subprocess
 import sys
 import tempfile
 
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 CLASS_NAMES = {"cartpole": "CartPole", "acrobot": "Acrobot"}
 
@@ -70,7 +70,7 @@ def trajectories(env, num_envs: int | None, num_steps: int, seed: int):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.env_bitwise_check",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.env_bitwise_check",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--module", choices=tuple(CLASS_NAMES), required=True)
     parser.add_argument("--rev", default="HEAD")

@@ -1,6 +1,6 @@
 """Where XLA:CPU's compile time goes, for rljax's PPO, DQN and REINFORCE and PureJaxRL's PPO.
 
-Each program is the one compile_time.py times (`_common.lowered_train`: rljax's train jitted
+Each program is the one benchmarks/compile_time.py times (`_common.lowered_train`: rljax's train jitted
 with the config as an argument, as README calls it), compiled in a fresh process under
 `jax.profiler.trace`; XLA's own trace events give the phases of the compile:
 - `hlo_passes_s`: the HLO optimisation pipeline (before and after layout assignment);
@@ -12,7 +12,7 @@ with the config as an argument, as README calls it), compiled in a fresh process
 From the optimised HLO: `fusions` (fusion instructions), `distinct_fusions` (fused computations
 that differ once instruction names are dropped: XLA emits each distinct one once), and how many
 of the distinct ones are random-number kernels (threefry's rounds: xor and shifts).
-The programs alternate, `--repeats` rounds, medians. Writes results/compile_anatomy.json.
+The programs alternate, `--repeats` rounds, medians. Writes results/probes/compile_anatomy.json.
 
 `--variant` compiles the same programs with one thing changed, to see what it costs:
 - `unrolled-threefry`: jax's unrolled threefry lowering (its rule for GPUs) instead of the rolled
@@ -23,10 +23,10 @@ The programs alternate, `--repeats` rounds, medians. Writes results/compile_anat
 - `no-divergence-guard`: PPO without its divergence rule (no finiteness check of the
   parameters, no selection of the previous state).
 A variant is compiled beside the default in the same rounds and writes
-results/compile_anatomy_<variant>.json; `--seeds N` (N > 1) compiles N vmapped seeds and adds
+results/probes/compile_anatomy_<variant>.json; `--seeds N` (N > 1) compiles N vmapped seeds and adds
 `_N_seeds` to the file's name.
 
-    python -m benchmarks.compile_anatomy --purejaxrl /path/to/purejaxrl [--repeats 3] [--seeds 1]
+    python -m benchmarks.probes.compile_anatomy --purejaxrl /path/to/purejaxrl [--repeats 3] [--seeds 1]
         [--variant unrolled-threefry|dense-layers|no-divergence-guard]
 """
 
@@ -134,20 +134,20 @@ def worker(program: str, seeds: int, purejaxrl: str | None, variant: str = "defa
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.compile_anatomy",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.compile_anatomy",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--purejaxrl", default=None, help="path to a PureJaxRL checkout")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--variant", choices=VARIANTS, default="default")
     parser.add_argument("--out", default=None,
-                        help="default: results/compile_anatomy[_VARIANT][_N_seeds].json")
+                        help="default: results/probes/compile_anatomy[_VARIANT][_N_seeds].json")
     args = parser.parse_args()
     suffix = "" if args.variant == "default" else "_" + args.variant.replace("-", "_")
     suffix += "" if args.seeds == 1 else f"_{args.seeds}_seeds"
     from benchmarks import _common
 
-    out = Path(args.out or _common.RESULTS_DIR / f"compile_anatomy{suffix}.json")
+    out = Path(args.out or _common.PROBE_RESULTS_DIR / f"compile_anatomy{suffix}.json")
 
     provenance = _common.provenance(args.purejaxrl)
     programs = ["ppo"] + (["purejaxrl_ppo"] if args.purejaxrl else []) + ["dqn", "reinforce"]

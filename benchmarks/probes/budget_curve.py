@@ -8,10 +8,10 @@ depends on the total budget, the point at N env steps is what a run with total_t
 ends with. This is how REINFORCE's presets got their budgets: the smallest budget at which the
 mean over seeds reaches the target.
 
-    python -m benchmarks.budget_curve --algo reinforce --env CartPole-v1 \\
+    python -m benchmarks.probes.budget_curve --algo reinforce --env CartPole-v1 \\
         --grid learning_rate=0.003,0.01 --max-timesteps 600000
 
-Writes results/budget_<algo>_<env>.json. Not for configs whose schedule depends on the budget
+Writes results/probes/budget_<algo>_<env>.json. Not for configs whose schedule depends on the budget
 (PPO with anneal_lr, or DQN's epsilon decay while it is still decaying): refused.
 """
 
@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks._common import RESULTS_DIR, finish, provenance, write_json
+from benchmarks._common import PROBE_RESULTS_DIR, finish, provenance, write_json
 from rljax import algos
 from rljax.core.config import stack, to_dict
 
@@ -43,7 +43,7 @@ def parse_grid(config, items: list[str]) -> list:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.budget_curve",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.budget_curve",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--algo", required=True, choices=("reinforce", "dqn"))
     parser.add_argument("--env", required=True)
@@ -86,7 +86,7 @@ def main() -> None:
         per_seed.append(returns.tolist())
         print(f"{budgets[-1]:>10,} " + "  ".join(f"{m:8.1f} (min {n:7.1f})" for m, n in
                                                 zip(means[-1], mins[-1])), flush=True)
-    out = args.out or RESULTS_DIR / f"budget_{args.algo}_{args.env}.json"
+    out = args.out or PROBE_RESULTS_DIR / f"budget_{args.algo}_{args.env}.json"
     write_json(out, {
         "provenance": finish(block),
         "description": "greedy return (mean over seeds of 100 episodes) after each budget",

@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Where a training program's time goes on XLA:CPU, thunk by thunk (jax.profiler).
 
-    python -m benchmarks.profile_thunks --algo ppo                 # 1 seed, CartPole-v1
-    python -m benchmarks.profile_thunks --algo dqn --seeds 8 --top 30
-    python -m benchmarks.profile_thunks --algo dqn --reference      # at PureJaxRL's DQN config
+    python -m benchmarks.probes.profile_thunks --algo ppo                 # 1 seed, CartPole-v1
+    python -m benchmarks.probes.profile_thunks --algo dqn --seeds 8 --top 30
+    python -m benchmarks.probes.profile_thunks --algo dqn --reference      # at PureJaxRL's DQN config
 
 XLA's CPU runtime executes a compiled program as a sequence of "thunks" (a fusion, a dot, a
 copy, a loop); the profiler records each one. This compiles `train` (vmapped over `--seeds`
@@ -41,7 +41,8 @@ def kind(name: str) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.profile_thunks", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.profile_thunks",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--algo", choices=sorted(ALGOS), default="ppo")
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--seeds", type=int, default=1)

@@ -9,9 +9,9 @@ returns (and, first, how often a uniformly random policy reaches the goal in 500
 and the policy random-walks away from uniform, the way the failing seeds of
 results/robustness.json do with their real weights.
 
-    python -m benchmarks.reinforce_noise_drift --seeds 8
+    python -m benchmarks.probes.reinforce_noise_drift --seeds 8
 
-Writes results/reinforce_noise_drift.json.
+Writes results/probes/reinforce_noise_drift.json.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks._common import RESULTS_DIR, finish, provenance, write_json
+from benchmarks._common import PROBE_RESULTS_DIR, finish, provenance, write_json
 from rljax.algos import reinforce
 from rljax.core.config import to_dict
 
@@ -60,7 +60,7 @@ def uniform_policy_success_rate(num_episodes: int, seed: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.reinforce_noise_drift",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.reinforce_noise_drift",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--seed", type=int, default=3)
@@ -77,7 +77,7 @@ def main() -> None:
     returns = np.asarray(metrics["episode_return"])
     every = 25
     print("entropy every 25 updates, per seed:\n", np.round(entropy[:, ::every], 2))
-    write_json(RESULTS_DIR / "reinforce_noise_drift.json", {
+    write_json(PROBE_RESULTS_DIR / "reinforce_noise_drift.json", {
         "provenance": finish(block),
         "description": "REINFORCE on Acrobot-v1 with its weights replaced by N(0, 1) noise",
         "config": to_dict(config),

@@ -2,8 +2,8 @@
 """PPO's update phase (4 epochs x 4 minibatches at the CartPole defaults) under other program
 structures: what each costs per iteration on this CPU, 1 seed.
 
-    python -m benchmarks.update_variants            # every variant, 3 rounds
-    python -m benchmarks.update_variants --rounds 5
+    python -m benchmarks.probes.update_variants            # every variant, 3 rounds
+    python -m benchmarks.probes.update_variants --rounds 5
 
 The batch is one real rollout's; each variant is `ppo.update` (or a copy with one piece
 changed) scanned over `--updates` iterations as one compiled program, timed in alternating
@@ -143,7 +143,8 @@ def contiguous_update(key, learner, batch, kl_beta, lr, config, parts):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.update_variants", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.update_variants",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--updates", type=int, default=100, help="iterations per timed program")
     args = parser.parse_args()
