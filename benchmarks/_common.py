@@ -12,7 +12,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from benchmarks import provenance as records
+from benchmarks import _provenance as records
 from rljax.core import stats
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
@@ -50,7 +50,7 @@ def summarize(values: np.ndarray) -> dict[str, Any]:
 
 
 def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
-    """The results file's provenance block (benchmarks/provenance.py), taken before the work.
+    """The results file's provenance block (benchmarks/_provenance.py), taken before the work.
 
     `purejaxrl`: the checkout path given on the command line, if any; it is recorded as
     PureJaxRL's repository and commit, never as the path. Call `finish(block)` after the work.

@@ -2,7 +2,7 @@
 
 `machine_info()` is the machine record of a run folder's summary.json. `provenance()` is the
 block a results file carries (`finish()` adds the load average after the measured work); the
-benchmarks fill its `peers` with the peer implementations they load (benchmarks/provenance.py).
+benchmarks fill its `peers` with the peer implementations they load (benchmarks/_provenance.py).
 """
 
 from __future__ import annotations
