@@ -12,11 +12,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from benchmarks import _provenance as records
 from rljax.core import stats
-from rljax.tools import machine
-from rljax.tools.machine import machine_info as rljax_machine_info
 
 RESULTS_DIR = Path(__file__).resolve().parent.parent / "results"
+PROBE_RESULTS_DIR = RESULTS_DIR / "probes"
+"""Where the probes (benchmarks/probes/: one-off measurements behind a finding) write."""
 
 
 def iqm(values: np.ndarray) -> float:
@@ -48,23 +49,17 @@ def summarize(values: np.ndarray) -> dict[str, Any]:
     }
 
 
-machine_info = rljax_machine_info
-
-PUREJAXRL_REPOSITORY = "github.com/luchris429/purejaxrl"
-"""The peer the PPO and DQN benchmarks load from a local checkout (recorded by its commit)."""
-
-
 def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
-    """The results file's provenance block (rljax.tools.machine.provenance), taken before the work.
+    """The results file's provenance block (benchmarks/_provenance.py), taken before the work.
 
     `purejaxrl`: the checkout path given on the command line, if any; it is recorded as
     PureJaxRL's repository and commit, never as the path. Call `finish(block)` after the work.
     """
-    peers = {} if purejaxrl is None else {"purejaxrl": (purejaxrl, PUREJAXRL_REPOSITORY)}
-    return machine.provenance(peers=peers)
+    peers = {} if purejaxrl is None else {"purejaxrl": (purejaxrl, records.PUREJAXRL_REPOSITORY)}
+    return records.provenance(peers=peers)
 
 
-finish = machine.finish
+finish = records.finish
 
 
 def usable_cores() -> int:
@@ -155,11 +150,12 @@ def floor_rows(walls: dict[str, list[float]], seeds: dict[str, int], env_steps: 
     return rows
 
 
-def floor_arguments(doc: str, total_timesteps: int, out_name: str) -> Any:
-    """The command line both floor scripts take (dqn_roofline.py, ppo_roofline.py), parsed."""
+def floor_arguments(prog: str, doc: str, total_timesteps: int, out_name: str) -> Any:
+    """The command line both floor scripts take (dqn_roofline.py, ppo_roofline.py), parsed;
+    `prog` is how the script is run (`python -m benchmarks.NAME`)."""
     import argparse
 
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=prog, description=doc.splitlines()[0])
     parser.add_argument("--total-timesteps", type=int, default=total_timesteps)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--purejaxrl", default=None, help="path of a PureJaxRL checkout")
@@ -188,12 +184,14 @@ def peer_over_floors(rows: dict[str, dict], peer: str, floors: Sequence[str],
             "fastest_rounds": ratio(lambda row: min(row["run_s"]))}
 
 
-def run_worker(script: str, args: Sequence[str], env: dict | None = None, timeout: int = 1800) -> dict:
-    """Run `python script --worker ARGS` in a fresh process (the repository on its path) and
-    return the JSON object its last stdout line holds; RuntimeError with its stderr if it fails."""
+def run_worker(module: str, args: Sequence[str], env: dict | None = None, timeout: int = 1800) -> dict:
+    """Run `python -m module --worker ARGS` in a fresh process (the repository on its path; a
+    script passes its own `__spec__.name`) and return the JSON object its last stdout line
+    holds; RuntimeError with its stderr if it fails."""
     root = Path(__file__).resolve().parent.parent
-    done = subprocess.run([sys.executable, script, "--worker", *args], capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, **(env or {}), "PYTHONPATH": str(root)})
+    done = subprocess.run([sys.executable, "-m", module, "--worker", *args], capture_output=True,
+                          text=True, timeout=timeout,
+                          env={**os.environ, **(env or {}), "PYTHONPATH": str(root)})
     if done.returncode != 0:
         raise RuntimeError(f"worker {list(args)} failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -201,8 +199,8 @@ def run_worker(script: str, args: Sequence[str], env: dict | None = None, timeou
 
 def lowered_train(program: str, seeds: int, purejaxrl: str | None) -> tuple[Any, float]:
     """(the lowered train program, trace + lower seconds) that compile_time.py times and
-    compile_anatomy.py takes apart: one CartPole-v1 run of `program` ("ppo", "dqn", "reinforce"
-    or "purejaxrl_ppo"), `seeds` > 1 vmapped over keys. rljax's as README calls it,
+    probes/compile_anatomy.py takes apart: one CartPole-v1 run of `program` ("ppo", "dqn",
+    "reinforce" or "purejaxrl_ppo"), `seeds` > 1 vmapped over keys. rljax's as README calls it,
     `jax.jit(algo.train)(key, config)` (the config an argument, its leaves traced), DQN at
     PureJaxRL's config (`dqn.REFERENCE_DEFAULTS`); PureJaxRL's PPO as its own `make_train` gives
     it, on the PPO config (benchmarks/ppo.py's adapter, `purejaxrl` its checkout)."""
@@ -211,7 +209,7 @@ def lowered_train(program: str, seeds: int, purejaxrl: str | None) -> tuple[Any,
     from rljax import algos
 
     if program == "purejaxrl_ppo":
-        import ppo as ppo_benchmark  # benchmarks/ppo.py: the PureJaxRL adapter
+        from benchmarks import ppo as ppo_benchmark  # the PureJaxRL adapter
 
         module, _ = ppo_benchmark.load_purejaxrl(purejaxrl)
         config = algos.get("ppo").Config(env_id="CartPole-v1")

@@ -57,7 +57,7 @@ class Config:
     """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting, except a
     smaller step (1e-4, theirs 2.5e-4) on twice their batch (256, theirs 128): with theirs, 4
     of 32 seeds ended under 400 on CartPole (results/robustness.json of 2026-12-18); chosen on
-    seed keys 7, 8, 9 and 11 (results/sweeps/README.md). `REFERENCE_DEFAULTS` holds their
+    seed keys 7, 8, 9 and 11 (results/probes/sweeps/README.md). `REFERENCE_DEFAULTS` holds their
     values, which the speed comparisons with PureJaxRL use.
 
     Counts (`total_timesteps`, `learning_starts`, `train_frequency`, `target_update_interval`,
