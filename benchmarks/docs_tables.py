@@ -1141,7 +1141,8 @@ def problems(root: Path = ROOT, results: Results | None = None) -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.docs_tables",
+                                     description=__doc__.splitlines()[0])
     action = parser.add_mutually_exclusive_group(required=True)
     action.add_argument("--check", action="store_true", help="list the blocks that differ; exit 1 if any")
     action.add_argument("--write", action="store_true", help="rewrite every block from results/")

@@ -15,6 +15,11 @@ import pytest
 import rljax
 from rljax.tools import machine
 
+try:  # the peers' part (a peer by repository and commit, its checkout kept out of the command)
+    from benchmarks import _provenance as peer_provenance
+except ImportError:  # before benchmarks/_provenance.py existed, rljax.tools.machine held it
+    peer_provenance = machine
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 
@@ -40,7 +45,7 @@ def peer_checkout(tmp_path):
 
 def test_provenance_block_has_every_field_and_no_peer_path(peer_checkout):
     argv = ["benchmarks/ppo.py", "--env", "CartPole-v1", "--purejaxrl", str(peer_checkout)]
-    block = machine.finish(machine.provenance(
+    block = peer_provenance.finish(peer_provenance.provenance(
         peers={"purejaxrl": (str(peer_checkout), "github.com/luchris429/purejaxrl")}, argv=argv))
 
     assert set(block) == set(machine.PROVENANCE_FIELDS)
@@ -87,7 +92,7 @@ def test_provenance_block_has_every_field_and_no_peer_path(peer_checkout):
      "python run.py '--purejaxrl=<purejaxrl checkout>' 'a b'"),
 ])
 def test_command_line_is_recorded_as_run_without_local_paths(argv, command):
-    block = machine.provenance(peers={"purejaxrl": ("/p/purejaxrl", "github.com/o/p")}, argv=argv)
+    block = peer_provenance.provenance(peers={"purejaxrl": ("/p/purejaxrl", "github.com/o/p")}, argv=argv)
     assert block["command"] == command
 
 
@@ -95,23 +100,23 @@ def test_peer_source_reads_a_bare_mirror_a_fork_and_a_dirty_tree(peer_checkout, 
     commit = git(peer_checkout, "rev-parse", "HEAD")
     bare = tmp_path / "bare"
     subprocess.run(["git", "clone", "-q", "--bare", str(peer_checkout), str(bare)], check=True)
-    assert machine.peer_source(bare, "github.com/o/p") == {
+    assert peer_provenance.peer_source(bare, "github.com/o/p") == {
         "repository": "github.com/o/p", "commit": commit, "dirty": None, "reason": None}
 
     git(peer_checkout, "remote", "set-url", "origin", "git@github.com:someone/purejaxrl.git")
     (peer_checkout / "ppo.py").write_text("# changed\n")
-    source = machine.peer_source(peer_checkout / ".", "github.com/luchris429/purejaxrl")
+    source = peer_provenance.peer_source(peer_checkout / ".", "github.com/luchris429/purejaxrl")
     assert source["repository"] == "github.com/someone/purejaxrl"
     assert source["dirty"] is True
 
     plain = tmp_path / "plain"
     plain.mkdir()
-    source = machine.peer_source(plain, "github.com/o/p")
+    source = peer_provenance.peer_source(plain, "github.com/o/p")
     assert source["commit"] is None and "not a git checkout" in source["reason"]
     broken = tmp_path / "broken"  # git's error names the folder: the record must not
     broken.mkdir()
     (broken / ".git").write_text("not a gitfile\n")
-    source = machine.peer_source(broken, "github.com/o/p")
+    source = peer_provenance.peer_source(broken, "github.com/o/p")
     assert source["commit"] is None and source["reason"]
     assert str(tmp_path) not in json.dumps(source)
 
