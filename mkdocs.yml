@@ -55,7 +55,9 @@ nav:
       - REINFORCE: algorithms/reinforce.md
       - DQN: algorithms/dqn.md
       - Tabular Q-learning: algorithms/q_learning.md
-  - Presets and robustness: presets.md
+  - Presets and robustness:
+      - Presets and robustness: presets.md
+      - Where the presets come from: preset_sources.md
   - The lecture's experiment: lecture.md
   - Command line and cache: cli.md
   - Sweeps and devices: sweeps.md

@@ -52,14 +52,7 @@ class Results:
         self._cache: dict[str, Any] = {}
 
     def path(self, name: str) -> Path:
-        path = self.root / name
-        # The probes' outputs move from results/ to results/probes/ (benchmarks/probes/); until
-        # that move lands in this tree, read them where they were. Delete once moved.
-        if not path.exists() and name.startswith("probes/"):
-            legacy = self.root / name[len("probes/"):]
-            if legacy.exists():
-                return legacy
-        return path
+        return self.root / name
 
     def __call__(self, name: str) -> Any:
         if name not in self._cache:

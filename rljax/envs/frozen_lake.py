@@ -58,7 +58,7 @@ class TransitionTable:
     """Gymnasium's `P[s][a]` as numpy arrays [S, A, K] (K = 3 outcomes; unused ones have p = 0).
 
     Entry k of `P[s][a]` in Gymnasium is `(probs[s, a, k], next_state[s, a, k], reward[s, a, k],
-    terminal[s, a, k])` for k < len(P[s][a]); the remaining entries repeat entry 0 with
+    terminal[s, a, k])` for `k < len(P[s][a])`; the remaining entries repeat entry 0 with
     probability 0, so every (s, a) has the same K and sampling never picks them.
     """
 
