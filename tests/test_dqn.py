@@ -582,6 +582,20 @@ def test_epsilon_greedy_from_noise_explores_where_the_uniform_is_below_epsilon()
     np.testing.assert_array_equal(policies.epsilon_greedy_from_noise(q_values, 0.0, explore, random_action), [1, 0, 1])
 
 
+@pytest.mark.parametrize("epsilon", [0.0, 0.4, 1.0])
+def test_epsilon_greedy_takes_the_argmax_with_probability_one_minus_epsilon_plus_epsilon_over_a(epsilon):
+    """P(argmax) = 1 - eps + eps/A and P(each other action) = eps/A: the definition, counted over
+    40,000 draws (4 standard errors of slack)."""
+    num, actions = 40_000, 4
+    q_values = jnp.tile(jnp.array([0.0, 3.0, 1.0, 2.0]), (num, 1))  # argmax 1
+    chosen = np.asarray(policies.epsilon_greedy(jax.random.key(5), q_values, epsilon))
+    frequencies = np.bincount(chosen, minlength=actions) / num
+    expected = np.full(actions, epsilon / actions)
+    expected[1] += 1.0 - epsilon
+    slack = 4 * np.sqrt(expected * (1 - expected) / num) + 1e-12
+    assert np.all(np.abs(frequencies - expected) <= slack), (frequencies, expected)
+
+
 def test_drawn_noise_is_what_epsilon_greedy_draws_from_the_same_key():
     q_values = jax.random.normal(jax.random.key(0), (500, 3))
     key = jax.random.key(1)
