@@ -47,3 +47,21 @@ def test_vmapped_orthogonal_init_does_not_hang():
         pytest.fail("jit(vmap(orthogonal init)) hung for 150 s: the batched-QR deadlock is back")
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip().endswith("ok")
+
+
+def test_the_declared_jax_requirement_excludes_the_deadlocking_releases():
+    """The pin itself (the installed version above can only say what this machine has): every
+    jax and jaxlib requirement in pyproject.toml refuses 0.10.x and admits the tested 0.9.2."""
+    import tomllib
+    from pathlib import Path
+
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    declared = [*project["project"]["dependencies"],
+                *(r for extra in project["project"]["optional-dependencies"].values() for r in extra)]
+    pins = [Requirement(r) for r in declared if Requirement(r).name in ("jax", "jaxlib")]
+    assert pins, "no jax requirement found"
+    for pin in pins:
+        assert not pin.specifier.contains("0.10.0") and not pin.specifier.contains("0.10.2"), str(pin)
+        assert pin.specifier.contains("0.9.2"), str(pin)
