@@ -1,0 +1,100 @@
+"""REINFORCE's Config fields that no other test pins down, each against a number worked out here:
+the policy optimizer and its step size, the baseline's step size, the two networks' layer sizes
+and their activation (issue 34)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import probe_envs  # noqa: F401  (registers the Probe-* environments)
+from rljax.algos import reinforce
+
+NUMPY_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+
+
+def small(**fields) -> reinforce.Config:
+    """Probe-TimeLimit: obs t / 3, reward 1, cut at 3 steps, so an update is a 3-step scan."""
+    base = dict(env_id="Probe-TimeLimit-v0", num_envs=2, total_timesteps=6, policy_hidden=(4,),
+                value_hidden=(4,))
+    return reinforce.Config(**{**base, **fields})
+
+
+def first_update(config):
+    """(params before, params after one update, the update's gradients on the same episodes)."""
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    new_state, _ = reinforce.iterate(state, config, parts)
+    _, episodes_key = jax.random.split(state.rng)
+    batch = reinforce.collect_episodes(episodes_key, config, state.params["policy"], parts.env,
+                                       parts.env_params)
+    grads = reinforce.loss_gradients(state.params, batch, config, parts.env, parts.env_params)
+    return state.params, new_state.params, grads
+
+
+# float32 parameters of order 1 round a step to within about one ulp (1.2e-7 to 2.4e-7)
+def adam_first_step(g, lr, eps=1e-8):
+    """Adam's first bias-corrected step (m_hat = g, v_hat = g^2): -lr g / (|g| + eps)."""
+    return -lr * g / (np.abs(g) + eps)
+
+
+@pytest.mark.parametrize("optimizer", ["sgd", "adam"])
+def test_the_policy_takes_one_step_of_its_optimizer_at_learning_rate(optimizer):
+    """sgd moves the policy by -learning_rate x gradient; adam by its first step; the baseline
+    always by Adam's first step at value_learning_rate (a different rate here)."""
+    lr, value_lr = 0.05, 0.003
+    config = small(optimizer=optimizer, learning_rate=lr, value_learning_rate=value_lr)
+    before, after, grads = first_update(config)
+    for old, new, g in zip(jax.tree.leaves(before["policy"]), jax.tree.leaves(after["policy"]),
+                           jax.tree.leaves(grads.policy_grads)):
+        g = np.asarray(g, np.float64)
+        expected = -lr * g if optimizer == "sgd" else adam_first_step(g, lr)
+        np.testing.assert_allclose(np.asarray(new) - np.asarray(old), expected, rtol=2e-3, atol=3e-7)
+    for old, new, g in zip(jax.tree.leaves(before["value"]), jax.tree.leaves(after["value"]),
+                           jax.tree.leaves(grads.value_grads)):
+        np.testing.assert_allclose(np.asarray(new) - np.asarray(old),
+                                   adam_first_step(np.asarray(g, np.float64), value_lr), rtol=2e-3, atol=3e-7)
+    policy_grads = np.concatenate([np.ravel(g) for g in jax.tree.leaves(grads.policy_grads)])
+    assert np.abs(policy_grads).max() > 1e-3  # a gradient that the step can be seen to follow
+
+
+def test_policy_hidden_and_value_hidden_give_the_networks_layer_sizes():
+    """CartPole: 4 observations, 2 actions."""
+    config = reinforce.Config(num_envs=2, total_timesteps=1000, policy_hidden=(3, 5), value_hidden=(7,))
+    params = reinforce.init(jax.random.key(0), config).params
+    assert jax.tree.map(np.shape, params["policy"]["params"]["MLP_0"]) == {
+        "Dense_0": {"kernel": (4, 3), "bias": (3,)}, "Dense_1": {"kernel": (3, 5), "bias": (5,)},
+        "Dense_2": {"kernel": (5, 2), "bias": (2,)}}
+    assert jax.tree.map(np.shape, params["value"]["params"]["MLP_0"]) == {
+        "Dense_0": {"kernel": (4, 7), "bias": (7,)}, "Dense_1": {"kernel": (7, 1), "bias": (1,)}}
+
+
+def numpy_mlp(layers: dict, x: np.ndarray, activation) -> np.ndarray:
+    """Dense_0 ... Dense_k of a flax parameter dict, `activation` between them, in float64."""
+    x = np.asarray(x, np.float64)
+    names = sorted(layers, key=lambda name: int(name.split("_")[1]))
+    for index, name in enumerate(names):
+        x = x @ np.asarray(layers[name]["kernel"], np.float64) + np.asarray(layers[name]["bias"], np.float64)
+        if index < len(names) - 1:
+            x = activation(x)
+    return x
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+def test_activation_is_the_nonlinearity_of_both_networks(activation):
+    config = reinforce.Config(num_envs=2, total_timesteps=1000, policy_hidden=(6, 5),
+                              value_hidden=(6,), activation=activation)
+    params = reinforce.init(jax.random.key(1), config).params
+    parts = reinforce.make_parts(config)
+    obs = np.array([[0.5, -1.0, 2.0, -0.3], [-2.0, 1.5, 0.1, 0.7]], np.float32)
+    act = NUMPY_ACTIVATIONS[activation]
+    logits = parts.policy.apply(params["policy"], jnp.asarray(obs))
+    value = parts.value.apply(params["value"], jnp.asarray(obs))
+    np.testing.assert_allclose(logits, numpy_mlp(params["policy"]["params"]["MLP_0"], obs, act),
+                               rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(value, numpy_mlp(params["value"]["params"]["MLP_0"], obs, act)[:, 0],
+                               rtol=1e-4, atol=1e-6)
+    other = NUMPY_ACTIVATIONS["relu" if activation == "tanh" else "tanh"]
+    assert not np.allclose(value, numpy_mlp(params["value"]["params"]["MLP_0"], obs, other)[:, 0], rtol=1e-3)
