@@ -37,7 +37,8 @@ def test_num_envs_num_steps_and_total_timesteps_size_the_rollout_and_the_run():
 def test_an_iteration_takes_update_epochs_times_num_minibatches_adam_steps(update_epochs, num_minibatches):
     config = small(update_epochs=update_epochs, num_minibatches=num_minibatches)
     state = ppo.init(jax.random.key(0), config)
-    state, _ = ppo.iterate(state, config, ppo.make_parts(config))
+    parts = ppo.make_parts(config)
+    state, _ = jax.jit(lambda s: ppo.iterate(s, config, parts))(state)
     adam_state = state.opt_state[1]
     assert int(adam_state.count) == update_epochs * num_minibatches
 
@@ -59,7 +60,7 @@ def test_one_update_moves_each_parameter_by_minus_lr_times_adams_first_step():
     config = small(learning_rate=lr, adam_eps=eps, anneal_lr=False, max_grad_norm=1e6)
     state = ppo.init(jax.random.key(0), config)
     parts = ppo.make_parts(config)
-    new_state, _ = ppo.iterate(state, config, parts)
+    new_state, _ = jax.jit(lambda s: ppo.iterate(s, config, parts))(state)
     _, rollout_key, _ = jax.random.split(state.rng, 3)
     _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params, state.runner, config, parts)
     batch = ppo.flatten_batch(transitions, advantages, targets)
