@@ -105,10 +105,10 @@ def _evaluation_alone(config, members: int, episodes: int) -> float:
     sharded over every device as `sweep` shards its members (median of 3 runs after a warm-up)."""
     import jax
 
-    from rljax.runtime import sweep
+    from rljax.runtime import engine
     from rljax.algos import ppo
 
-    sharding = sweep.member_sharding()
+    sharding = engine.member_layout(members, pad=True).sharding
     keys = jax.random.split(jax.random.key(1), members)
     states = jax.device_put(jax.vmap(ppo.init, in_axes=(0, None))(keys, config), sharding)
     keys = jax.device_put(keys, sharding)

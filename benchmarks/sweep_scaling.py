@@ -29,7 +29,7 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
     import numpy as np
 
     from rljax import algos
-    from rljax.runtime import sweep
+    from rljax.runtime import engine, sweep
 
     algo = algos.get(algo_name)
     # DQN at PureJaxRL's config, as the speed comparisons use
@@ -41,12 +41,8 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
     keys = jax.random.split(jax.random.key(0), seeds)
     configs = sweep.config_lib.stack([config] * seeds)
     if compile_only:
-        import jax.numpy as jnp
-
         # the sweep's own program (100 evaluation episodes), compiled as sweep compiles it
-        compiled = sweep._compiled_program(algo, 100, sweep.member_sharding(),
-                                           jnp.asarray(jax.random.key_data(keys)),
-                                           jax.tree.map(jnp.asarray, configs))
+        compiled, _, _, _ = engine.compile_members(algo, keys, configs, 100)
         memory = compiled.memory_analysis()
         return {
             "algo": algo_name, "seeds": seeds, "devices": devices, "steps_per_seed": steps,
@@ -54,7 +50,7 @@ def worker(algo_name: str, devices: int, seeds: int, steps: int, compile_only: b
             "argument_bytes": memory.argument_size_in_bytes,
             "estimated_by_sweep_check": sweep.check_memory(algo, config, seeds, 100, jax.devices()),
         }
-    states, metrics, returns, timing = sweep.run_members(algo, keys, configs, 100)
+    states, metrics, returns, timing = engine.run_members(algo, keys, configs, 100)
     env_steps = int(np.asarray(metrics["env_steps"])[:, -1].sum())
     return {
         "algo": algo_name, "seeds": seeds, "devices": devices, "steps_per_seed": steps,

@@ -18,6 +18,7 @@ use_cpu_cores(2)
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
+from rljax.runtime import engine  # noqa: E402
 from rljax.tools import lecture as experiment  # noqa: E402
 from rljax.algos import q_learning  # noqa: E402
 from tests.tiny import tiny_config  # noqa: E402
@@ -28,7 +29,8 @@ def grid(steps: int, rates=(0.1, 0.5)) -> tuple:
 
 
 placed = []
-compile_grid = experiment.compile_grid
+# run_grids compiles each grid through engine.compile_grid
+compile_grid = engine.compile_grid
 
 
 def recording(module, configs, key, num_seeds, device=None):
@@ -36,13 +38,13 @@ def recording(module, configs, key, num_seeds, device=None):
     return compile_grid(module, configs, key, num_seeds, device)
 
 
-experiment.compile_grid = recording
+engine.compile_grid = recording
 key = jax.random.key(5)
 # env steps per grid 2 x 600, 2 x 60, 2 x 60, 2 x 60: the first fills device 0, the next three
 # go to device 1 until it has queued as much
 cells = [grid(600), grid(60), grid(60, (0.2, 0.9)), grid(60, (0.3, 0.4))]
 results = experiment.run_grids(cells, key, 2, overlap=True)
-experiment.compile_grid = compile_grid
+engine.compile_grid = compile_grid
 same = []
 for (module, configs), (metrics, *_) in zip(cells[:2], results[:2]):  # one grid from each device
     other = 1 - placed[len(same)]

@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from rljax import cli
-from rljax.runtime import checkpoint
+from rljax.runtime import checkpoint, engine
 from rljax.runtime import sweep as sweep_lib
 from rljax.algos import ppo, q_learning
 from tests.tiny import tiny_config, tiny_flags
@@ -136,9 +136,9 @@ def test_progress_reports_a_compiling_phase_then_plain_lines_and_leaves_results_
     stream = io.StringIO()  # not a terminal: plain lines, no carriage returns
     total = config.num_iterations * config.steps_per_iteration * 2
     progress = cli.Progress(total, 2, stream=stream)
-    _, with_bar, compile_s, run_s = cli.train_seeds(q_learning, config, keys, progress=progress)
+    _, with_bar, compile_s, run_s = engine.train_seeds(q_learning, config, keys, progress=progress)
     progress.close()
-    _, without, _, _ = cli.train_seeds(q_learning, config, keys, target_chunks=1)
+    _, without, _, _ = engine.train_seeds(q_learning, config, keys, target_chunks=1)
     lines = stream.getvalue().splitlines()
     assert lines[0] == "compiling..." and lines[1].startswith("compiled in ")
     assert "\r" not in stream.getvalue()
@@ -411,6 +411,6 @@ def test_the_commands_that_run_several_programs_or_members_get_every_core():
 def test_seed_devices_divide_the_seeds():
     devices = jax.devices()
     for num_seeds in (1, 2, 3, 4, 6, 8):
-        used = cli.seed_devices(num_seeds)
+        used = engine.seed_devices(num_seeds)
         assert num_seeds % len(used) == 0 and len(used) <= len(devices)
         assert used == devices[:len(used)]

@@ -496,7 +496,8 @@ def test_only_rljax_algorithms_get_stored_programs(monkeypatch):
     stored = []
     real = cache.compile_stored
     monkeypatch.setattr(cache, "compile_stored",
-                        lambda fn, args, spec: stored.append(spec["module"]) or real(fn, args, spec))
+                        lambda fn, args, spec, **options: stored.append(spec["module"])
+                        or real(fn, args, spec, **options))
     user = types.ModuleType("user_algo")
     user.train = q_learning.train
     configs = [tiny_config("q_learning", learning_rate=lr) for lr in (0.1, 0.5)]

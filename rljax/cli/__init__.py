@@ -391,161 +391,6 @@ class Progress:
 # commands
 
 
-# Host calls per run when a progress bar is shown (checkpoints per run: DEFAULT_CHUNKS).
-PROGRESS_CHUNKS = 50
-
-
-_COMPILED: dict[tuple, Any] = {}
-
-
-def _compiled_chunk(algo: Any, config: Any, state: Any, size: int, progress: Progress | None) -> tuple[Any, float]:
-    """The compiled chunk program for these shapes (compiled once per process); compile seconds."""
-    import jax
-
-    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in jax.tree.leaves(state))
-    layout = str(getattr(jax.tree.leaves(state)[0], "sharding", None))
-    key = (algo.__name__, size, jax.tree.structure(config), shapes, layout)
-    if key in _COMPILED:
-        return _COMPILED[key], 0.0
-    compile_call = lambda: _compile_chunk(algo, config, state, size, layout)  # noqa: E731
-    if progress is None:
-        start = time.perf_counter()
-        compiled = compile_call()
-        seconds = time.perf_counter() - start
-    else:
-        compiled, seconds, _ = progress.compiling(compile_call)
-    _COMPILED[key] = compiled
-    return compiled, seconds
-
-
-def _compile_chunk(algo: Any, config: Any, state: Any, size: int, layout: str) -> Callable:
-    """`(state [S, ...], config) -> (state, metrics [S, size])`: `algo.run` of `size`
-    iterations vmapped over seeds, compiled for these shapes and this layout, the state donated.
-
-    It goes through `cache.compile_stored`, so with the persistent cache on a later process
-    loads the lowered program instead of tracing `run` again (most of a warm start). The stored
-    program takes flat arrays, the PRNG keys as their raw data: jax.export stores neither
-    optax's nor flax's state classes, nor typed keys. No host callback is in it, so the
-    persistent cache keeps it.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    from rljax.runtime import cache
-    from rljax.core.config import to_dict
-
-    state_leaves, state_tree = jax.tree.flatten(state)
-    config_tree = jax.tree.structure(config)
-    impls = [jax.random.key_impl(leaf) if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key) else None
-             for leaf in state_leaves]
-    num_state = len(state_leaves)
-
-    def to_raw(leaves):
-        return [leaf if impl is None else jax.random.key_data(leaf) for leaf, impl in zip(leaves, impls)]
-
-    def to_keys(leaves):
-        return [leaf if impl is None else jax.random.wrap_key_data(leaf, impl=impl)
-                for leaf, impl in zip(leaves, impls)]
-
-    def flat_chunk(*leaves):
-        chunk_state = jax.tree.unflatten(state_tree, to_keys(leaves[:num_state]))
-        chunk_config = jax.tree.unflatten(config_tree, leaves[num_state:])
-        chunk_state, metrics = jax.vmap(lambda s, c: algo.run(s, c, size), in_axes=(0, None))(
-            chunk_state, chunk_config)
-        return to_raw(jax.tree.leaves(chunk_state)), metrics
-
-    def flat_args(state, config):
-        # jnp.asarray keeps a Python number weakly typed, as jit traces the config itself
-        return (*to_raw(jax.tree.leaves(state)), *(jnp.asarray(x) for x in jax.tree.leaves(config)))
-
-    spec = {"program": "rljax.cli.chunk", "algo": algo.__name__, "iterations": size,
-            "config": to_dict(config), "state": str(state_tree), "layout": layout,
-            "key_impls": [None if impl is None else str(impl) for impl in impls]}
-    compiled = cache.compile_stored(flat_chunk, flat_args(state, config), spec,
-                                    donate_argnums=tuple(range(num_state)))
-
-    def chunk(state, config):
-        state_leaves, metrics = compiled(*flat_args(state, config))
-        return jax.tree.unflatten(state_tree, to_keys(state_leaves)), metrics
-
-    return chunk
-
-
-def seed_devices(num_seeds: int) -> list:
-    """The devices `train_seeds` shards `num_seeds` seeds over: the most of jax's devices
-    whose count divides `num_seeds` (so every device holds the same number of seeds)."""
-    import jax
-
-    devices = jax.devices()
-    count = max(d for d in range(1, len(devices) + 1) if num_seeds % d == 0)
-    return devices[:count]
-
-
-def shard_seeds(state: Any, num_seeds: int) -> Any:
-    """`state` (leaves [S, ...]) laid out with its seed axis split over `seed_devices(S)`.
-
-    The seeds are independent, so the sharded program is the vmapped one cut into slices:
-    each seed's results are bitwise those of a one-device run.
-    """
-    import jax
-    import numpy as np
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    devices = seed_devices(num_seeds)
-    if len(devices) == 1:
-        return state
-    sharding = NamedSharding(Mesh(np.asarray(devices), ("seeds",)), PartitionSpec("seeds"))
-    return jax.device_put(state, sharding)
-
-
-def train_seeds(algo: Any, config: Any, keys: Any, state: Any = None, num_iterations: int | None = None,
-                progress: Progress | None = None, start_iteration: int = 0,
-                on_chunk: Callable[[Any, list, int], None] | None = None,
-                target_chunks: int = PROGRESS_CHUNKS) -> tuple[Any, dict, float, float]:
-    """vmapped `init` (unless `state` is given) and `run` over seed keys [S], driven from the host.
-
-    The iterations run in chunks (`rljax.core.training.chunk_sizes`): after each, `progress` is
-    updated and `on_chunk(state, metrics so far, iterations done)` may save a checkpoint.
-    Chunked runs are bitwise the same as one call of `run`.
-    Returns (state [S, ...], metrics [S, iterations], compile seconds, run seconds).
-    """
-    import jax
-    import numpy as np
-
-    from rljax.core.training import chunk_sizes
-
-    n = config.num_iterations - start_iteration if num_iterations is None else num_iterations
-    if state is None:
-        state = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))(keys, config)
-    else:
-        state = jax.tree.map(jax.numpy.array, state)  # own buffers: chunks donate them
-    state = shard_seeds(state, keys.shape[0])
-    sizes = chunk_sizes(n, target_chunks)
-    compile_s = run_s = 0.0
-    metrics_parts: list[dict] = []
-    done = start_iteration
-    steps_per_iteration = config.steps_per_iteration
-    num_seeds = keys.shape[0]
-    for size in sizes:
-        compiled, seconds = _compiled_chunk(algo, config, state, size, progress)
-        compile_s += seconds
-        if progress is not None:
-            progress.start()
-        start = time.perf_counter()
-        state, metrics = compiled(state, config)
-        metrics = jax.device_get(metrics)
-        run_s += time.perf_counter() - start
-        metrics_parts.append(metrics)
-        done += size
-        if progress is not None:
-            progress.update(done * steps_per_iteration * num_seeds,
-                            float(np.nanmean(np.asarray(metrics["episode_return"])[:, -1])), run_s)
-        if on_chunk is not None:
-            on_chunk(state, metrics_parts, done)
-    merged = {k: np.concatenate([m[k] for m in metrics_parts], axis=1) for k in metrics_parts[0]}
-    return state, merged, compile_s, run_s
-
-
 def command_train(args: list[str]) -> int:
     from rljax import algos
 
@@ -635,8 +480,8 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
     import jax
     import numpy as np
 
-    from rljax.runtime import checkpoint
     from rljax.core.config import to_dict
+    from rljax.runtime import checkpoint, engine
 
     run_info = {
         "algo": algo_name,
@@ -678,12 +523,12 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
                 f"interrupted ({signal.Signals(stop.signum).name}) after {done} of {total} "
                 f"iterations; continue with: rljax resume {folder}", stop.signum)
 
-    target_chunks = PROGRESS_CHUNKS if options.progress else len(pending)
+    target_chunks = engine.PROGRESS_CHUNKS if options.progress else len(pending)
     checkpoint_s = [0.0]  # time spent writing checkpoints (summary.json)
     start = time.perf_counter()
     try:
         with _StopOnSignal() as stop:
-            state, metrics, compile_s, run_s = train_seeds(
+            state, metrics, compile_s, run_s = engine.train_seeds(
                 algo, config, keys, None if resume is None else resume["state"], progress=progress,
                 start_iteration=done_before, on_chunk=save, target_chunks=target_chunks)
     finally:
@@ -700,7 +545,7 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
 
     score, low, high = stats.iqm_ci(per_seed)
     rate = steps_run / max(run_s, 1e-9)
-    num_devices = len(seed_devices(options.seeds))
+    num_devices = len(engine.seed_devices(options.seeds))
     summary = {
         "algo": algo_name,
         "env_id": config.env_id,
@@ -736,12 +581,12 @@ def _train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: R
 def evaluate_seeds(algo: Any, config: Any, state: Any, num_episodes: int, seed: int) -> Any:
     """Greedy returns [seeds, episodes] of every seed's final state."""
     import jax
-    import numpy as np
+
+    from rljax.runtime import engine
 
     num_seeds = jax.tree.leaves(state)[0].shape[0]
     keys = jax.random.split(jax.random.key(seed + 10_007), num_seeds)
-    evaluate = jax.jit(jax.vmap(lambda k, s: algo.evaluate(k, config, s, num_episodes=num_episodes)))
-    return np.asarray(evaluate(keys, state))
+    return engine.evaluate_members(algo, config, keys, state, num_episodes)
 
 
 def load_run(folder: str) -> tuple[Path, dict, Any]:

@@ -10,7 +10,7 @@ Two details of jax 0.9 decide what is cached:
   to zero so every program is cached (an entry is a few hundred kB to a few MB).
 - a program that contains a host callback (`jax.debug.callback`, e.g. the `progress` hook of
   `algo.run`) is never written to the cache. The command line therefore drives its progress bar
-  from the host between chunks of iterations instead (`rljax.core.training.run_chunked`).
+  from the host between chunks of iterations instead (`rljax.runtime.engine.train_seeds`).
 
 The XLA cache only skips XLA's compile: jax still traces and lowers the program to find its
 entry, which for a vmapped grid of training runs is most of a warm start (about 1-6 s a grid).
@@ -18,9 +18,10 @@ entry, which for a vmapped grid of training runs is most of a warm start (about 
 on rljax's own source and the versions of everything it traces through, so a later process
 skips tracing as well.
 
-rljax compiles its own programs (`compile_stored`, `sweep`, `experiment`'s grids) with
-`compiler_options()`: LLVM at -O2 rather than XLA's default -O3, which on a CPU fully unrolls
-the loops of jax's random-number kernels and so spends much of a compile on them.
+rljax compiles its own programs (all of them in `rljax.runtime.engine`: train's chunks, sweeps,
+the lecture's grids) with `compiler_options()`: LLVM at -O2 rather than XLA's default -O3, which
+on a CPU fully unrolls the loops of jax's random-number kernels and so spends much of a compile
+on them.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Seeds x hyperparameter grids as one program per static combination, sharded over devices.
 
 The grid's leaf fields (learning rates, clip epsilon, ...) are stacked into the Config's leaves
-and vmapped together with the seeds; the flattened member axis is sharded over the devices
-(`jax.sharding.NamedSharding`), padded when the member count does not divide them. Static
+and vmapped together with the seeds; the flattened member axis is sharded over the devices,
+padded when the member count does not divide them (`rljax.runtime.engine.run_members`). Static
 fields (num_envs, network sizes) change the program: each of their combinations is its own
 program. Under `jax.distributed.initialize()` the same code spans every host's devices and the
 results are gathered on every process.
@@ -13,20 +13,16 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
-import time
 from types import ModuleType
 from typing import Any, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from rljax.runtime import cache
 from rljax.core import config as config_lib
 from rljax.core import stats
-
-MEMBER_AXIS = "members"
+from rljax.runtime import engine
 
 
 def split_grid(config: Any, grid: dict[str, Sequence[Any]] | None) -> tuple[dict, dict]:
@@ -83,7 +79,8 @@ _MEMBER_BYTES: dict[tuple, int] = {}
 
 def _member_bytes(algo: ModuleType, config: Any, num_eval_episodes: int) -> int:
     shapes = jax.eval_shape(
-        lambda key: _train_and_evaluate(algo, key, config, num_eval_episodes), jax.random.key(0)
+        lambda key: engine.train_and_evaluate(algo, key, config, num_eval_episodes),
+        jax.random.key(0),
     )
     return sum(
         int(np.prod(leaf.shape)) * (8 if jnp.issubdtype(leaf.dtype, jax.dtypes.prng_key) else np.dtype(leaf.dtype).itemsize)
@@ -133,118 +130,6 @@ def check_memory(algo: ModuleType, config: Any, num_members: int, num_eval_episo
     return needed
 
 
-def _train_and_evaluate(algo: ModuleType, key: jax.Array, config: Any, num_eval_episodes: int):
-    train_key, eval_key = jax.random.split(key)
-    state, metrics = algo.train(train_key, config)
-    returns = algo.evaluate(eval_key, config, state, num_episodes=num_eval_episodes)
-    return state, metrics, returns
-
-
-def _pad(tree: Any, total: int) -> Any:
-    """Pad every leaf's leading axis to `total` by repeating its last member."""
-    def pad(leaf):
-        missing = total - leaf.shape[0]
-        if missing == 0:
-            return leaf
-        return jnp.concatenate([leaf, jnp.repeat(leaf[-1:], missing, axis=0)])
-
-    return jax.tree.map(pad, tree)
-
-
-def _place(tree: Any, sharding: NamedSharding) -> Any:
-    """Host arrays (the same on every process) as global arrays laid out by `sharding`."""
-    if jax.process_count() == 1:
-        return jax.device_put(tree, sharding)
-    return jax.tree.map(
-        lambda x: jax.make_array_from_callback(x.shape, sharding, lambda index: np.asarray(x)[index]),
-        tree,
-    )
-
-
-def _gather(tree: Any) -> Any:
-    """Bring a (possibly multi-host) sharded result to every process as numpy."""
-    if jax.process_count() == 1:
-        return jax.device_get(tree)
-    from jax.experimental import multihost_utils
-
-    is_key = lambda x: jnp.issubdtype(x.dtype, jax.dtypes.prng_key)  # noqa: E731
-    raw = jax.tree.map(lambda x: jax.random.key_data(x) if is_key(x) else x, tree)
-    gathered = multihost_utils.process_allgather(raw, tiled=True)
-    return jax.tree.map(
-        lambda x, g: jax.random.wrap_key_data(g) if is_key(x) else g, tree, gathered
-    )
-
-
-# Compiled sweep programs of this process, keyed on everything that changes the program: the
-# algorithm, the episode count, the devices, the stacked config's structure (its static fields)
-# and the shapes and dtypes of the inputs (member count included). A second sweep of the same
-# kind runs without tracing or compiling again.
-_PROGRAMS: dict[tuple, Any] = {}
-
-
-def _compiled_program(algo: ModuleType, num_eval_episodes: int, sharding: NamedSharding,
-                      key_data: jax.Array, configs: Any) -> Any:
-    inputs = (key_data, configs)
-    options = cache.compiler_options()
-    key = (
-        algo.__name__,
-        tuple(sorted(options.items())),
-        num_eval_episodes,
-        tuple(sharding.mesh.devices.flat),
-        jax.tree.structure(inputs),
-        tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves(inputs)),
-    )
-    if key not in _PROGRAMS:
-        def member(key_data, config):
-            key = jax.random.wrap_key_data(key_data)
-            return _train_and_evaluate(algo, key, config, num_eval_episodes)
-
-        program = jax.jit(jax.vmap(member), in_shardings=(sharding, sharding), out_shardings=sharding)
-        _PROGRAMS[key] = program.lower(key_data, configs).compile(options)
-    return _PROGRAMS[key]
-
-
-def member_sharding(devices: Sequence[Any] | None = None) -> NamedSharding:
-    """How a sweep lays its member axis (axis 0 of every input and output) over `devices`
-    (default: every device), one block of members per device."""
-    mesh = Mesh(np.asarray(list(devices or jax.devices())), (MEMBER_AXIS,))
-    return NamedSharding(mesh, PartitionSpec(MEMBER_AXIS))
-
-
-def run_members(algo: ModuleType, keys: jax.Array, configs: Any, num_eval_episodes: int,
-                devices: Sequence[Any] | None = None) -> tuple[Any, dict, np.ndarray, dict]:
-    """Train and evaluate M members (keys [M], stacked configs [M]) sharded over `devices`.
-
-    Returns (final states [M, ...], metrics [M, iterations], eval returns [M, episodes], timing).
-    """
-    devices = list(devices or jax.devices())
-    num_members = keys.shape[0]
-    padded = -(-num_members // len(devices)) * len(devices)
-    sharding = member_sharding(devices)
-    key_data = _pad(jnp.asarray(jax.random.key_data(keys)), padded)
-    configs = _pad(jax.tree.map(jnp.asarray, configs), padded)
-
-    start = time.perf_counter()
-    compiled = _compiled_program(algo, num_eval_episodes, sharding, key_data, configs)
-    compile_s = time.perf_counter() - start
-    key_data, configs = _place((key_data, configs), sharding)
-    start = time.perf_counter()
-    outputs = jax.block_until_ready(compiled(key_data, configs))
-    run_s = time.perf_counter() - start
-    states, metrics, returns = _gather(outputs)
-    trim = lambda tree: jax.tree.map(lambda x: x[:num_members], tree)  # noqa: E731
-    memory = compiled.memory_analysis()
-    timing = {
-        "compile_s": compile_s,
-        "run_s": run_s,
-        "num_devices": len(devices),
-        "padded_members": padded,
-        "temp_bytes": getattr(memory, "temp_size_in_bytes", None) if memory else None,
-        "output_bytes": getattr(memory, "output_size_in_bytes", None) if memory else None,
-    }
-    return trim(states), trim(metrics), trim(returns), timing
-
-
 def sweep(
     algo: ModuleType,
     key: jax.Array,
@@ -276,7 +161,8 @@ def sweep(
         configs = jax.tree.map(lambda x: np.repeat(np.asarray(x), num_seeds, axis=0), stacked)
         keys = jnp.tile(seed_keys, (len(points),))
         check_memory(algo, static_config, len(points) * num_seeds, num_eval_episodes, devices)
-        states, metrics, returns, timing = run_members(algo, keys, configs, num_eval_episodes, devices)
+        states, metrics, returns, timing = engine.run_members(algo, keys, configs,
+                                                              num_eval_episodes, devices)
         unflatten = lambda x: x.reshape(len(points), num_seeds, *x.shape[1:])  # noqa: E731
         groups.append(
             {

@@ -24,8 +24,10 @@ from typing import Any
 import jax
 import numpy as np
 
+from rljax.core.config import to_dict
+from rljax.runtime import engine
+from rljax.runtime.engine import compile_grid  # noqa: F401 - lecture.compile_grid, as before
 from rljax.tools import machine
-from rljax.core.config import stack, to_dict
 
 LEARNING_RATES = (0.01, 0.1, 1.0)
 ALGORITHMS = ("reinforce", "reinforce_baseline", "ppo")
@@ -90,40 +92,6 @@ def grid_cells(envs: tuple[str, ...], algorithms: tuple[str, ...], budgets: dict
                     for lr in LEARNING_RATES]
             cells.append((env_id, algorithm, made[0][0], [c for _, c in made]))
     return cells
-
-
-def compile_grid(module: Any, configs: list, key: jax.Array, num_seeds: int,
-                 device: Any = None) -> tuple:
-    """(compiled grid program, its arguments, compile seconds): configs x seeds as ONE program,
-    every learning rate seeing the same seed keys. The program takes the seed keys' raw data
-    [num_seeds, 2] and the stacked configs' leaves and returns the metrics
-    [len(configs), num_seeds, iterations, ...]. Compiled for `device` (default: jax's first);
-    an rljax algorithm's grid goes through `cache.compile_stored`, so with the persistent cache
-    on a later process does not trace it again (another module's is traced every time, since
-    the stored program's key covers only rljax's own source)."""
-    from rljax.runtime import cache
-
-    seed_data = jax.random.key_data(jax.random.split(key, num_seeds))
-    config_leaves, config_tree = jax.tree.flatten(stack(configs))
-
-    def grid(seed_data, *config_leaves):
-        seeds = jax.random.wrap_key_data(seed_data, impl=jax.random.key_impl(key))
-        over_seeds = jax.vmap(module.train, in_axes=(0, None))
-        _, metrics = jax.vmap(over_seeds, in_axes=(None, 0))(
-            seeds, jax.tree.unflatten(config_tree, config_leaves))
-        return metrics
-
-    args = (seed_data, *config_leaves)
-    if device is not None:
-        args = jax.device_put(args, device)
-    spec = {"program": "rljax.tools.lecture.grid", "module": module.__name__,
-            "configs": [to_dict(c) for c in configs], "key_impl": str(jax.random.key_impl(key))}
-    start = time.perf_counter()
-    if module.__name__.startswith("rljax."):
-        compiled = cache.compile_stored(grid, args, spec)
-    else:  # a stored program's key covers rljax's source only, not another module's
-        compiled = jax.jit(grid).lower(*args).compile(cache.compiler_options())
-    return compiled, args, time.perf_counter() - start
 
 
 def run_grid(module: Any, configs: list, key: jax.Array, num_seeds: int) -> tuple[dict, float, float]:
@@ -202,7 +170,8 @@ def run_grids(cells: list, key: jax.Array, num_seeds: int, seed: int = 0,
             continue
         index = min(range(len(devices)), key=queued.__getitem__)
         queued[index] += sum(c.total_timesteps for c in configs)
-        compiled, args, compile_s = compile_grid(module, configs, key, num_seeds, devices[index])
+        compiled, args, compile_s = engine.compile_grid(module, configs, key, num_seeds,
+                                                        devices[index])
         start = time.perf_counter()
         metrics = compiled(*args)  # asynchronous: returns before the run ends
         pending = functools.partial(finish, store, metrics, compile_s, start)
