@@ -42,7 +42,7 @@ from _common import (  # noqa: E402
 )
 from rljax.tools import plotting  # noqa: E402
 from rljax.algos import dqn, ppo, reinforce  # noqa: E402
-from rljax.cli import learning_curve  # noqa: E402
+from rljax.cli.plot import learning_curve  # noqa: E402
 
 MODULES = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
 # name -> (target mean over seeds or None: reported only, floor every seed must reach or None)

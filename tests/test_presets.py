@@ -91,15 +91,15 @@ def test_cli_tuned_starts_from_the_preset_and_given_flags_override_it(tmp_path):
 
 
 def test_cli_without_tuned_keeps_the_defaults(tmp_path):
-    values = cli._parse(cli.options_class("dqn", dqn.Config), ["--env", "CartPole-v1"], "rljax train dqn")
-    _, config = cli._split_options(values, dqn, ["--env", "CartPole-v1"])
+    values = cli.parse(cli.options_class("dqn", dqn.Config), ["--env", "CartPole-v1"], "rljax train dqn")
+    _, config = cli.split_options(values, dqn, ["--env", "CartPole-v1"])
     assert config == dqn.Config(env_id="CartPole-v1")
 
 
 def test_cli_tuned_given_bool_flags_override_too():
     args = ["--env", "CartPole-v1", "--tuned", "--no-anneal-lr", "--clip-value-loss"]
-    values = cli._parse(cli.options_class("ppo", ppo.Config), args, "rljax train ppo")
-    _, config = cli._split_options(values, ppo, args)
+    values = cli.parse(cli.options_class("ppo", ppo.Config), args, "rljax train ppo")
+    _, config = cli.split_options(values, ppo, args)
     assert config == ppo.tuned("CartPole-v1", anneal_lr=False, clip_value_loss=True)
 
 
