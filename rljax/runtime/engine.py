@@ -21,8 +21,9 @@ Where the three callers differ, the difference is a parameter here, and this is 
   program of the other miss once.
 - Batching (`vmap_members`). train's seeds share one config ("shared"); the sweep's members are
   seeds x grid points flattened, each with its own config ("paired"); the lecture's grid crosses
-  stacked configs with seeds, every config seeing the same seeds ("crossed"). The three trace to
-  different programs whose bits differ in the last place, so each caller keeps its own.
+  stacked configs with seeds, every config seeing the same seeds ("crossed"). Each traces to its
+  own program (a config broadcast, batched, or batched outside the seeds), and results are the
+  same bits only within one program, so each caller keeps the batching its results came from.
 - Compile. Through `cache.compile_stored` (the lowered program kept too, so a later process skips
   tracing) where the program is rljax's own code taking plain arrays: train's chunks and the
   lecture's grids of rljax algorithms. Directly for the sweep, whose program carries in/out
@@ -217,11 +218,13 @@ def _compile(identity: tuple, fn: Callable, args: tuple, *, spec: Any = None,
     (in_shardings, out_shardings) if given) and compiled with `cache.compiler_options()`.
     """
     options = cache.compiler_options()
-    key = (identity, _signature(args), donate_argnums,
-           None if shardings is None else tuple(str(s) for s in jax.tree.leaves(shardings)),
-           tuple(sorted(options.items())))
-    if remember and key in _PROGRAMS:
-        return _PROGRAMS[key], 0.0
+    key = None
+    if remember:
+        key = (identity, _signature(args), donate_argnums,
+               None if shardings is None else tuple(str(s) for s in jax.tree.leaves(shardings)),
+               tuple(sorted(options.items())))
+        if key in _PROGRAMS:
+            return _PROGRAMS[key], 0.0
 
     def compile_call():
         if spec is not None:
@@ -236,7 +239,7 @@ def _compile(identity: tuple, fn: Callable, args: tuple, *, spec: Any = None,
         seconds = time.perf_counter() - start
     else:
         program, seconds, _ = progress.compiling(compile_call)
-    if remember:
+    if key is not None:
         _PROGRAMS[key] = program
     return program, seconds
 
@@ -342,7 +345,8 @@ def evaluate_members(algo: Any, config: Any, keys: jax.Array, state: Any,
                      num_episodes: int) -> np.ndarray:
     """Greedy returns float[S, num_episodes] of every member's state (leaves [S, ...]), one key
     [S] each, under one config."""
-    evaluate = jax.jit(jax.vmap(lambda k, s: algo.evaluate(k, config, s, num_episodes=num_episodes)))
+    evaluate = jax.jit(vmap_members(
+        lambda k, s: algo.evaluate(k, config, s, num_episodes=num_episodes), "paired"))
     return np.asarray(evaluate(keys, state))
 
 
