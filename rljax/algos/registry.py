@@ -24,9 +24,6 @@ import pkgutil
 from types import ModuleType
 from typing import Any
 
-from rljax import envs
-from rljax.core.policies import action_kind, describe_space, observation_kind
-
 _NOT_ALGORITHMS = frozenset({"registry", "presets"})
 
 
@@ -73,6 +70,8 @@ def check_env_id(config: Any) -> None:
     act in or read is refused here, before anything is compiled, with the env, the space and the
     algorithms that can run that env.
     """
+    from rljax import envs
+
     name = type(config).__name__
     if not isinstance(config.env_id, str) or not envs.is_known(config.env_id):
         raise ValueError(
@@ -117,6 +116,9 @@ def env_space_kinds(env_id: str) -> dict[str, tuple[str, str]]:
     """
     from rljax import envs
     from rljax.core import policies
+
+    from rljax import envs
+    from rljax.core.policies import action_kind, describe_space, observation_kind
 
     try:
         env, env_params = envs.make(env_id)

@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 COMMANDS = {
-    "train": "train ALGO (ppo, reinforce, dqn, q_learning) with vmapped seeds into a run folder",
+    "train": "train ALGO ({algorithms}) with vmapped seeds into a run folder",
     "resume": "continue an interrupted run folder from its last periodic checkpoint",
     "eval": "evaluate a run folder's final agents greedily",
     "render": "draw one episode of a run's agent as a GIF",
@@ -63,8 +63,10 @@ COMMAND_FUNCTIONS: dict[str, Callable[[list[str]], int]] = {
 def _print_help() -> None:
     print("usage: rljax COMMAND [options]   (rljax COMMAND --help for a command's flags)\n")
     print("commands:")
+    from rljax.algos.registry import algorithm_names  # the files in rljax/algos, no jax import
+
     for name, doc in COMMANDS.items():
-        print(f"  {name:<15} {doc}")
+        print(f"  {name:<15} {doc.format(algorithms=', '.join(algorithm_names()))}")
 
 
 def _runs_several_members(argv: list[str]) -> bool:

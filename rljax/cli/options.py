@@ -77,8 +77,6 @@ def split_options(values: Any, algo: Any, args: list[str]) -> tuple[RunOptions, 
     options = RunOptions(**{k: as_dict[k] for k in run_names})
     config_values = {k: v for k, v in as_dict.items() if k not in run_names}
     try:
-        if options.tuned and not hasattr(algo, "tuned"):
-            raise UsageError(f"--tuned: {algo.Config.ALGORITHM} has no tuned presets")
         if options.tuned:
             given = _given_fields(args, config_values)
             overrides = {k: config_values[k] for k in given if k != "env_id"}
