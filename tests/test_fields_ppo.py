@@ -11,6 +11,7 @@ import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from rljax.algos import ppo
+from tiny import numpy_mlp
 
 
 def small(**fields) -> ppo.Config:
@@ -98,17 +99,6 @@ def test_actor_hidden_and_critic_hidden_give_the_torsos_layer_sizes():
                   "Dense_2": {"kernel": (5, 2), "bias": (2,)}},
         "critic": {"Dense_0": {"kernel": (4, 7), "bias": (7,)}, "Dense_1": {"kernel": (7, 1), "bias": (1,)}},
     }
-
-
-def numpy_mlp(layers: dict, x: np.ndarray, activation) -> np.ndarray:
-    """Dense_0 ... Dense_k of a flax parameter dict, `activation` between them, in float64."""
-    x = np.asarray(x, np.float64)
-    names = sorted(layers, key=lambda name: int(name.split("_")[1]))
-    for index, name in enumerate(names):
-        x = x @ np.asarray(layers[name]["kernel"], np.float64) + np.asarray(layers[name]["bias"], np.float64)
-        if index < len(names) - 1:
-            x = activation(x)
-    return x
 
 
 NUMPY_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}

@@ -39,3 +39,17 @@ def raw(tree):
         return np.asarray(x)
 
     return jax.tree.map(plain, tree)
+
+
+def numpy_mlp(layers: dict, x, activation):
+    """Dense_0 ... Dense_k of a flax parameter dict, `activation` between them, in float64: an
+    MLP's forward pass written in numpy, to check networks and their fields against."""
+    import numpy as np
+
+    x = np.asarray(x, np.float64)
+    names = sorted(layers, key=lambda name: int(name.split("_")[1]))
+    for index, name in enumerate(names):
+        x = x @ np.asarray(layers[name]["kernel"], np.float64) + np.asarray(layers[name]["bias"], np.float64)
+        if index < len(names) - 1:
+            x = activation(x)
+    return x

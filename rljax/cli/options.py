@@ -69,6 +69,19 @@ def options_class(algo_name: str, config_cls: type) -> type:
     return cls
 
 
+def take_algorithm(args: list[str], command: str) -> tuple[str, Any, list[str]]:
+    """(name, module, the other arguments) of `rljax COMMAND ALGO ...`; UsageError naming the
+    registered algorithms when ALGO is missing or unknown."""
+    from rljax import algos
+
+    if not args or args[0].startswith("-"):
+        raise UsageError(f"rljax {command}: name an algorithm: " + ", ".join(algos.algorithm_names()))
+    try:
+        return args[0], algos.get(args[0]), args[1:]
+    except ValueError as error:
+        raise UsageError(f"rljax {command}: {error}") from None
+
+
 def split_options(values: Any, algo: Any, args: list[str]) -> tuple[RunOptions, Any]:
     """(RunOptions, Config) from parsed flags; with --tuned the Config starts from the preset,
     and only the Config flags present in `args` override its fields."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 
-from rljax.cli.options import UsageError, flag_type, options_class, parse, split_options
+from rljax.cli.options import UsageError, flag_type, options_class, parse, split_options, take_algorithm
 from rljax.cli.plot import learning_curve
 from rljax.cli.run_folder import prepare_run_folder, write_json, write_metrics_csv
 from rljax.tools.machine import machine_info
@@ -19,17 +19,10 @@ def command_sweep(args: list[str]) -> int:
     import jax
     import numpy as np
 
-    from rljax import algos
     from rljax.tools import plotting
     from rljax.runtime import sweep as sweep_lib
 
-    if not args or args[0].startswith("-"):
-        raise UsageError("rljax sweep: name an algorithm: " + ", ".join(algos.algorithm_names()))
-    algo_name, rest = args[0], args[1:]
-    try:
-        algo = algos.get(algo_name)
-    except ValueError as error:
-        raise UsageError(f"rljax sweep: {error}") from None
+    algo_name, algo, rest = take_algorithm(args, "sweep")
     grid_args, rest = _take_grid(rest)
     values = parse(options_class(algo_name, algo.Config), rest, f"rljax sweep {algo_name}")
     options, config = split_options(values, algo, rest)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rljax.cli.eval import evaluate_seeds
-from rljax.cli.options import RunOptions, UsageError, options_class, parse, split_options
+from rljax.cli.options import RunOptions, UsageError, options_class, parse, split_options, take_algorithm
 from rljax.cli.progress import Progress
 from rljax.cli.run_folder import prepare_run_folder, write_json, write_metrics_csv, write_status
 from rljax.tools.machine import machine_info
@@ -30,16 +30,10 @@ def command_train(args: list[str]) -> int:
     """`rljax train ALGO [--<Config field> VALUE ...]`: a new run folder, trained; the exit status."""
     from rljax import algos
 
-    if not args or args[0].startswith("-"):
-        if args and args[0] in ("-h", "--help"):
-            print("usage: rljax train {" + ",".join(algos.algorithm_names()) + "} [--<Config field> VALUE ...]")
-            return 0
-        raise UsageError("rljax train: name an algorithm: " + ", ".join(algos.algorithm_names()))
-    algo_name, rest = args[0], args[1:]
-    try:
-        algo = algos.get(algo_name)
-    except ValueError as error:
-        raise UsageError(f"rljax train: {error}") from None
+    if args and args[0] in ("-h", "--help"):
+        print("usage: rljax train {" + ",".join(algos.algorithm_names()) + "} [--<Config field> VALUE ...]")
+        return 0
+    algo_name, algo, rest = take_algorithm(args, "train")
     values = parse(options_class(algo_name, algo.Config), rest, f"rljax train {algo_name}")
     options, config = split_options(values, algo, rest)
     for name in ("seeds", "eval_episodes", "chunks"):
