@@ -102,8 +102,10 @@ def plot(results: dict, sequences_summary: dict, out_dir: str) -> list[str]:
     for env_id, cells in sequences_summary.items():
         fig, axes = plt.subplots(1, len(ALGORITHMS), figsize=(15, 4), sharey=True)
         for ax, algorithm in zip(axes, ALGORITHMS):
+            plotted = False
             for c in (c for c in cells if c["algorithm"] == algorithm):
                 band = c["curve"]
+                plotted = plotted or bool(len(band["episodes"]))
                 label = f"lr {c['learning_rate']:g}"
                 if algorithm == "ppo":
                     label += f" (clip eps {ENVS[env_id]['ppo_clip_eps']:g})"
@@ -112,8 +114,10 @@ def plot(results: dict, sequences_summary: dict, out_dir: str) -> list[str]:
                                 color=line.get_color())
             ax.axhline(ENVS[env_id]["threshold"], color="grey", ls="--", lw=0.8)
             ax.set_title(f"{LABELS[algorithm]}, {env_id}")
-            ax.set_xscale("log")  # a failing run plays many short episodes; log keeps all visible
-            ax.set_xlabel("episode (log scale)")
+            if plotted:  # a failing run plays many short episodes; log keeps all visible
+                ax.set_xscale("log")
+            # (a run too short for one window of episodes has no curve: a log axis has no range)
+            ax.set_xlabel("episode (log scale)" if plotted else "episode")
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
         axes[0].set_ylabel(f"mean reward of the previous {WINDOW} episodes")
