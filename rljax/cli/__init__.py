@@ -71,9 +71,12 @@ def _print_help() -> None:
 
 def _runs_several_members(argv: list[str]) -> bool:
     """Whether the command runs several vmapped members: `sweep`, `reproduce` (its grids run
-    side by side, one per device), or `--seeds N` with N > 1."""
+    side by side, one per device), `--seeds N` with N > 1, or the resume of such a run."""
     if argv and argv[0] in ("sweep", "reproduce"):
         return True
+    if argv[:1] == ["resume"]:
+        seeds = _resumed_run(argv).get("seeds", 1)
+        return isinstance(seeds, int) and seeds > 1
     if "--seeds" in argv[:-1]:
         value = argv[argv.index("--seeds") + 1]
     else:
@@ -81,21 +84,43 @@ def _runs_several_members(argv: list[str]) -> bool:
     return value.isdigit() and int(value) > 1
 
 
+def _resumed_run(argv: list[str]) -> dict:
+    """For `rljax resume FOLDER`: the run's config.json ({} for another command, or no folder)."""
+    import json
+    from pathlib import Path
+
+    folders = [a for a in argv[1:] if not a.startswith("-")] if argv[:1] == ["resume"] else []
+    try:
+        return json.loads((Path(folders[0]) / "config.json").read_text())
+    except (IndexError, OSError, ValueError):
+        return {}
+
+
+def _recorded_devices(argv: list[str]) -> int | None:
+    """For `rljax resume FOLDER`: the device count the run's seeds were laid out over, as its
+    config.json records it (None: not a resume, or a folder written before it was recorded)."""
+    devices = _resumed_run(argv).get("devices")
+    return devices if isinstance(devices, int) and devices > 0 else None
+
+
 def _apply_cpu_devices(argv: list[str]) -> list[str]:
     """`--cpu-devices N` (any command) splits the CPU into N XLA devices before jax starts.
 
     Without it, a command that runs several members (`sweep`, `reproduce`, `--seeds N` > 1) gets
-    one CPU device per core, so its seeds (or grids) run on every core; the user's own XLA_FLAGS
-    device count, or a jax that has already started (rljax called from Python), is kept.
+    one CPU device per core, so its seeds (or grids) run on every core, and `rljax resume` gets
+    the device count its run was trained on (recorded in config.json), so a resumed run continues
+    in the same layout and gives the uninterrupted run's bytes. The user's own XLA_FLAGS device
+    count, or a jax that has already started (rljax called from Python), is kept.
     """
     if "--cpu-devices" not in argv:
-        if _runs_several_members(argv) and "xla_force_host_platform_device_count" not in (
-            os.environ.get("XLA_FLAGS", "")
+        recorded = _recorded_devices(argv)
+        if (recorded is not None or _runs_several_members(argv)) and (
+            "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", "")
         ):
             from rljax.runtime.devices import use_cpu_cores
 
             try:
-                use_cpu_cores()
+                use_cpu_cores(recorded)
             except RuntimeError:  # jax already running in this process: leave it as it is
                 pass
         return argv

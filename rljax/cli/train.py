@@ -103,6 +103,9 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
         "eval_episodes": options.eval_episodes,
         "chunks": options.chunks,
         "tuned": options.tuned,
+        # the seeds' device layout, which `rljax resume` restores: vmapped members give the same
+        # bytes only within the same layout (a member alone on a device vs two sharing one)
+        "devices": len(engine.seed_devices(options.seeds)),
     }
     total = config.num_iterations
     if resume is None:

@@ -1,0 +1,69 @@
+"""`rljax resume` lays a run's seeds over the devices they were trained on (recorded in the run's
+config.json), so a resumed run continues in the same layout: vmapped members give the same bytes
+only within one layout (issue 34: a 2-seed PPO run trained on 2 CPU devices was resumed on 1
+and its metrics.csv differed from the uninterrupted run's)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rljax import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+FLAG = "--xla_force_host_platform_device_count"
+
+
+def xla_flags_for(argv: list[str], env_flags: str = "") -> str:
+    """XLA_FLAGS after `rljax ARGV`'s device rule, in a fresh process (jax not yet started)."""
+    code = ("import os, sys; from rljax import cli; cli._apply_cpu_devices(sys.argv[1:]); "
+            "print(os.environ.get('XLA_FLAGS', ''))")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "XLA_FLAGS": env_flags}
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                          env=env, timeout=60, check=True)
+    return done.stdout.strip()
+
+
+def run_folder(tmp_path: Path, **info) -> Path:
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "config.json").write_text(json.dumps({"algo": "ppo", "seeds": 2, **info}))
+    return folder
+
+
+@pytest.mark.parametrize("devices", [1, 2, 3])
+def test_resume_asks_for_the_recorded_device_count(tmp_path, devices):
+    folder = run_folder(tmp_path, seeds=6, devices=devices)
+    assert xla_flags_for(["resume", str(folder), "--no-progress"]) == f"{FLAG}={devices}"
+
+
+def test_a_folder_from_before_the_record_resumes_under_trains_rule(tmp_path):
+    several = run_folder(tmp_path, seeds=2)
+    assert xla_flags_for(["resume", str(several)]) == f"{FLAG}={os.cpu_count()}"
+    one = tmp_path / "one"
+    one.mkdir()
+    (one / "config.json").write_text(json.dumps({"algo": "ppo", "seeds": 1}))
+    assert xla_flags_for(["resume", str(one)]) == ""
+
+
+def test_the_users_own_device_count_and_cpu_devices_win(tmp_path):
+    folder = run_folder(tmp_path, devices=2)
+    assert xla_flags_for(["resume", str(folder)], env_flags=f"{FLAG}=4") == f"{FLAG}=4"
+    assert xla_flags_for(["--cpu-devices", "1", "resume", str(folder)]) == f"{FLAG}=1"
+
+
+def test_train_records_the_seeds_layout(tmp_path):
+    from tiny import tiny_flags
+
+    out = tmp_path / "trained"
+    assert cli.main(["train", "q_learning", "--seeds", "2", "--eval-episodes", "2", "--no-progress",
+                     "--out", str(out), *tiny_flags("q_learning")]) == 0
+    info = json.loads((out / "config.json").read_text())
+    from rljax.runtime import engine
+
+    assert info["devices"] == len(engine.seed_devices(2))
