@@ -405,12 +405,18 @@ def test_the_commands_that_run_several_programs_or_members_get_every_core():
     assert cli._runs_several_members(["train", "ppo", "--seeds=2"])
     assert not cli._runs_several_members(["train", "ppo"])
     assert not cli._runs_several_members(["train", "ppo", "--seeds", "1"])
-    assert not cli._runs_several_members(["evaluate", "run"])
+    assert not cli._runs_several_members(["eval", "run"])
+    assert not cli._runs_several_members(["render", "run"])
 
 
 def test_seed_devices_divide_the_seeds():
-    devices = jax.devices()
-    for num_seeds in (1, 2, 3, 4, 6, 8):
-        used = engine.seed_devices(num_seeds)
-        assert num_seeds % len(used) == 0 and len(used) <= len(devices)
-        assert used == devices[:len(used)]
+    """With 4 devices (a fresh process: this one has 1), S seeds go over the most devices whose
+    count divides S: 1 -> 1, 2 -> 2, 3 -> 3, 4 -> 4, 6 -> 3, 8 -> 4, 5 -> 1."""
+    code = ("import json, jax; from rljax.runtime import engine; "
+            "print(json.dumps({n: [d.id for d in engine.seed_devices(n)] for n in (1, 2, 3, 4, 5, 6, 8)}))")
+    env = {**SUBPROCESS_ENV, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120, check=True)
+    used = json.loads(done.stdout.strip().splitlines()[-1])
+    assert used == {"1": [0], "2": [0, 1], "3": [0, 1, 2], "4": [0, 1, 2, 3], "5": [0],
+                    "6": [0, 1, 2], "8": [0, 1, 2, 3]}
