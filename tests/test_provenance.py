@@ -141,11 +141,6 @@ def test_every_benchmark_that_writes_results_records_provenance():
             assert "provenance" in source, f"{script.name} writes results without provenance"
 
 
-# Results written before the provenance block existed. Drop a name once its file is regenerated
-# (each benchmark now writes provenance); the set is empty when results/ is all regenerated.
-PREDATES_PROVENANCE: set[str] = set()
-
-
 def results_files() -> list[str]:
     """Every results file a benchmark wrote, probes' included; not the sweeps' folders, which
     `rljax sweep` wrote with its own machine block."""
@@ -156,9 +151,8 @@ def results_files() -> list[str]:
 @pytest.mark.parametrize("name", results_files())
 def test_results_file_carries_provenance(name):
     data = json.loads((RESULTS / name).read_text())
-    if name in PREDATES_PROVENANCE:  # looked up now, so a regenerated file cannot hide in it
-        assert "provenance" not in data, f"{name} carries provenance: drop it from the set"
-        pytest.xfail("written before the provenance block; regenerate, then drop it from the set")
+    # every results file carries one now (the files from before the block were all regenerated)
+    assert "provenance" in data, f"{name} has no provenance block"
     block = data["provenance"]
     assert set(block) == set(machine.PROVENANCE_FIELDS)
     assert block["rljax"]["commit"] or block["rljax"]["reason"]
