@@ -129,3 +129,39 @@ def test_tuned_refusals_are_these_messages():
     assert message.startswith("tuned('CartPole-v1') got override(s) alpha, zeta that are not "
                               "REINFORCE Config fields; fields: num_envs, total_timesteps, ")
     assert "env_id" not in message.split("fields:")[-1]
+
+
+# rl-baselines3-zoo's hyperparams/ppo.yml (DLR-RM/rl-baselines3-zoo at 00128b5), the presets'
+# stated source, copied here as the zoo writes it: an independent record to check the table
+# against (SB3's PPO defaults where the zoo sets nothing: batch_size 64, learning_rate 3e-4,
+# clip_range 0.2). Each preset's documented departures are listed beside it.
+ZOO_PPO = {
+    "CartPole-v1": (dict(n_envs=8, n_timesteps=1e5, n_steps=32, batch_size=256, gae_lambda=0.8,
+                         gamma=0.98, n_epochs=20, ent_coef=0.0, learning_rate="lin_0.001"), {}),
+    "Acrobot-v1": (dict(n_envs=16, n_timesteps=1e6, n_steps=256, gae_lambda=0.94, gamma=0.99,
+                        n_epochs=4, ent_coef=0.0),
+                   {"learning_rate": 1e-3}),  # 1e-3 instead of 3e-4 (a sweep on other seeds)
+    "MountainCar-v0": (dict(n_envs=16, n_timesteps=1e6, n_steps=16, gae_lambda=0.98, gamma=0.99,
+                            n_epochs=4, ent_coef=0.0), {}),
+    "Pendulum-v1": (dict(n_envs=4, n_timesteps=1e5, n_steps=1024, gae_lambda=0.95, gamma=0.9,
+                         n_epochs=10, ent_coef=0.0, learning_rate=1e-3, clip_range=0.2),
+                    {"total_timesteps": 500_000}),  # 5x the zoo's budget, without gSDE
+}
+
+
+@pytest.mark.parametrize("env_id", sorted(ZOO_PPO))
+def test_ppo_presets_are_the_zoo_hyperparameters_they_cite(env_id):
+    zoo, departures = ZOO_PPO[env_id]
+    learning_rate = zoo.get("learning_rate", 3e-4)
+    annealed = isinstance(learning_rate, str)
+    expected = {
+        "num_envs": zoo["n_envs"], "num_steps": zoo["n_steps"], "update_epochs": zoo["n_epochs"],
+        "num_minibatches": zoo["n_envs"] * zoo["n_steps"] // zoo.get("batch_size", 64),
+        "total_timesteps": int(zoo["n_timesteps"]), "gamma": zoo["gamma"],
+        "gae_lambda": zoo["gae_lambda"], "ent_coef": zoo["ent_coef"],
+        "learning_rate": float(learning_rate.removeprefix("lin_")) if annealed else learning_rate,
+        "anneal_lr": annealed, "clip_eps": zoo.get("clip_range", 0.2),
+        **departures,
+    }
+    config = ppo.tuned(env_id)
+    assert {field: getattr(config, field) for field in expected} == expected
