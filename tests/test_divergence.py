@@ -33,7 +33,7 @@ def poisoned_run(module, state, config, num_iterations):
     def run(state, gamma):
         return module.run(state, dataclasses.replace(config, gamma=gamma), num_iterations)
 
-    return jax.jit(run)(state, jnp.asarray(jnp.nan, jnp.result_type(float)) + 0 * config.gamma)
+    return jax.jit(run)(state, jnp.asarray(jnp.nan, jnp.result_type(float)))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -50,29 +50,35 @@ def batch():
                      jnp.asarray(OLD_VALUE), None, jnp.asarray(ADVANTAGE), jnp.asarray(TARGET))
 
 
-def numpy_loss(params, config):
-    """PPO's loss from the formulas (the notes' L^CLIP, the peers' clipped value loss, the entropy
-    bonus), in float64 numpy."""
-    logits = np.asarray(params["logits"], np.float64)
-    log_p = logits - np.log(np.exp(logits).sum(-1, keepdims=True))
-    ratio = np.exp(log_p[np.arange(4), ACTION] - OLD_LOG_PROB)
-    adv = ADVANTAGE.astype(np.float64)
+def formula_loss(xp, logits, values, rows, config):
+    """(loss, entropy, value loss) of the samples `rows` from the formulas (the notes' L^CLIP, the
+    peers' clipped value loss, the entropy bonus), in `xp` (numpy, or jax.numpy to differentiate);
+    `logits` [len(rows), A] and `values` [len(rows)] are the network's outputs on those rows."""
+    log_p = logits - xp.log(xp.exp(logits).sum(-1, keepdims=True))
+    ratio = xp.exp(log_p[xp.arange(len(rows)), ACTION[rows]] - OLD_LOG_PROB[rows])
+    adv = ADVANTAGE[rows].astype(np.float64)
     if config.normalize_advantages:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     eps = config.clip_eps
     if config.objective == "clip":
-        surrogate = np.minimum(ratio * adv, np.clip(ratio, 1 - eps, 1 + eps) * adv).mean()
+        surrogate = xp.minimum(ratio * adv, xp.clip(ratio, 1 - eps, 1 + eps) * adv).mean()
     else:
         surrogate = (ratio * adv).mean()
-    values = np.asarray(params["values"], np.float64)
-    unclipped = (values - TARGET) ** 2
+    target, old_value = TARGET[rows], OLD_VALUE[rows]
+    unclipped = (values - target) ** 2
     if config.clip_value_loss:
-        clipped = OLD_VALUE + np.clip(values - OLD_VALUE, -eps, eps)
-        value_loss = 0.5 * np.maximum(unclipped, (clipped - TARGET) ** 2).mean()
+        clipped = old_value + xp.clip(values - old_value, -eps, eps)
+        value_loss = 0.5 * xp.maximum(unclipped, (clipped - target) ** 2).mean()
     else:
         value_loss = 0.5 * unclipped.mean()
-    entropy = -(np.exp(log_p) * log_p).sum(-1).mean()
+    entropy = -(xp.exp(log_p) * log_p).sum(-1).mean()
     return -surrogate + config.vf_coef * value_loss - config.ent_coef * entropy, entropy, value_loss
+
+
+def numpy_loss(params, config):
+    """`formula_loss` of every sample of the table in float64 numpy."""
+    return formula_loss(np, np.asarray(params["logits"], np.float64),
+                        np.asarray(params["values"], np.float64), np.arange(4), config)
 
 
 CASES = {
@@ -141,17 +147,8 @@ def test_the_update_clips_the_gradient_norm_before_adam(max_grad_norm):
 
     def minibatch_grads(p, rows):
         def loss(p):
-            logits = jnp.broadcast_to(p["logits"], (2, 3)).astype(jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)
-            log_p = jax.nn.log_softmax(logits)
-            ratio = jnp.exp(log_p[jnp.arange(2), ACTION[rows]] - OLD_LOG_PROB[rows])
-            adv = ADVANTAGE[rows]
-            eps = config.clip_eps
-            surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - eps, 1 + eps) * adv).mean()
-            values = jnp.broadcast_to(p["values"], (2,))
-            clipped = OLD_VALUE[rows] + jnp.clip(values - OLD_VALUE[rows], -eps, eps)
-            value_loss = 0.5 * jnp.maximum((values - TARGET[rows]) ** 2, (clipped - TARGET[rows]) ** 2).mean()
-            entropy = -(jnp.exp(log_p) * log_p).sum(-1).mean()
-            return -surrogate + config.vf_coef * value_loss - config.ent_coef * entropy
+            logits = jnp.broadcast_to(p["logits"], (len(rows), 3))
+            return formula_loss(jnp, logits, jnp.broadcast_to(p["values"], (len(rows),)), rows, config)[0]
         g = jax.grad(loss)(p)
         return [np.asarray(g["logits"], np.float64), np.asarray(g["values"], np.float64)]
 
