@@ -42,6 +42,7 @@ from rljax.core.config import (
     UNIT_INTERVAL,
     config_dataclass,
     leaf,
+    python_number,
     static,
 )
 from rljax.core.networks import QNetwork
@@ -100,7 +101,8 @@ class Config:
         False, "decay the step size linearly to 0 over the run's gradient steps", BOOL
     )
     max_grad_norm: float = static(
-        0.0, "clip each gradient to this global norm (SB3 uses 10); 0 leaves it unclipped"
+        0.0, "clip each gradient to this global norm (SB3 uses 10); 0 leaves it unclipped",
+        python_number(0, inclusive=True, note="0: no clipping"),
     )
     gamma: float = leaf(0.99, "discount factor in [0, 1]", UNIT_INTERVAL)
     tau: float = leaf(1.0, "target update step: 1 copies, < 1 is Polyak averaging", HALF_OPEN_UNIT)
@@ -145,13 +147,6 @@ class Config:
             raise ValueError(
                 f"Config.total_timesteps = {self.total_timesteps} is invalid: must be >= "
                 f"train_frequency = {self.train_frequency} (at least one iteration)"
-            )
-        if isinstance(self.max_grad_norm, bool) or not (
-            isinstance(self.max_grad_norm, (int, float)) and self.max_grad_norm >= 0
-        ):
-            raise ValueError(
-                f"Config.max_grad_norm = {self.max_grad_norm!r} is invalid: must be a number >= 0 "
-                "(0: no clipping)"
             )
 
     @property

@@ -50,11 +50,23 @@ def leaf(default: Any, doc: str = "", valid: Valid = None) -> Any:
     return dataclasses.field(default=default, metadata={_STATIC: False, "doc": doc, "valid": valid})
 
 
-def positive_number(config: Any, name: str) -> None:
-    """A static number field's rule: a Python int or float > 0 (not a bool)."""
-    value = getattr(config, name)
-    if isinstance(value, bool) or not (isinstance(value, (int, float)) and value > 0):
-        raise ValueError(f"{type(config).__name__}.{name} = {value!r} is invalid: must be a number > 0")
+def python_number(minimum: float, inclusive: bool, note: str = "") -> Callable[[Any, str], None]:
+    """A static number field's rule (a `valid=` function): a Python int or float (not a bool)
+    above `minimum`, or equal to it with `inclusive`; `note` follows the rule in the message."""
+    relation = ">=" if inclusive else ">"
+    allowed = f"must be a number {relation} {minimum:g}" + (f" ({note})" if note else "")
+
+    def rule(config: Any, name: str) -> None:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not (
+            isinstance(value, (int, float)) and (value >= minimum if inclusive else value > minimum)
+        ):
+            raise ValueError(f"{type(config).__name__}.{name} = {value!r} is invalid: {allowed}")
+
+    return rule
+
+
+positive_number = python_number(0, inclusive=False)
 
 
 def check_declared(config: Any) -> None:
