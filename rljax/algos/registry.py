@@ -115,9 +115,6 @@ def env_space_kinds(env_id: str) -> dict[str, tuple[str, str]]:
     Cached: a Config is rebuilt (and so re-validated) every time JAX unflattens it.
     """
     from rljax import envs
-    from rljax.core import policies
-
-    from rljax import envs
     from rljax.core.policies import action_kind, describe_space, observation_kind
 
     try:

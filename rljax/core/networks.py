@@ -1,4 +1,4 @@
-"""Flax MLPs for policies, values, actor-critics and Q-functions, and categorical helpers.
+"""Flax MLPs for policies, values, actor-critics and Q-functions.
 
 Every network maps observations [..., *obs_shape] to outputs [..., k]; leading axes are free.
 An observation with `obs_ndim` > 1 axes (MinAtar's [10, 10, C]) is flattened to one vector
@@ -16,7 +16,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from rljax.core.policies import Categorical, GaussianParams
+from rljax.core.policies import GaussianParams
 
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": nn.tanh,
