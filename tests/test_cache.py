@@ -27,12 +27,14 @@ def test_cache_folder_follows_rljax_cache_dir_then_xdg_then_home(monkeypatch, tm
     assert cache.default_cache_dir() == str(tmp_path / "home" / ".cache" / "rljax")
 
 
-def _cli(args, cache_dir, tmp_path, name):
+def _cli(args, cache_dir, tmp_path, name, fault=None):
     """`python -m rljax ARGS` in a fresh process with RLJAX_CACHE_DIR=cache_dir, counting how
-    many times the algorithm's `run` is traced (tests/cli_trace_worker.py); (stderr, run dir,
-    traces)."""
+    many times the algorithm's `run` is traced (tests/cli_trace_worker.py, which also injects
+    `fault`: 'full' or 'read-only'); (stderr, run dir, traces)."""
     out = tmp_path / name
     env = {**os.environ, "RLJAX_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+    if fault:
+        env["RLJAX_TEST_CACHE_FAULT"] = fault
     # `import jax` in this (test) process set TF_CPP_MIN_LOG_LEVEL=1 for its children; a user's
     # shell has no such value, and one the user sets is kept
     env.pop("TF_CPP_MIN_LOG_LEVEL", None)
@@ -104,6 +106,39 @@ def test_an_unusable_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("rljax: warning: compilation cache")
     assert "compiling without it" in err[0]
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("fault", ["full", "read-only"])
+def test_a_full_or_read_only_cache_folder_warns_once_and_gives_the_cached_runs_result(
+        cold_run, tmp_path, fault):
+    """A disk that is full (the folder passes the probe, every write of an entry fails) or a
+    folder that is read-only (the probe fails): the run ends well, with one warning line, the
+    bytes of a run with a working cache, and nothing left in the folder."""
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    err, out, traces = _cli(TRAIN, str(folder), tmp_path, "run", fault=fault)
+    warnings = [line for line in err.splitlines() if line.startswith("rljax: warning:")]
+    assert len(warnings) == 1, err
+    expected = {"full": "No space left on device", "read-only": "is not usable"}[fault]
+    assert expected in warnings[0] and "Traceback" not in err, warnings
+    assert traces == 1 and _entries(folder) == ([], [])
+    assert (out / "metrics.csv").read_bytes() == (cold_run[3] / "metrics.csv").read_bytes()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder anyway")
+def test_a_chmod_read_only_cache_folder_gives_one_warning_and_no_cache(tmp_path, capsys,
+                                                                      monkeypatch):
+    monkeypatch.setattr(cache, "_warned", False)
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        assert cache.enable_compilation_cache(folder) is None
+    finally:
+        folder.chmod(0o700)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not usable" in err[0] and "PermissionError" in err[0], err
 
 
 @pytest.mark.timeout(300)
