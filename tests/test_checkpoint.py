@@ -32,8 +32,7 @@ def test_save_load_round_trip_is_exact(tmp_path, trained):
     loaded = checkpoint.load(path)
     assert loaded.algo == "ppo" and loaded.config == config and loaded.num_seeds == NUM_SEEDS
     chex.assert_trees_all_equal(raw(loaded.state), raw(state))
-    for name, values in metrics.items():
-        np.testing.assert_array_equal(loaded.metrics[name], values)
+    chex.assert_trees_all_equal(dict(loaded.metrics), dict(metrics))
 
 
 def test_loaded_agent_evaluates_to_identical_returns(tmp_path, trained):
@@ -110,10 +109,8 @@ def test_resumed_run_continues_bit_identically(tmp_path):
     resumed = checkpoint.load(path, expected_config=config)
     final_state, second = run_half(resumed.state)
 
-    for name in whole_metrics:
-        np.testing.assert_array_equal(
-            np.concatenate([first[name], second[name]], axis=1), whole_metrics[name], err_msg=name
-        )
+    chex.assert_trees_all_equal(
+        jax.tree.map(lambda a, b: np.concatenate([a, b], axis=1), first, second), whole_metrics)
     chex.assert_trees_all_equal(raw(final_state), raw(whole_state))
 
 
@@ -250,8 +247,6 @@ def test_resumed_dqn_run_equals_the_unchunked_run_bit_for_bit(tmp_path):
     assert int(resumed.state.buffer.size) == 2 * half  # 2 envs x `half` steps stored so far
     final_state, second = run_half(resumed.state)
 
-    for name in whole_metrics:
-        np.testing.assert_array_equal(
-            np.concatenate([first[name], second[name]]), whole_metrics[name], err_msg=name
-        )
+    chex.assert_trees_all_equal(
+        jax.tree.map(lambda a, b: np.concatenate([a, b]), first, second), whole_metrics)
     chex.assert_trees_all_equal(raw(final_state), raw(whole_state))

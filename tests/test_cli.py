@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import chex
 import jax
 import numpy as np
 import pytest
@@ -146,8 +147,8 @@ def test_progress_reports_a_compiling_phase_then_plain_lines_and_leaves_results_
     assert lines[-1].startswith(f"100% {total:,}/{total:,} env steps (all 2 seeds)")
     # the rate shown last is the summary's: all seeds' steps over the running time
     assert f"{total / run_s:,.0f} steps/s" in lines[-1]
-    for name in without:
-        np.testing.assert_array_equal(np.asarray(with_bar[name]), np.asarray(without[name]), err_msg=name)
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, dict(with_bar)),
+                                jax.tree.map(np.asarray, dict(without)))
 
 
 def test_progress_on_a_terminal_redraws_the_compiling_time(monkeypatch):
@@ -276,8 +277,9 @@ def test_sweep_on_the_command_line_writes_its_files(tmp_path, capsys):
         written = cli.read_metrics_csv(out / f"metrics_{point}.csv")
         assert set(written) == set(expected["metrics"])
         assert written["episode_return"].shape == (2, config.num_iterations)
-        for name, values in expected["metrics"].items():
-            np.testing.assert_array_equal(written[name], values[point].astype(float), err_msg=name)
+        chex.assert_trees_all_equal(
+            dict(written), {name: values[point].astype(float)
+                            for name, values in expected["metrics"].items()})
         assert summary["summary"][point]["mean"] == expected["summary"][point]["mean"]
     assert "| 0.5 |" in capsys.readouterr().out
 

@@ -18,6 +18,7 @@ from rljax.algos import dqn
 from rljax.core import policies
 from rljax.core.config import stack
 from rljax.core.rollout import init_runner, step_envs
+from tests.tiny import assert_trees_differ, raw
 
 # 100 iterations of 2 vectorised steps of 2 envs; learning from 40 env steps, target every 16.
 TINY = dqn.Config(
@@ -37,11 +38,9 @@ TINY = dqn.Config(
 TRAIN = jax.jit(chex.assert_max_traces(dqn.train, n=1))
 
 
-def _bitwise_equal(a, b) -> bool:
-    leaves_a, leaves_b = jax.tree.leaves(a), jax.tree.leaves(b)
-    return len(leaves_a) == len(leaves_b) and all(
-        np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(leaves_a, leaves_b)
-    )
+def assert_trees_bitwise_equal(a, b):
+    """chex's leaf-naming equality, typed keys compared through their data."""
+    chex.assert_trees_all_equal(raw(a), raw(b))
 
 
 def _data(state: dqn.TrainState):
@@ -191,11 +190,11 @@ def test_gradient_steps_and_target_updates_happen_exactly_on_schedule():
         env_steps = int(metrics["env_steps"][0])
         learned = env_steps > TINY.learning_starts
         assert int(state.gradient_steps - before.gradient_steps) == int(learned)
-        assert _bitwise_equal(state.params, before.params) != learned
+        (assert_trees_differ if learned else assert_trees_bitwise_equal)(state.params, before.params)
         if learned and env_steps % TINY.target_update_interval == 0:
-            assert _bitwise_equal(state.target_params, state.params)  # tau = 1 copies
+            assert_trees_bitwise_equal(state.target_params, state.params)  # tau = 1 copies
         else:
-            assert _bitwise_equal(state.target_params, before.target_params)
+            assert_trees_bitwise_equal(state.target_params, before.target_params)
         np.testing.assert_allclose(
             float(metrics["epsilon"][0]),
             float(dqn.epsilon_at(TINY, env_steps - TINY.steps_per_iteration)),
@@ -205,8 +204,8 @@ def test_gradient_steps_and_target_updates_happen_exactly_on_schedule():
     # ... and running in 100 chunks gives bitwise what one call gives.
     whole_state, whole_metrics = TRAIN(jax.random.key(0), TINY)
     chunked = jax.tree.map(lambda *xs: jnp.concatenate(xs), *chunks)
-    assert _bitwise_equal(_data(state), _data(whole_state))
-    assert _bitwise_equal(chunked, whole_metrics)
+    assert_trees_bitwise_equal(_data(state), _data(whole_state))
+    assert_trees_bitwise_equal(chunked, whole_metrics)
 
 
 def test_metrics_have_one_entry_per_iteration_and_count_env_steps():
@@ -263,7 +262,7 @@ def test_truncated_probe_bootstraps_through_every_time_limit():
 def test_same_key_same_config_is_bitwise_the_same_run():
     a = TRAIN(jax.random.key(3), TINY)
     b = TRAIN(jax.random.key(3), TINY)
-    assert _bitwise_equal((_data(a[0]), a[1]), (_data(b[0]), b[1]))
+    assert_trees_bitwise_equal((_data(a[0]), a[1]), (_data(b[0]), b[1]))
 
 
 def test_new_leaf_values_reuse_the_compiled_program():
@@ -280,8 +279,8 @@ def test_vmapped_seeds_differ_and_a_member_ignores_its_neighbours():
     state_b, metrics_b = sweep(jnp.stack([k0, k2]), TINY)
     first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
     second = lambda tree: jax.tree.map(lambda x: x[1], tree)  # noqa: E731
-    assert _bitwise_equal(first((_data(state_a), metrics_a)), first((_data(state_b), metrics_b)))
-    assert not _bitwise_equal(first(state_a.params), second(state_a.params))
+    assert_trees_bitwise_equal(first((_data(state_a), metrics_a)), first((_data(state_b), metrics_b)))
+    assert_trees_differ(first(state_a.params), second(state_a.params))
     assert not np.array_equal(
         np.asarray(metrics_a["episode_return"][0]), np.asarray(metrics_a["episode_return"][1])
     )
@@ -321,7 +320,7 @@ def test_divergence_in_a_learning_rate_sweep_leaves_the_other_member_untouched()
     assert not bool(metrics_ok["diverged"][1, -1])
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(state_bad.params))
     first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
-    assert _bitwise_equal(
+    assert_trees_bitwise_equal(
         first((_data(state_bad), metrics_bad)), first((_data(state_ok), metrics_ok))
     )
 
@@ -335,7 +334,7 @@ def test_progress_callback_sees_every_iteration_without_changing_results():
     assert len(seen) == TINY.num_iterations
     assert sorted(int(m["env_steps"]) for m in seen) == list(range(4, 401, 4))
     reference = TRAIN(jax.random.key(0), TINY)
-    assert _bitwise_equal((_data(state), metrics), (_data(reference[0]), reference[1]))
+    assert_trees_bitwise_equal((_data(state), metrics), (_data(reference[0]), reference[1]))
 
 
 def test_greedy_evaluation_returns_complete_episode_returns():
@@ -463,7 +462,7 @@ def test_polyak_target_is_the_running_average_of_the_online_params_by_hand():
         )
     assert updates == 5
     # the average lags the online network (it is not a copy)
-    assert not _bitwise_equal(state.target_params, state.params)
+    assert_trees_differ(state.target_params, state.params)
 
 
 # --- several gradient steps per iteration, gradient-norm clipping -------------------------
@@ -616,8 +615,8 @@ def test_a_run_does_not_depend_on_how_many_iterations_draw_at_once(monkeypatch, 
     whole = jax.jit(dqn.train)(jax.random.key(4), TINY)
     monkeypatch.setattr(training, "DRAW_BLOCK", block_size)
     other = jax.jit(dqn.train)(jax.random.key(4), TINY)
-    assert _bitwise_equal(other[1], whole[1])
-    assert _bitwise_equal(jax.random.key_data(other[0].rng), jax.random.key_data(whole[0].rng))
+    assert_trees_bitwise_equal(other[1], whole[1])
+    assert_trees_bitwise_equal(jax.random.key_data(other[0].rng), jax.random.key_data(whole[0].rng))
 
 
 # --- n-step returns -----------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """The engine's rules: how members lie on devices, how they are batched and padded, keys as raw
 data, and one compile per program and process."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -76,5 +77,4 @@ def test_a_chunk_program_is_compiled_once_per_process():
     _, first, _, _ = engine.train_seeds(q_learning, config, keys, target_chunks=1)
     _, again, compile_s, _ = engine.train_seeds(q_learning, config, keys, target_chunks=1)
     assert compile_s == 0.0  # the program table held it
-    for name in first:
-        np.testing.assert_array_equal(first[name], again[name], err_msg=name)
+    chex.assert_trees_all_equal(first, again)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import chex
 import numpy as np
 import pytest
 
@@ -434,14 +435,12 @@ def test_overlapped_grids_give_the_serial_results_and_reuse_stored_ones(tmp_path
     assert [len(g) for g in overlapped] == [4, 4] and not any(g[3] for g in overlapped)
     for (want, *_), (got, compile_s, run_s, _) in zip(serial, overlapped):
         assert want.keys() == got.keys() and compile_s > 0 and run_s > 0
-        for name in want:
-            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+        chex.assert_trees_all_equal(got, want)
     logged = []
     again = experiment.run_grids(cells, key, 2, 3, str(tmp_path), logged.append, overlap=True)
     assert all(g[3] for g in again) and len(logged) == 2 and all("reusing" in m for m in logged)
     for (want, *_), (got, *_) in zip(serial, again):
-        for name in want:
-            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+        chex.assert_trees_all_equal(got, want)
 
 
 @pytest.mark.timeout(300)

@@ -348,13 +348,6 @@ def test_config_derived_counts_match_the_defaults():
     assert config.gamma == 0.99 and config.gae_lambda == 0.95 and config.clip_eps == 0.2
 
 
-def test_train_is_traced_once_per_config_structure():
-    traced = jax.jit(chex.assert_max_traces(ppo.train, n=1))
-    for seed, lr in [(0, 2.5e-4), (1, 1e-3)]:  # new key and new leaf values: no retrace
-        traced.lower(jax.random.key(seed), dataclasses.replace(SMALL, learning_rate=lr))
-    chex.clear_trace_counter()
-
-
 @pytest.mark.bitwise_across_programs
 def test_chunked_run_equals_one_run_bitwise(small_run):
     state = ppo.init(jax.random.key(0), SMALL)

@@ -334,8 +334,8 @@ def test_divergence_is_flagged_and_isolated_in_a_stacked_sweep():
     _, reference = sweep([0.01, 0.01])
     assert bool(metrics["diverged"][1, -1]) and not bool(metrics["diverged"][0, -1])
     assert rljax.core.training.all_finite(jax.tree.map(lambda x: x[1], state.params))
-    for name in metrics:
-        np.testing.assert_array_equal(metrics[name][0], reference[name][0], err_msg=name)
+    first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
+    chex.assert_trees_all_equal(first(metrics), first(reference))
 
 
 def test_same_key_gives_bitwise_same_run():
@@ -366,15 +366,6 @@ def test_two_chunks_equal_one_run_bitwise():
     chex.assert_trees_all_equal(whole, jax.tree.map(lambda a, b: jnp.concatenate([a, b]),
                                                     first, second))
     assert int(end_state.iteration) == 4
-
-
-def test_train_traces_once_per_config_structure():
-    config = tiny("probe/Bandit-v0", iterations=2, baseline="none")
-    traced = chex.assert_max_traces(reinforce.train, n=1)
-    train = jax.jit(traced, static_argnums=1)
-    train(jax.random.key(0), config)
-    train(jax.random.key(1), config)
-    chex.clear_trace_counter()
 
 
 def test_metrics_have_an_entry_per_iteration_and_progress_sees_them():

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -86,8 +87,8 @@ def test_the_update_combines_returns_baseline_weighting_and_bonus_as_the_estimat
     loss, value_loss, grads = expected(parts, params, batch, config)
     np.testing.assert_allclose(float(got.policy_loss), loss, rtol=2e-4, atol=1e-6)
     np.testing.assert_allclose(float(got.value_loss), value_loss, rtol=2e-4)
-    for ours, theirs in zip(jax.tree.leaves(got.policy_grads), jax.tree.leaves(grads)):
-        np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=2e-3, atol=1e-6)
+    chex.assert_trees_all_close(jax.tree.map(np.asarray, got.policy_grads),
+                                jax.tree.map(np.asarray, grads), rtol=2e-3, atol=1e-6)
 
 
 def test_the_cases_tell_every_switch_apart(episodes):

@@ -53,3 +53,16 @@ def numpy_mlp(layers: dict, x, activation):
         if index < len(names) - 1:
             x = activation(x)
     return x
+
+
+def assert_trees_differ(a, b):
+    """Fail, naming the leaves compared, if every leaf of `a` equals the same leaf of `b`
+    (typed keys compared through their data): the opposite of chex.assert_trees_all_equal."""
+    import jax
+    import numpy as np
+
+    chex_paths = [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_leaves_with_path(a)]
+    leaves_a, leaves_b = jax.tree.leaves(raw(a)), jax.tree.leaves(raw(b))
+    assert len(leaves_a) == len(leaves_b), f"the trees differ in structure: {len(leaves_a)} vs {len(leaves_b)} leaves"
+    if all(np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b)):
+        raise AssertionError(f"the trees are equal in every leaf: {', '.join(chex_paths) or '(none)'}")
