@@ -11,9 +11,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import chex
 import pytest
 
 from rljax import cli
+from rljax.runtime import checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 FLAG = "--xla_force_host_platform_device_count"
@@ -67,3 +69,46 @@ def test_train_records_the_seeds_layout(tmp_path):
     from rljax.runtime import engine
 
     assert info["devices"] == len(engine.seed_devices(2))
+
+
+def _rljax(module: str, argv: list[str], cache: Path) -> subprocess.CompletedProcess:
+    """`python -m MODULE ARGV` in a fresh process under the default device rule: no device
+    count in XLA_FLAGS, so the CLI picks the layout itself."""
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if not f.startswith(FLAG))
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "XLA_FLAGS": flags, "RLJAX_CACHE_DIR": str(cache)}
+    return subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=300)
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("seeds, devices", [(2, None), (8, None), (2, 1)])
+def test_a_run_cut_after_its_first_checkpoint_resumes_to_the_uninterrupted_bytes(
+        tmp_path, seeds, devices):
+    """Train, cut by SIGINT after the first checkpoint, `rljax resume` (under the default
+    device rule): metrics.csv and the final checkpoint's state are the bytes of the run that was
+    never cut, with 2 seeds (one a device on a 2-core host), with 8 (several a device), and with
+    2 trained on one device (`--cpu-devices 1`), where only the recorded layout gives resume
+    the run's own layout rather than the default one (the bytes differ between the two)."""
+    from tiny import raw, tiny_flags
+
+    layout = [] if devices is None else ["--cpu-devices", str(devices)]
+    train = [*layout, "train", "ppo", "--seeds", str(seeds), "--eval-episodes", "2", "--no-progress",
+             *tiny_flags("ppo")]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    done = _rljax("rljax", [*train, "--out", str(whole)], tmp_path / "cache")
+    assert done.returncode == 0, done.stderr[-2000:]
+    stopped = _rljax("tests.interrupt_worker", [*train, "--out", str(cut)], tmp_path / "cache")
+    assert stopped.returncode == 128 + 2 and "interrupted (SIGINT) after 1 of 3" in stopped.stderr, (
+        stopped.stderr[-2000:])
+    assert not (cut / "metrics.csv").exists()
+    resumed = _rljax("rljax", ["resume", str(cut), "--no-progress"], tmp_path / "cache")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+
+    # one device per core (or the given count), then the most of them that divides the seeds
+    available = devices or os.cpu_count() or 1
+    expected = max(d for d in range(1, available + 1) if seeds % d == 0)
+    for folder in (whole, cut):
+        assert json.loads((folder / "config.json").read_text())["devices"] == expected
+    assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+    ends = [checkpoint.load(folder / "checkpoint.msgpack") for folder in (whole, cut)]
+    chex.assert_trees_all_equal(raw(ends[1].state), raw(ends[0].state))
