@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rljax.cli.options import UsageError, parse, positional_class
+from rljax.cli.options import UsageError, log_backends, parse, positional_class
 from rljax.cli.run_folder import load_run
 
 
@@ -29,15 +29,28 @@ def command_eval(args: list[str]) -> int:
         positional_class("Eval", "run", {
             "episodes": (int, 100, "greedy evaluation episodes per seed"),
             "seed": (int, 1, "evaluation random seed"),
+            "log": (str, "", "add the returns to the run's tracking (tensorboard, wandb) at its last env step"),
         }),
         args, "rljax eval",
     )
     if values.episodes < 1:
         raise UsageError("rljax eval: --episodes must be a positive integer")
+    backends = log_backends(values.log, "rljax eval")
     path, info, ckpt = load_run(values.run)
     algo = algos.get(ckpt.algo)
     returns = evaluate_seeds(algo, ckpt.config, ckpt.state, values.episodes, values.seed)
     per_seed = returns.mean(axis=1)
+    if backends:
+        import numpy as np
+
+        from rljax.cli.train import log_evaluation
+        from rljax.tools import tracking
+
+        logger = tracking.open_logger(backends, path, info, name=path.name)
+        try:
+            log_evaluation(logger, per_seed, int(np.asarray(ckpt.metrics["env_steps"])[0, -1]))
+        finally:
+            logger.close()
     score, low, high = stats.iqm_ci(per_seed)
     for s, value in enumerate(per_seed):
         print(f"seed {s}: mean return {value:.2f} over {values.episodes} episodes")

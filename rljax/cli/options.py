@@ -12,6 +12,17 @@ class UsageError(Exception):
     """Bad command-line input: printed as one line, exit status 2."""
 
 
+def log_backends(text: str | None, prog: str) -> tuple[str, ...]:
+    """The tracking backends `--log` names (`rljax.tools.tracking.parse_log`), checked before
+    anything compiles: a UsageError naming the allowed values or the extra to install."""
+    from rljax.tools import tracking
+
+    try:
+        return tracking.parse_log(text)
+    except ValueError as error:
+        raise UsageError(f"{prog}: {error}") from None
+
+
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
     """Options of `rljax train` that are not the algorithm's Config."""
@@ -35,6 +46,10 @@ class RunOptions:
     tuned: bool = False
     """start from the algorithm's tuned preset for --env (rljax.ALGO.tuned: its budget
     included); the other Config flags given override the preset's fields"""
+    log: Optional[str] = None
+    """experiment tracking while the run trains: tensorboard, wandb, or tensorboard,wandb
+    (events in the run folder's tensorboard/, a W&B run; pip install 'rljax[tensorboard]' or
+    'rljax[wandb]')"""
 
 
 def flag_type(default: Any) -> Any:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rljax.cli.options import UsageError, parse, positional_class
+from rljax.cli.options import UsageError, log_backends, parse, positional_class
 from rljax.cli.run_folder import load_run
 
 
@@ -24,9 +24,11 @@ def command_render(args: list[str]) -> int:
             "fps": (float, 0.0, "frames per second (default: Gymnasium's, 50 for CartPole, "
                                 "15 for Acrobot, 30 for Pendulum and MountainCar)"),
             "overwrite": (bool, False, "replace an existing file"),
+            "log": (str, "", "also send the GIF to the run's tracking (wandb: a video; tensorboard: an image)"),
         }),
         args, "rljax render",
     )
+    backends = log_backends(values.log, "rljax render")
     path, info, ckpt = load_run(values.run)
     if ckpt.config.env_id not in render.renderable_ids():
         raise UsageError(f"rljax render: {ckpt.config.env_id} cannot be drawn; drawable: "
@@ -47,5 +49,13 @@ def command_render(args: list[str]) -> int:
     frames = render.rollout_frames(jax.random.key(values.seed), config.env_id, act, state)
     fps = values.fps or render.default_fps(config.env_id)
     render.save_gif(frames, out, fps=fps)
+    if backends:
+        from rljax.tools import tracking
+
+        logger = tracking.open_logger(backends, path, info, name=path.name)
+        try:
+            logger.log_file(f"episode/seed_{values.seed_index}", out)
+        finally:
+            logger.close()
     print(f"{out}: {len(frames)} frames ({len(frames) - 1} steps) of {ckpt.algo} on {config.env_id}")
     return 0

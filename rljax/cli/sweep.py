@@ -7,7 +7,8 @@ from __future__ import annotations
 import dataclasses
 import shutil
 
-from rljax.cli.options import UsageError, flag_type, options_class, parse, split_options, take_algorithm
+from rljax.cli.options import (UsageError, flag_type, log_backends, options_class, parse, split_options,
+                               take_algorithm)
 from rljax.cli.plot import learning_curve
 from rljax.cli.run_folder import prepare_run_folder, write_json, write_metrics_csv
 from rljax.tools.machine import machine_info
@@ -42,6 +43,7 @@ def command_sweep(args: list[str]) -> int:
             grid[name] = [kind(v) if kind is not bool else v.lower() in ("1", "true") for v in listed.split(",")]
         except ValueError:
             raise UsageError(f"rljax sweep: --grid {name} values must be {kind.__name__}") from None
+    backends = log_backends(options.log, f"rljax sweep {algo_name}")
     folder = prepare_run_folder(options.out, f"sweep-{algo_name}", config.env_id, options.overwrite)
     try:
         result = sweep_lib.sweep(algo, jax.random.key(options.seed), config, num_seeds=options.seeds,
@@ -68,6 +70,9 @@ def command_sweep(args: list[str]) -> int:
             returns = np.where(np.asarray(metrics["episode_length"]) > 0,
                                np.asarray(metrics["episode_return"], float), np.nan)
         runs.append((label, env_steps, returns))
+        if backends:
+            _log_point(backends, folder, i, label, {**to_dict(config), **point}, metrics,
+                       result["eval_returns"][i].mean(axis=-1))
     table = sweep_lib.format_summary(result)
     write_json(folder / "summary.json", {"summary": result["summary"], "timing": result["timing"],
                                          "machine": machine_info()})
@@ -76,6 +81,27 @@ def command_sweep(args: list[str]) -> int:
     print(table)
     print(f"written to {folder}")
     return 0
+
+
+def _log_point(backends: tuple[str, ...], folder, index: int, label: str, config: dict,
+               metrics: dict, per_seed) -> None:
+    """One grid point's metrics [S, iterations] and greedy returns float[S] to the trackers:
+    tags `LABEL/seed_s/metric` and `LABEL/mean/metric` (LABEL names the grid values) in
+    tensorboard/point_INDEX, and a W&B run named LABEL in the sweep folder's group."""
+    import numpy as np
+
+    from rljax.cli.train import log_evaluation
+    from rljax.tools import tracking
+
+    logger = tracking.open_logger(backends, folder, config, name=label, group=folder.name,
+                                  subdir=f"point_{index}")
+    try:
+        tracking.log_metrics(logger, metrics, prefix=f"{label}/")
+        steps = np.asarray(metrics["env_steps"][0], float)  # NaN past a shorter point's end
+        last = steps[np.isfinite(steps)][-1]
+        log_evaluation(logger, per_seed, int(last), prefix=f"{label}/")
+    finally:
+        logger.close()
 
 
 def _take_grid(args: list[str]) -> tuple[list[str], list[str]]:

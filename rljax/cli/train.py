@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from rljax.cli.eval import evaluate_seeds
-from rljax.cli.options import RunOptions, UsageError, options_class, parse, split_options, take_algorithm
+from rljax.cli.options import (RunOptions, UsageError, log_backends, options_class, parse, split_options,
+                               take_algorithm)
 from rljax.cli.progress import Progress
 from rljax.cli.run_folder import prepare_run_folder, write_json, write_metrics_csv, write_status
 from rljax.tools.machine import machine_info
@@ -42,6 +43,7 @@ def command_train(args: list[str]) -> int:
             raise UsageError(f"rljax train: --{name.replace('_', '-')} must be a positive integer")
     if options.chunks is None:
         options = dataclasses.replace(options, chunks=auto_chunks(config.num_iterations))
+    log_backends(options.log, f"rljax train {algo_name}")
     folder = prepare_run_folder(options.out, algo_name, config.env_id, options.overwrite)
     return train_into(folder, algo_name, algo, config, options)
 
@@ -106,6 +108,7 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
         # the seeds' device layout, which `rljax resume` restores: vmapped members give the same
         # bytes only within the same layout (a member alone on a device vs two sharing one)
         "devices": len(engine.seed_devices(options.seeds)),
+        "log": options.log,
     }
     total = config.num_iterations
     if resume is None:
@@ -138,6 +141,22 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
                 f"interrupted ({signal.Signals(stop.signum).name}) after {done} of {total} "
                 f"iterations; continue with: rljax resume {folder}", stop.signum)
 
+    logger = None
+    backends = log_backends(options.log, f"rljax train {algo_name}")
+    if backends:
+        from rljax.tools import tracking
+
+        # a resumed run writes the steps after its checkpoint again: TensorBoard drops any an
+        # earlier process wrote past it (a run killed between checkpoints)
+        purge = None if resume is None else done_before * steps_per_iteration + 1
+        logger = tracking.open_logger(backends, folder, run_info, purge_step=purge, name=folder.name)
+
+    def on_chunk(state, parts, done):
+        if logger is not None:  # this chunk's iterations, before a signal may stop the run
+            tracking.log_metrics(logger, parts[-1])
+            logger.flush()
+        save(state, parts, done)
+
     target_chunks = engine.PROGRESS_CHUNKS if options.progress else len(pending)
     checkpoint_s = [0.0]  # time spent writing checkpoints (summary.json)
     start = time.perf_counter()
@@ -145,7 +164,11 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
         with _StopOnSignal() as stop:
             state, metrics, compile_s, run_s = engine.train_seeds(
                 algo, config, keys, None if resume is None else resume["state"], progress=progress,
-                start_iteration=done_before, on_chunk=save, target_chunks=target_chunks)
+                start_iteration=done_before, on_chunk=on_chunk, target_chunks=target_chunks)
+    except BaseException:
+        if logger is not None:  # Ctrl-C, SIGTERM: what was logged stays readable
+            logger.close()
+        raise
     finally:
         if progress is not None:
             progress.close()
@@ -182,6 +205,9 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
         "machine": machine_info(),
     }
     write_json(folder / "summary.json", summary)
+    if logger is not None:
+        log_evaluation(logger, per_seed, env_steps // options.seeds)
+        logger.close()
     write_status(folder, total, total, complete=True)
     print(
         f"{algo_name} {config.env_id}: {options.seeds} seed(s), greedy return "
@@ -191,3 +217,11 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
         f"compile {compile_s:.1f} s -> {folder}"
     )
     return 0
+
+
+def log_evaluation(logger: Any, per_seed: Any, step: int, prefix: str = "") -> None:
+    """Greedy returns float[S] (each seed's mean over its episodes) as `{prefix}eval/seed_s/return`
+    and `{prefix}eval/mean/return` at env step `step` (one seed's env steps)."""
+    row = {f"{prefix}eval/seed_{s}/return": float(v) for s, v in enumerate(per_seed)}
+    row[f"{prefix}eval/mean/return"] = float(sum(row.values()) / len(row))
+    logger.log_scalars(int(step), row)
