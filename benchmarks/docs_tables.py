@@ -661,6 +661,32 @@ def cache_cold_warm(r: Results) -> Table:
 
 
 @table
+def tracking_writers(r: Results) -> Table:
+    data = r("tracking_cost.json")
+    imports = data["import_s_after_jax_median"]
+    rows = [("tensorboardX `FileWriter`", data["writers"]["tensorboardX"]["version"],
+             f"{data['writers']['tensorboardX']['installed_mb']:.2f}",
+             f"{imports['tensorboardX']:.3f} ({imports['tensorboardX_without_gcs']:.3f} without google-cloud-storage)"),
+            ("TensorBoard's `EventFileWriter` (tensorboard, tensorboard-data-server)",
+             data["writers"]["tensorboard"]["version"], f"{data['writers']['tensorboard']['installed_mb']:.2f}",
+             f"{imports['tensorboard']:.3f}"),
+            ("wandb (`--log wandb`)", data["writers"]["wandb"]["version"],
+             f"{data['writers']['wandb']['installed_mb']:.2f}", "")]
+    return Table(("writer", "version", "installed, MB (own files)",
+                  f"import after jax, s (median of {data['rounds']})"), rows, ("tracking_cost.json",))
+
+
+@table
+def tracking_cost(r: Results) -> Table:
+    data = r("tracking_cost.json")
+    rows = [(f"`{data['command']}`", f"{data['train_s_median']['plain']:.2f}",
+             f"{data['train_s_median']['tensorboard']:.2f}", f"{100 * data['overhead']:+.1f}%",
+             f"{data['event_bytes'] / 1e3:.0f}")]
+    return Table(("run", f"training s, no --log (median of {data['rounds']})", "with --log tensorboard",
+                  "difference", "events, kB"), rows, ("tracking_cost.json",))
+
+
+@table
 def sweep_scaling(r: Results) -> Table:
     data = r("sweep_scaling.json")
     rows = []

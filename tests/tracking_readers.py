@@ -68,10 +68,10 @@ def wandb_records(path: Path) -> list:
 
 
 def wandb_runs(folder: Path) -> list[dict]:
-    """Every offline run under `folder`/wandb: {"id", "group", "name", "config": {key: value},
+    """Every offline run in a wandb/ folder under `folder` (a sweep's: one per grid point): {"id", "group", "name", "config": {key: value},
     "history": [row, ...] with each row {key: value}}, oldest first."""
     runs = []
-    for path in sorted(Path(folder).glob("wandb/offline-run-*/run-*.wandb")):
+    for path in sorted(Path(folder).glob("**/wandb/offline-run-*/run-*.wandb")):
         run = {"history": [], "config": {}, "files": []}
         for record in wandb_records(path):
             kind = record.WhichOneof("record_type")

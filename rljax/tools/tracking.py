@@ -21,6 +21,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
 import secrets
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Protocol, Sequence
@@ -91,7 +92,10 @@ class TensorBoardLogger:
         from tensorboardX.proto.event_pb2 import Event, SessionLog
         from tensorboardX.writer import FileWriter
 
-        self._writer = FileWriter(str(logdir), flush_secs=flush_secs)
+        # event files are named by the second they were opened in: a unique suffix keeps a
+        # writer opened in the same second (a quick resume) from replacing the earlier file
+        self._writer = FileWriter(str(logdir), flush_secs=flush_secs,
+                                  filename_suffix=f".{os.getpid()}.{secrets.token_hex(4)}")
         if purge_step is not None:
             # what TensorBoard's own writers write on restart: a START at the purge step
             self._writer.add_event(Event(step=purge_step, session_log=SessionLog(status=SessionLog.START)))
