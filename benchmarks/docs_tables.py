@@ -681,9 +681,12 @@ def tracking_cost(r: Results) -> Table:
     data = r("tracking_cost.json")
     rows = [(f"`{data['command']}`", f"{data['train_s_median']['plain']:.2f}",
              f"{data['train_s_median']['tensorboard']:.2f}", f"{100 * data['overhead']:+.1f}%",
+             f"{data['logging_alone_s_median']:.3f} ({100 * data['logging_alone_over_plain']:.2f}%)",
+             f"{data['logging_alone_pure_python_crc_s_median']:.3f}",
              f"{data['event_bytes'] / 1e3:.0f}")]
     return Table(("run", f"training s, no --log (median of {data['rounds']})", "with --log tensorboard",
-                  "difference", "events, kB"), rows, ("tracking_cost.json",))
+                  "difference", "the logging alone, s (of no --log)", "the same, pure-Python CRC, s",
+                  "events, kB"), rows, ("tracking_cost.json",))
 
 
 @table

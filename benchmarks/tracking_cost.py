@@ -6,12 +6,16 @@
    summary.json's `wall_s - compile_s`: the chunks running, the host work between them (the
    progress bar, checkpoints and, with --log, the events) and nothing of evaluation. The
    progress bar is on (its default), so the run has 50 chunks and writes events 50 times.
-2. The writers: the installed size of each package's own files (`importlib.metadata`), and the
+2. The logging alone, in this process: the logged run's metrics.csv cut into the same chunks,
+   each written with `tracking.log_metrics` into a fresh event folder, then closed (what the
+   run did between its chunks and at its end), median of `--rounds`: the cost without the noise of the runs'
+   machine (a loaded machine moves a whole run's time by more than the logging takes).
+3. The writers: the installed size of each package's own files (`importlib.metadata`), and the
    time `import` takes in a fresh process after jax and numpy (what `rljax train` has loaded by
    then), median of `--rounds`: tensorboardX's `FileWriter` against TensorBoard's own
    `EventFileWriter` (TensorBoard's only writer that needs neither TensorFlow nor PyTorch).
 
-    python -m benchmarks.tracking_cost [--rounds 5] [--timesteps 131072]
+    python -m benchmarks.tracking_cost [--rounds 7] [--timesteps 131072]
 """
 
 from __future__ import annotations
@@ -79,9 +83,42 @@ def train(folder: Path, flags: list[str], cache: Path) -> dict:
     return json.loads((folder / "summary.json").read_text())
 
 
+def log_alone(run: Path, logdir: Path, native_crc: bool = True) -> float:
+    """Seconds to write `run`'s metrics.csv as `rljax train --log tensorboard` writes it: in the
+    engine's chunks (`chunk_sizes(iterations, PROGRESS_CHUNKS)`), then closed (flushed). With
+    `native_crc` False, tensorboardX's pure-Python CRC-32C of each record instead of the
+    `crc32c` package's (what a tensorboardX without that package does)."""
+    import time
+
+    import numpy as np
+    from tensorboardX import crc32c, record_writer
+
+    from rljax.cli.run_folder import read_metrics_csv
+    from rljax.core.training import chunk_sizes
+    from rljax.runtime.engine import PROGRESS_CHUNKS
+    from rljax.tools import tracking
+
+    metrics = read_metrics_csv(run / "metrics.csv")
+    num_iterations = metrics["env_steps"].shape[1]
+    bounds = np.cumsum([0, *chunk_sizes(num_iterations, PROGRESS_CHUNKS)])
+    chunks = [{k: v[:, a:b] for k, v in metrics.items()} for a, b in zip(bounds[:-1], bounds[1:])]
+    native = record_writer.crc32c
+    if not native_crc:
+        record_writer.crc32c = crc32c._crc32c
+    try:
+        start = time.perf_counter()
+        logger = tracking.TensorBoardLogger(logdir)
+        for chunk in chunks:
+            tracking.log_metrics(logger, chunk)
+        logger.close()
+        return time.perf_counter() - start
+    finally:
+        record_writer.crc32c = native
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.tracking_cost", description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--timesteps", type=int, default=131072)
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "tracking_cost.json")
     args = parser.parse_args()
@@ -102,6 +139,10 @@ def main() -> None:
                 samples[case].append({"train_s": summary["wall_s"] - summary["compile_s"],
                                       "run_s": summary["run_s"], "compile_s": summary["compile_s"]})
         events = sum(p.stat().st_size for p in (work / "tensorboard" / "tensorboard").iterdir())
+        log_alone(work / "tensorboard", work / "alone_warm")  # imports tensorboardX's modules
+        logging = [log_alone(work / "tensorboard", work / f"alone_{i}") for i in range(args.rounds)]
+        logging_py = [log_alone(work / "tensorboard", work / f"alone_py_{i}", native_crc=False)
+                      for i in range(args.rounds)]
     finally:
         shutil.rmtree(work, ignore_errors=True)
     writers = {name: {"installed_mb": installed_mb(SIZES[name]),
@@ -116,6 +157,12 @@ def main() -> None:
         "rounds": args.rounds,
         "train_s_median": medians,
         "overhead": medians["tensorboard"] / medians["plain"] - 1,
+        "logging_alone_s_median": statistics.median(logging),
+        "logging_alone_over_plain": statistics.median(logging) / medians["plain"],
+        "logging_alone_s": logging,
+        "logging_alone_pure_python_crc_s_median": statistics.median(logging_py),
+        "logging_alone_pure_python_crc_s": logging_py,
+        "crc32c_native": importlib.util.find_spec("crc32c") is not None,
         "event_bytes": events,
         "samples": samples,
         "writers": writers,
@@ -125,7 +172,8 @@ def main() -> None:
     }
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"train s, median of {args.rounds}: plain {medians['plain']:.2f}, --log tensorboard "
-          f"{medians['tensorboard']:.2f} ({100 * result['overhead']:+.1f}%)")
+          f"{medians['tensorboard']:.2f} ({100 * result['overhead']:+.1f}%); the logging alone "
+          f"{result['logging_alone_s_median']:.3f} s ({100 * result['logging_alone_over_plain']:.2f}%)")
     for name, row in writers.items():
         print(f"{name}: {row['installed_mb']:.2f} MB installed")
     for name, seconds in imports.items():

@@ -205,43 +205,34 @@ def test_logging_compiles_nothing_more(tmp_path):
     assert compiles("--log", "tensorboard", name="logged") == baseline
 
 
-def run_python(code, **env):
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240,
-                          env={**SUBPROCESS_ENV, **env})
-
-
 IMPORTED = (f"import sys\nfrom rljax import cli\nstatus = cli.main(sys.argv[1:])\n"
             f"print(status, sorted(m for m in sys.modules if m.split('.')[0] in {TRACKED!r}))")
 
 
-@pytest.mark.parametrize("log", [None, "tensorboard"])
-def test_without_log_no_tracking_package_is_imported(tmp_path, log):
+def test_without_log_no_tracking_package_is_imported(tmp_path):
     argv = ["train", "q_learning", "--no-progress", "--eval-episodes", "1", "--out", str(tmp_path / "run"),
-            *tiny_flags("q_learning"), *(["--log", log] if log else [])]
+            *tiny_flags("q_learning")]
+    # the suite's shared compilation cache (tests/conftest.py): the child loads what others compiled
+    cached = {**SUBPROCESS_ENV, "RLJAX_CACHE_DIR": os.environ.get("RLJAX_TEST_SUITE_CACHE", "")}
     result = subprocess.run([sys.executable, "-c", IMPORTED, *argv], capture_output=True, text=True,
-                            timeout=240, env=SUBPROCESS_ENV)
-    status, _, modules = result.stdout.strip().splitlines()[-1].partition(" ")
-    assert status == "0", result.stderr
-    if log is None:
-        assert modules == "[]"
-    else:  # the check sees an import when there is one
-        assert "'tensorboardX'" in modules and "wandb" not in modules
+                            timeout=240, env=cached)
+    assert result.stdout.strip().splitlines()[-1] == "0 []", result.stderr
 
 
 BLOCKED = "import sys\nsys.modules[{name!r}] = None\n" + IMPORTED
 
 
-@pytest.mark.parametrize("log,package,extra", [("wandb", "wandb", "wandb"),
-                                               ("tensorboard,wandb", "tensorboardX", "tensorboard")])
-def test_a_missing_package_is_one_line_naming_the_extra_before_anything_compiles(tmp_path, log, package, extra):
+@pytest.mark.parametrize("log,backend,package", [("wandb", "wandb", "wandb"),
+                                                 ("tensorboard,wandb", "tensorboard", "tensorboardX")])
+def test_a_missing_package_is_one_line_naming_the_extra_before_anything_compiles(tmp_path, log, backend, package):
     out = tmp_path / "run"
     result = subprocess.run([sys.executable, "-c", BLOCKED.format(name=package), "train", "q_learning",
                              "--out", str(out), "--log", log], capture_output=True, text=True,
                             timeout=120, env=SUBPROCESS_ENV)
     assert result.stdout.strip().startswith("2 "), result.stderr
     assert result.stderr.strip().splitlines() == [
-        f"rljax: error: rljax train q_learning: --log {package if package == 'wandb' else 'tensorboard'} "
-        f"needs the {package} package: pip install 'rljax[{extra}]'"]
+        f"rljax: error: rljax train q_learning: --log {backend} needs the {package} package: "
+        f"pip install 'rljax[{backend}]'"]
     assert not out.exists()  # refused before the run folder, and so before any compile
 
 

@@ -154,7 +154,6 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
     def on_chunk(state, parts, done):
         if logger is not None:  # this chunk's iterations, before a signal may stop the run
             tracking.log_metrics(logger, parts[-1])
-            logger.flush()
         save(state, parts, done)
 
     target_chunks = engine.PROGRESS_CHUNKS if options.progress else len(pending)

@@ -86,32 +86,62 @@ def parse_log(text: str | None) -> tuple[str, ...]:
 class TensorBoardLogger:
     """TensorBoard event files in `logdir`. With `purge_step`, TensorBoard drops the events an
     earlier writer left in the folder at steps >= `purge_step` (a resumed run writes those
-    steps again), so a series never holds a step twice. One event per step carries every tag."""
+    steps again), so a series never holds a step twice. One event per step carries every tag.
 
-    def __init__(self, logdir: Path | str, purge_step: int | None = None, flush_secs: int = 120):
+    Events are written in the caller's thread through tensorboardX's `RecordWriter` (its
+    `FileWriter` hands each event to a writer thread through a multiprocessing queue, whose lock
+    cost more than the event on a loaded machine) and reach the disk at least every
+    `flush_secs` (checked as events come: an fsync each time, so not after every chunk) and on
+    `flush`/`close`."""
+
+    def __init__(self, logdir: Path | str, purge_step: int | None = None, flush_secs: float = 10.0):
+        import socket
+        import time
+
         from tensorboardX.proto.event_pb2 import Event, SessionLog
-        from tensorboardX.writer import FileWriter
+        from tensorboardX.record_writer import RecordWriter
 
-        # event files are named by the second they were opened in: a unique suffix keeps a
-        # writer opened in the same second (a quick resume) from replacing the earlier file
-        self._writer = FileWriter(str(logdir), flush_secs=flush_secs,
-                                  filename_suffix=f".{os.getpid()}.{secrets.token_hex(4)}")
+        logdir = Path(logdir)
+        logdir.mkdir(parents=True, exist_ok=True)
+        # TensorBoard's file name, with a unique suffix: a writer opened in the same second (a
+        # quick resume) must not replace the earlier file
+        name = (f"events.out.tfevents.{int(time.time()):010d}.{socket.gethostname()}"
+                f".{os.getpid()}.{secrets.token_hex(4)}")
+        self.path = logdir / name
+        self._writer = RecordWriter(str(self.path))
+        self._flush_secs = flush_secs
+        self._clock = time.monotonic
+        self._flushed = self._clock()
+        self._event = Event
+        self._write(Event(wall_time=time.time(), file_version="brain.Event:2"))
         if purge_step is not None:
             # what TensorBoard's own writers write on restart: a START at the purge step
-            self._writer.add_event(Event(step=purge_step, session_log=SessionLog(status=SessionLog.START)))
+            self._write(Event(wall_time=time.time(), step=purge_step,
+                              session_log=SessionLog(status=SessionLog.START)))
+        self.flush()
+
+    def _write(self, event: Any) -> None:
+        self._writer.write(event.SerializeToString())
+        if self._clock() - self._flushed >= self._flush_secs:
+            self.flush()
+
+    def _add(self, summary: Any, step: int) -> None:
+        import time
+
+        self._write(self._event(wall_time=time.time(), step=int(step), summary=summary))
 
     def log_scalars(self, step: int, scalars: Mapping[str, float]) -> None:
         """One event at `step` holding every scalar."""
         from tensorboardX.proto.summary_pb2 import Summary
 
         values = [Summary.Value(tag=tag, simple_value=float(value)) for tag, value in scalars.items()]
-        self._writer.add_summary(Summary(value=values), int(step))
+        self._add(Summary(value=values), step)
 
     def log_config(self, config: Mapping[str, Any]) -> None:
         """The config as JSON text (TensorBoard's Text tab, tag "config")."""
         from tensorboardX.summary import text
 
-        self._writer.add_summary(text("config", "```\n" + json.dumps(config, indent=2, default=str) + "\n```"), 0)
+        self._add(text("config", "```\n" + json.dumps(config, indent=2, default=str) + "\n```"), 0)
 
     def log_file(self, name: str, path: Path) -> None:
         """A GIF (or PNG) as an image summary; TensorBoard's Images tab plays an animated GIF."""
@@ -122,14 +152,16 @@ class TensorBoardLogger:
         with Image.open(path) as image:
             width, height = image.size
         picture = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=data)
-        self._writer.add_summary(Summary(value=[Summary.Value(tag=name, image=picture)]), 0)
+        self._add(Summary(value=[Summary.Value(tag=name, image=picture)]), 0)
 
     def flush(self) -> None:
-        """Write the queued events to the event file."""
+        """Write the buffered events to disk (fsync)."""
         self._writer.flush()
+        self._flushed = self._clock()
 
     def close(self) -> None:
         """Flush and close the event file."""
+        self.flush()
         self._writer.close()
 
 
