@@ -259,3 +259,29 @@ def test_the_python_hook_example_in_the_docs_runs_and_logs_every_seed(tmp_path, 
         assert [t for t, _ in got[f"seed_{s}/episode_return"]] == list(steps)
         np.testing.assert_allclose([v for _, v in got[f"seed_{s}/episode_return"]], returns[s], rtol=1e-6)
     np.testing.assert_allclose([v for _, v in got["mean/episode_return"]], returns.mean(axis=0), rtol=1e-6)
+
+
+class Recorder:
+    """A Logger that keeps every call."""
+
+    def __init__(self):
+        self.rows = []
+
+    def log_scalars(self, step, scalars):
+        self.rows.append((step, dict(scalars)))
+
+
+def test_log_metrics_means_the_finite_seeds_and_skips_padded_iterations():
+    # 2 seeds x 3 iterations; seed 1 has no finished episode at iteration 0 (NaN), and the
+    # last iteration is a sweep's padding (env_steps NaN)
+    metrics = {"env_steps": np.array([[4.0, 8.0, np.nan], [4.0, 8.0, np.nan]]),
+               "episode_return": np.array([[1.0, 3.0, np.nan], [np.nan, 5.0, np.nan]]),
+               "diverged": np.array([[False, False, False], [False, True, True]])}
+    recorder = Recorder()
+    assert tracking.log_metrics(recorder, metrics, prefix="lr=0.1/") == 2
+    (s0, first), (s1, second) = recorder.rows
+    assert (s0, s1) == (4, 8)
+    assert first["lr=0.1/seed_0/episode_return"] == 1.0 and np.isnan(first["lr=0.1/seed_1/episode_return"])
+    assert first["lr=0.1/mean/episode_return"] == 1.0  # the one finite seed
+    assert second["lr=0.1/mean/episode_return"] == 4.0 and second["lr=0.1/mean/diverged"] == 0.5
+    assert "lr=0.1/seed_0/env_steps" not in first  # the step axis, not a series

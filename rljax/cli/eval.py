@@ -43,12 +43,11 @@ def command_eval(args: list[str]) -> int:
     if backends:
         import numpy as np
 
-        from rljax.cli.train import log_evaluation
         from rljax.tools import tracking
 
         logger = tracking.open_logger(backends, path, info, name=path.name)
         try:
-            log_evaluation(logger, per_seed, int(np.asarray(ckpt.metrics["env_steps"])[0, -1]))
+            tracking.log_evaluation(logger, per_seed, int(np.asarray(ckpt.metrics["env_steps"])[0, -1]))
         finally:
             logger.close()
     score, low, high = stats.iqm_ci(per_seed)

@@ -90,7 +90,6 @@ def _log_point(backends: tuple[str, ...], folder, index: int, label: str, config
     tensorboard/point_INDEX, and a W&B run named LABEL in the sweep folder's group."""
     import numpy as np
 
-    from rljax.cli.train import log_evaluation
     from rljax.tools import tracking
 
     logger = tracking.open_logger(backends, folder, config, name=label, group=folder.name,
@@ -99,7 +98,7 @@ def _log_point(backends: tuple[str, ...], folder, index: int, label: str, config
         tracking.log_metrics(logger, metrics, prefix=f"{label}/")
         steps = np.asarray(metrics["env_steps"][0], float)  # NaN past a shorter point's end
         last = steps[np.isfinite(steps)][-1]
-        log_evaluation(logger, per_seed, int(last), prefix=f"{label}/")
+        tracking.log_evaluation(logger, per_seed, int(last), prefix=f"{label}/")
     finally:
         logger.close()
 

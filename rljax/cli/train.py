@@ -205,7 +205,7 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
     }
     write_json(folder / "summary.json", summary)
     if logger is not None:
-        log_evaluation(logger, per_seed, env_steps // options.seeds)
+        tracking.log_evaluation(logger, per_seed, env_steps // options.seeds)
         logger.close()
     write_status(folder, total, total, complete=True)
     print(
@@ -217,10 +217,3 @@ def train_into(folder: Path, algo_name: str, algo: Any, config: Any, options: Ru
     )
     return 0
 
-
-def log_evaluation(logger: Any, per_seed: Any, step: int, prefix: str = "") -> None:
-    """Greedy returns float[S] (each seed's mean over its episodes) as `{prefix}eval/seed_s/return`
-    and `{prefix}eval/mean/return` at env step `step` (one seed's env steps)."""
-    row = {f"{prefix}eval/seed_{s}/return": float(v) for s, v in enumerate(per_seed)}
-    row[f"{prefix}eval/mean/return"] = float(sum(row.values()) / len(row))
-    logger.log_scalars(int(step), row)

@@ -10,10 +10,11 @@ The backends' packages are imported only when a backend is opened, never by impo
 module: without `--log` neither tensorboardX nor wandb is loaded. `parse_log` names a missing
 package and the extra that installs it before anything compiles.
 
-TensorBoard's writer is tensorboardX's `FileWriter` rather than TensorBoard's own: tensorboardX
-installs as 0.65 MB of pure Python over protobuf and numpy (rljax has both), TensorBoard's own
-writer comes with the whole TensorBoard server (12 MB, a 20 MB data server, werkzeug, grpcio) and
-its writer is not public API without TensorFlow or PyTorch. The figures are in docs/cli.md.
+TensorBoard's events are written with tensorboardX (its event protos and `RecordWriter`) rather
+than TensorBoard's own writer: tensorboardX is a small pure-Python package over protobuf and numpy,
+which rljax already has, while TensorBoard's writer comes with the whole TensorBoard server and
+its data server and is no public API without TensorFlow or PyTorch (sizes and import times:
+docs/cli.md, from benchmarks/tracking_cost.py).
 """
 
 from __future__ import annotations
@@ -298,6 +299,14 @@ def log_metrics(logger: Logger, metrics: Mapping[str, Any], prefix: str = "") ->
             row[f"{prefix}mean/{k}"] = means[k][i]
         logger.log_scalars(int(step), row)
     return logged
+
+
+def log_evaluation(logger: Logger, per_seed: Sequence[float], step: int, prefix: str = "") -> None:
+    """Greedy returns float[S] (each seed's mean over its episodes) as `{prefix}eval/seed_s/return`
+    and `{prefix}eval/mean/return` at env step `step` (one seed's env steps)."""
+    row = {f"{prefix}eval/seed_{s}/return": float(v) for s, v in enumerate(per_seed)}
+    row[f"{prefix}eval/mean/return"] = sum(row.values()) / len(row)
+    logger.log_scalars(int(step), row)
 
 
 def _finite_mean(values: Any) -> Any:
