@@ -664,14 +664,14 @@ def cache_cold_warm(r: Results) -> Table:
 def tracking_writers(r: Results) -> Table:
     data = r("tracking_cost.json")
     imports = data["import_s_after_jax_median"]
-    rows = [("tensorboardX `FileWriter`", data["writers"]["tensorboardX"]["version"],
+    rows = [("tensorboardX (rljax's)", data["writers"]["tensorboardX"]["version"],
              f"{data['writers']['tensorboardX']['installed_mb']:.2f}",
              f"{imports['tensorboardX']:.3f} ({imports['tensorboardX_without_gcs']:.3f} without google-cloud-storage)"),
             ("TensorBoard's `EventFileWriter` (tensorboard, tensorboard-data-server)",
              data["writers"]["tensorboard"]["version"], f"{data['writers']['tensorboard']['installed_mb']:.2f}",
              f"{imports['tensorboard']:.3f}"),
             ("wandb (`--log wandb`)", data["writers"]["wandb"]["version"],
-             f"{data['writers']['wandb']['installed_mb']:.2f}", "")]
+             f"{data['writers']['wandb']['installed_mb']:.2f}", "not timed")]
     return Table(("writer", "version", "installed, MB (own files)",
                   f"import after jax, s (median of {data['rounds']})"), rows, ("tracking_cost.json",))
 

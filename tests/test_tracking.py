@@ -137,8 +137,14 @@ def test_an_interrupted_run_leaves_readable_events_and_resume_continues_them(tmp
             os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the run stops after this checkpoint
 
     monkeypatch.setattr(checkpoint, "save", save_then_interrupt)
+    closed = []
+    real_close = tracking.TensorBoardLogger.close
+    monkeypatch.setattr(tracking.TensorBoardLogger, "close",
+                        lambda self: (closed.append(self.path), real_close(self)))
     folder = tmp_path / "cut"
     assert train(folder, "--log", "tensorboard", algo="q_learning") == 130
+    # closed (flushed) by the run itself on the signal, not left to the garbage collector
+    assert [path.parent for path in closed] == [folder / "tensorboard"]
     done = saves[-1]
     steps_per_iteration = 2 * 10  # tiny q_learning: 2 envs x 10 steps
     events = readers.scalars(folder / "tensorboard")
