@@ -126,7 +126,8 @@ def test_render_sends_the_gif_to_wandb_and_tensorboard(tracked_run, tmp_path):
     assert media and media[0].read_bytes() == gif.read_bytes()
 
 
-def test_an_interrupted_run_leaves_readable_events_and_resume_continues_them(tmp_path, monkeypatch):
+def test_an_interrupted_run_leaves_readable_events_and_resume_continues_them(tmp_path, monkeypatch,
+                                                                            offline_wandb):
     real_save = checkpoint.save
     saves = []
 
@@ -142,7 +143,7 @@ def test_an_interrupted_run_leaves_readable_events_and_resume_continues_them(tmp
     monkeypatch.setattr(tracking.TensorBoardLogger, "close",
                         lambda self: (closed.append(self.path), real_close(self)))
     folder = tmp_path / "cut"
-    assert train(folder, "--log", "tensorboard", algo="q_learning") == 130
+    assert train(folder, "--log", "tensorboard,wandb", algo="q_learning") == 130
     # closed (flushed) by the run itself on the signal, not left to the garbage collector
     assert [path.parent for path in closed] == [folder / "tensorboard"]
     done = saves[-1]
@@ -156,9 +157,14 @@ def test_an_interrupted_run_leaves_readable_events_and_resume_continues_them(tmp
     orphan.log_scalars(steps_per_iteration * (done + 1), {"seed_0/episode_return": 999.0})
     orphan.close()
     monkeypatch.setattr(checkpoint, "save", real_save)
-    assert cli.main(["resume", str(folder), "--no-progress"]) == 0
+    assert cli.main(["resume", str(folder), "--no-progress"]) == 0  # with the run's own --log
     assert_series_equal({k: v for k, v in readers.scalars(folder / "tensorboard").items()
                          if not k.startswith("eval/")}, expected_series(folder))
+    # W&B: the resumed process continues the same run id, from the step after the checkpoint
+    first, second = readers.wandb_runs(folder)
+    assert first["id"] == second["id"]
+    steps = [r["env_step"] for run in (first, second) for r in run["history"] if "mean/episode_return" in r]
+    assert steps == [s for s, _ in expected_series(folder)["mean/episode_return"]]
 
 
 def test_a_restarted_writer_with_purge_step_replaces_the_later_steps(tmp_path):
