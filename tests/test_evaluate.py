@@ -75,3 +75,23 @@ def test_max_steps_cuts_every_episode_after_that_many_steps():
     cut = episode_returns(jax.random.key(2), still, None, env, params, 3, max_steps=10)
     # rewards are -cost <= 0 and the swinging pendulum costs something at every step
     assert np.all(np.asarray(cut) < 0) and np.all(np.asarray(cut) > np.asarray(full))
+
+
+def test_a_sampling_evaluation_acts_with_the_keys_it_is_given():
+    """`evaluate(greedy=False)` samples its actions from the key it is given: the same key
+    gives the same returns, another key other returns, and the returns are those of
+    episode_returns under the algorithm's own sampling `act` on that key."""
+    from rljax.algos import ppo
+    from tests.tiny import tiny_config
+
+    config = tiny_config("ppo")
+    state = ppo.init(jax.random.key(0), config)
+    env, params = rljax.make(config.env_id)
+    sample = lambda trained, obs, k: ppo.act(config, trained, obs, k, greedy=False)  # noqa: E731
+    evaluate = jax.jit(lambda k: ppo.evaluate(k, config, state, 8, greedy=False))
+    first, again, other = evaluate(jax.random.key(1)), evaluate(jax.random.key(1)), evaluate(
+        jax.random.key(2))
+    chex.assert_trees_all_equal(first, again)
+    assert not np.array_equal(np.asarray(first), np.asarray(other))
+    direct = jax.jit(lambda k: episode_returns(k, sample, state, env, params, 8))(jax.random.key(1))
+    chex.assert_trees_all_equal(first, direct)

@@ -48,6 +48,14 @@ def test_the_grid_is_the_notes_experiment():
                 assert config.baseline == ("value" if algorithm == "reinforce_baseline" else "none")
 
 
+def test_the_grid_gives_the_reinforce_cells_the_optimizer_asked_for():
+    cells = lecture.grid_cells(tuple(lecture.ENVS), lecture.ALGORITHMS, lecture.QUICK_BUDGETS,
+                               reinforce_optimizer="sgd")
+    optimizers = {(env, algorithm): {c.optimizer for c in configs}
+                  for env, algorithm, _, configs in cells if algorithm != "ppo"}
+    assert optimizers and all(found == {"sgd"} for found in optimizers.values()), optimizers
+
+
 @pytest.mark.timeout(600)
 def test_reproduce_quick_writes_the_report_json_and_figures(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(lecture.report, "QUICK_BUDGETS", TINY_BUDGETS)

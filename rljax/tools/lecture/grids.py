@@ -45,8 +45,9 @@ QUICK_SEEDS = 3
 
 
 def make_config(algorithm: str, env_id: str, learning_rate: float, budget: int,
-                reinforce_optimizer: str = "adam") -> tuple[Any, Any]:
-    """(algorithm module, Config) for one cell of the grid."""
+                reinforce_optimizer: str) -> tuple[Any, Any]:
+    """(algorithm module, Config) for one cell of the grid; `reinforce_optimizer` is the
+    REINFORCE cells' 'adam' or 'sgd'."""
     if algorithm == "ppo":
         from rljax.algos import ppo
 
