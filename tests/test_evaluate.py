@@ -95,3 +95,15 @@ def test_a_sampling_evaluation_acts_with_the_keys_it_is_given():
     assert not np.array_equal(np.asarray(first), np.asarray(other))
     direct = jax.jit(lambda k: episode_returns(k, sample, state, env, params, 8))(jax.random.key(1))
     chex.assert_trees_all_equal(first, direct)
+
+
+def test_episodes_start_from_the_given_env_params():
+    """A map other than the default, deterministic, whose start is one step from the goal:
+    every episode moving right gets reward 1 in one step (the default 4x4 map would not)."""
+    from rljax.envs import frozen_lake
+
+    env, _ = rljax.make("FrozenLake-v1")
+    params = frozen_lake.make_params(desc=["FFF", "FSG", "FFF"], is_slippery=False)
+    right = lambda p, obs, k: jnp.full(obs.shape[0], 2, jnp.int32)  # noqa: E731  (2: right)
+    returns = episode_returns(jax.random.key(0), right, None, env, params, 4)
+    chex.assert_trees_all_equal(np.asarray(returns), np.ones(4, np.asarray(returns).dtype))
