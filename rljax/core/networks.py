@@ -1,8 +1,11 @@
-"""Flax MLPs for policies, values, actor-critics and Q-functions.
+"""Flax networks for policies, values, actor-critics and Q-functions: MLPs, after a small CNN
+torso for image observations.
 
 Every network maps observations [..., *obs_shape] to outputs [..., k]; leading axes are free.
-An observation with `obs_ndim` > 1 axes (MinAtar's [10, 10, C]) is flattened to one vector
-first, and a non-float one (bsuite's int32 grids) is cast to float, so an MLP can read it.
+The torso comes from the observation's rank (`obs_ndim`): an image [H, W, C] (MinAtar's
+[10, 10, C]) goes through `ConvTorso` (MinAtar's and purejaxql's one 3x3 convolution of 16
+filters, then ReLU) and is flattened; any other observation with more than one axis is
+flattened to one vector; a non-float one (bsuite's int32 grids) is cast to float first.
 A policy's output is what its head (`rljax.core.policies`) reads: logits [..., A] for a categorical,
 `GaussianParams(mean, log_std)` [..., d] for a Gaussian (`log_std_init` not None).
 """
@@ -42,6 +45,52 @@ def flatten_observations(obs: jax.Array, obs_ndim: int) -> jax.Array:
         return obs
     leading = obs.shape[: obs.ndim - obs_ndim]
     return obs.reshape(leading + (math.prod(obs.shape[obs.ndim - obs_ndim :]),))
+
+
+# Observations of this rank are images [H, W, C] and go through `ConvTorso`.
+IMAGE_NDIM = 3
+
+
+class ConvTorso(nn.Module):
+    """One convolution over image observations: obs [..., H, W, C] -> float[..., (H-k+1)(W-k+1)F].
+
+    MinAtar's network (Young and Tian 2019) and purejaxql's `pqn_minatar.py`: `features` filters
+    of `kernel` x `kernel`, stride 1, no padding (VALID), He-normal kernels, zero biases, then
+    (with `layer_norm`, purejaxql's) a LayerNorm over the filters, then ReLU, then flattened.
+    Leading axes are free; parameters are float32 (float64 under x64).
+    """
+
+    features: int = 16
+    kernel: int = 3
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        dtype = jnp.result_type(float)
+        if not jnp.issubdtype(obs.dtype, jnp.floating):
+            obs = obs.astype(dtype)
+        leading, image = obs.shape[:-IMAGE_NDIM], obs.shape[-IMAGE_NDIM:]
+        x = obs.reshape((-1, *image))
+        x = nn.Conv(self.features, (self.kernel, self.kernel), strides=1, padding="VALID",
+                    kernel_init=nn.initializers.he_normal(), param_dtype=dtype)(x)
+        if self.layer_norm:
+            x = nn.LayerNorm(param_dtype=dtype)(x)
+        x = nn.relu(x)
+        return x.reshape((*leading, math.prod(x.shape[1:])))
+
+
+def observation_features(obs: jax.Array, obs_ndim: int, torso: nn.Module | None) -> jax.Array:
+    """obs [..., *obs_shape] -> float[..., F]: through `torso` (a `ConvTorso`, for images), else
+    `flatten_observations`."""
+    if torso is not None:
+        return torso(obs)
+    return flatten_observations(obs, obs_ndim)
+
+
+def image_torso(obs_ndim: int, layer_norm: bool = False) -> ConvTorso | None:
+    """A `ConvTorso` for image observations (`obs_ndim` = IMAGE_NDIM), else None (flattened).
+    Call it inside a module's `setup` or `nn.compact` body, where it becomes a submodule."""
+    return ConvTorso(layer_norm=layer_norm) if obs_ndim == IMAGE_NDIM else None
 
 
 def _policy_output(outputs: jax.Array, log_std: jax.Array | None) -> jax.Array | GaussianParams:
@@ -122,6 +171,8 @@ class MLP(nn.Module):
 
     With `orthogonal=True` (the PPO convention) hidden kernels are orthogonal with gain
     sqrt(2) and the head's with `head_scale`; biases are zero. Otherwise flax's defaults.
+    With `layer_norm` every hidden layer is dense -> LayerNorm (flax's, epsilon 1e-6, learned
+    scale and bias) -> activation (PQN's network, purejaxql's `norm_type: layer_norm`).
     Parameters are float32, or float64 under `jax_enable_x64` (flax's default would keep them
     float32 there, and optax then mixes float64 hyperparameters with float32 gradients).
     Returns float[..., out_dim].
@@ -132,12 +183,16 @@ class MLP(nn.Module):
     activation: str = "tanh"
     orthogonal: bool = True
     head_scale: float = 1.0
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = activation_fn(self.activation)
         for index, size in enumerate(self.hidden_sizes):
-            x = act(self._dense(size, math.sqrt(2.0), index)(x))
+            x = self._dense(size, math.sqrt(2.0), index)(x)
+            if self.layer_norm:
+                x = nn.LayerNorm(param_dtype=jnp.result_type(float), name=f"LayerNorm_{index}")(x)
+            x = act(x)
         return self._dense(self.out_dim, self.head_scale, len(self.hidden_sizes))(x)
 
     def _dense(self, features: int, scale: float, index: int) -> Linear:
@@ -174,19 +229,21 @@ class ActorCritic(nn.Module):
         self.actor = MLP(self.actor_hidden, self.num_actions, self.activation, head_scale=0.01)
         self.critic = MLP(self.critic_hidden, 1, self.activation, head_scale=1.0)
         self.log_std = _log_std_param(self, self.log_std_init, self.num_actions)
+        # image observations: a convolution per torso (separate, as the MLPs are)
+        self.actor_conv = image_torso(self.obs_ndim)
+        self.critic_conv = image_torso(self.obs_ndim)
 
     def __call__(self, obs: jax.Array) -> tuple[jax.Array | GaussianParams, jax.Array]:
-        obs = flatten_observations(obs, self.obs_ndim)
-        return _policy_output(self.actor(obs), self.log_std), self.critic(obs)[..., 0]
+        return self.distribution(obs), self.value(obs)
 
     def value(self, obs: jax.Array) -> jax.Array:
         """V(obs), float[...]."""
-        return self.critic(flatten_observations(obs, self.obs_ndim))[..., 0]
+        return self.critic(observation_features(obs, self.obs_ndim, self.critic_conv))[..., 0]
 
     def distribution(self, obs: jax.Array) -> jax.Array | GaussianParams:
         """The policy head's input: logits [..., A] or GaussianParams [..., d]."""
-        obs = flatten_observations(obs, self.obs_ndim)
-        return _policy_output(self.actor(obs), self.log_std)
+        features = observation_features(obs, self.obs_ndim, self.actor_conv)
+        return _policy_output(self.actor(features), self.log_std)
 
     def logits(self, obs: jax.Array) -> jax.Array | GaussianParams:
         """Policy logits, float[..., A] (the categorical name of `distribution`)."""
@@ -204,7 +261,7 @@ class PolicyNetwork(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array | GaussianParams:
-        obs = flatten_observations(obs, self.obs_ndim)
+        obs = observation_features(obs, self.obs_ndim, image_torso(self.obs_ndim))
         outputs = MLP(self.hidden_sizes, self.num_actions, self.activation, head_scale=0.01)(obs)
         return _policy_output(outputs, _log_std_param(self, self.log_std_init, self.num_actions))
 
@@ -218,21 +275,25 @@ class ValueNetwork(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        obs = flatten_observations(obs, self.obs_ndim)
+        obs = observation_features(obs, self.obs_ndim, image_torso(self.obs_ndim))
         return MLP(self.hidden_sizes, 1, self.activation, head_scale=1.0)(obs)[..., 0]
 
 
 class QNetwork(nn.Module):
-    """Action values: obs [..., *obs_shape] -> Q [..., A] (DQN: 120-84 ReLU, flax default init)."""
+    """Action values: obs [..., *obs_shape] -> Q [..., A] (DQN: 120-84 ReLU, flax default init;
+    PQN: `layer_norm` in the torso and every hidden layer)."""
 
     num_actions: int
     hidden_sizes: Sequence[int] = (120, 84)
     activation: str = "relu"
     orthogonal: bool = False
     obs_ndim: int = 1
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
+        features = observation_features(obs, self.obs_ndim, image_torso(self.obs_ndim, self.layer_norm))
         return MLP(
-            self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal
-        )(flatten_observations(obs, self.obs_ndim))
+            self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal,
+            layer_norm=self.layer_norm,
+        )(features)

@@ -1,4 +1,4 @@
-"""Discounted returns-to-go and GAE(gamma, lambda) as reverse `lax.scan`s.
+"""Discounted returns-to-go, GAE(gamma, lambda) and Q(lambda) targets as reverse `lax.scan`s.
 
 Terminated and truncated stay apart: at a termination a target bootstraps from 0, at a
 time-limit truncation (and at the end of the rollout) from V(next observation), and no
@@ -81,6 +81,41 @@ def gae(
         backward, jnp.zeros_like(deltas[0]), (deltas, done), reverse=True
     )
     return advantages, advantages + values
+
+
+def q_lambda_returns(
+    rewards: jax.Array,
+    terminated: jax.Array,
+    truncated: jax.Array,
+    next_max_q: jax.Array,
+    gamma: float | jax.Array,
+    lam: float | jax.Array,
+) -> jax.Array:
+    """Peng's Q(lambda) targets G_t (PQN's, purejaxql's `_get_target`), float[T, N]:
+
+        G_t = r_t + gamma * (1 - terminated_t) * (cut_t ? M_t : (1 - lambda) M_t + lambda G_{t+1}),
+        cut_t = terminated_t or truncated_t or t = T-1,
+
+    `next_max_q` [T, N] is M_t = max_a Q(next observation of step t, a) (the final observation
+    before an auto-reset), so a truncated step bootstraps from max Q there, a terminated one
+    from 0, and no return crosses an episode boundary. lambda = 0 is the one-step target
+    r + gamma max Q; lambda = 1 the discounted return to the cut, bootstrapped there.
+    """
+    done, bootstrap = _cut(terminated, truncated)
+
+    def backward(next_return, inputs):
+        reward, done_t, bootstrap_t, next_q = inputs
+        following = jnp.where(done_t, next_q, next_q + lam * (next_return - next_q))
+        g = reward + gamma * jnp.where(bootstrap_t, following, 0.0)
+        return g, g
+
+    _, returns = jax.lax.scan(
+        backward,
+        jnp.zeros_like(rewards[0]),
+        (rewards, done, bootstrap, next_max_q.astype(rewards.dtype)),
+        reverse=True,
+    )
+    return returns
 
 
 def standardize(x: jax.Array) -> jax.Array:
