@@ -54,6 +54,7 @@ nav:
       - PPO: algorithms/ppo.md
       - REINFORCE: algorithms/reinforce.md
       - DQN: algorithms/dqn.md
+      - PQN: algorithms/pqn.md
       - Tabular Q-learning: algorithms/q_learning.md
   - Presets and robustness:
       - Presets and robustness: presets.md

@@ -835,6 +835,79 @@ def defaults_dqn(r: Results) -> Table:
 
 
 # ---------------------------------------------------------------------------------------------
+# docs/algorithms/pqn.md
+# ---------------------------------------------------------------------------------------------
+
+PQN_CELLS = {"cartpole_default": "defaults", "acrobot_default": "defaults",
+             "cartpole_tuned": "`pqn.tuned`", "breakout_minatar": "`pqn.tuned`",
+             "space_invaders_minatar": "`pqn.tuned`", "asterix_minatar": "`pqn.tuned`"}
+
+
+@table
+def defaults_pqn(r: Results) -> Table:
+    """PQN's defaults: the config its CartPole-v1 learning cell ran, two fields a row."""
+    cell = r("pqn_learning.json")["cells"]["cartpole_default"]
+    items = [(f"`{k}`", _value(v)) for k, v in cell["config"].items() if k != "env_id"]
+    items += [("", "")] * (len(items) % 2)
+    half = len(items) // 2
+    rows = [(*items[i], *items[half + i]) for i in range(half)]
+    return Table(("field", "default", "field", "default"), rows, ("pqn_learning.json",),
+                 blocks=(cell["provenance"],))
+
+
+@table
+def pqn_learning(r: Results) -> Table:
+    rows = []
+    for name, cell in r("pqn_learning.json")["cells"].items():
+        config = cell["config"]
+        met = cell["meets_target"]
+        rows.append((config["env_id"], PQN_CELLS.get(name, name), steps(config["total_timesteps"]),
+                     str(cell["num_seeds"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
+                     ci(cell["iqm"], cell["iqm_ci95"]), target(cell),
+                     "-" if met is None else yes_no(met),
+                     f"{cell['compile_s'] + cell['run_s']:.0f}", run_label(cell["provenance"])))
+    return Table(("env", "config", "env steps", "seeds", "mean", "worst seed", "IQM [95% CI]", "target",
+                  "met", "compile + run, s"), rows, ("pqn_learning.json",), row_runs=True)
+
+
+PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",
+                "rljax_64": "rljax PQN, 64-64", "rejax_64": "rejax 0.1.3 PQN, 64-64"}
+
+
+@table
+def pqn_speed(r: Results) -> Table:
+    data = r("pqn_speed.json")["speed"]
+    rows = []
+    for name, row in data["rows"].items():
+        program, _, seeds_ = name.rpartition("_")
+        rows.append((PQN_PROGRAMS.get(program, program), seeds_, f"{row['median_run_s']:.2f}",
+                     rate(row["env_steps_per_s"]), f"{row['compile_s']:.1f}"))
+    return Table(("program", "seeds", "median run, s", "env steps/s (all seeds)", "compile, s"), rows,
+                 ("pqn_speed.json",), blocks=(data["provenance"],))
+
+
+@table
+def pqn_speedup(r: Results) -> Table:
+    data = r("pqn_speed.json")["speed"]
+    rows = [(name.replace("_over_", " over ").replace("_", " "), x(value)) for name, value in data["speedup"].items()]
+    return Table(("pair (seeds)", "run-time ratio, peer / rljax"), rows, ("pqn_speed.json",),
+                 blocks=(data["provenance"],))
+
+
+@table
+def pqn_time_to_solve(r: Results) -> Table:
+    data = r("pqn_speed.json")["solve"]
+    rows = []
+    for name in ("pqn", "dqn", "ppo"):
+        row = data[name]
+        rows.append((f"`{name}.tuned(\"CartPole-v1\")`", steps(row["total_timesteps"]), f"{row['compile_s']:.1f}",
+                     f"{row['wall_s_compile_included']:.1f}", f"{row['min']:.1f}", yes_no(row["solved_every_seed"])))
+    return Table(("preset", "env steps", "compile, s", "wall, s (compile and evaluation included)",
+                  "worst seed", f"every one of {data['seeds']} seeds >= 475"), rows, ("pqn_speed.json",),
+                 blocks=(data["provenance"],))
+
+
+# ---------------------------------------------------------------------------------------------
 # docs/presets.md: robustness, presets, the sweeps behind them
 # ---------------------------------------------------------------------------------------------
 

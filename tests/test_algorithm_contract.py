@@ -27,9 +27,9 @@ NAMES = algos.algorithm_names()
 
 
 def test_the_registry_finds_the_four_algorithms_by_their_files():
-    assert NAMES == ("dqn", "ppo", "q_learning", "reinforce")
+    assert NAMES == ("dqn", "ppo", "pqn", "q_learning", "reinforce")
     assert [algos.name_of(algos.get(n)) for n in NAMES] == list(NAMES)
-    with pytest.raises(ValueError, match="allowed are dqn, ppo, q_learning, reinforce"):
+    with pytest.raises(ValueError, match="allowed are dqn, ppo, pqn, q_learning, reinforce"):
         algos.get("presets")
 
 

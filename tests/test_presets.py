@@ -7,7 +7,7 @@ import json
 import pytest
 
 from rljax import cli
-from rljax.algos import dqn, ppo, reinforce
+from rljax.algos import dqn, ppo, pqn, reinforce
 from rljax.core.config import tuned_config
 
 # The environments each issue asks a preset for (issue 12: CartPole, Acrobot, MountainCar;
@@ -16,6 +16,8 @@ EXPECTED = {
     ppo: {"CartPole-v1", "Acrobot-v1", "MountainCar-v0", "Pendulum-v1", "MountainCarContinuous-v0"},
     dqn: {"CartPole-v1", "Acrobot-v1", "MountainCar-v0"},
     reinforce: {"CartPole-v1", "Acrobot-v1", "Pendulum-v1"},
+    # issue 36: CartPole at <= 100k steps, three MinAtar games at <= 5M
+    pqn: {"CartPole-v1", "Breakout-MinAtar", "SpaceInvaders-MinAtar", "Asterix-MinAtar"},
 }
 # The issue's budgets: a preset may use at most these env steps (REINFORCE: step slots).
 BUDGETS = {
@@ -23,6 +25,8 @@ BUDGETS = {
     (ppo, "MountainCar-v0"): 1_000_000, (ppo, "Pendulum-v1"): 500_000,
     (ppo, "MountainCarContinuous-v0"): 500_000,
     (dqn, "CartPole-v1"): 50_000, (dqn, "Acrobot-v1"): 100_000, (dqn, "MountainCar-v0"): 120_000,
+    (pqn, "CartPole-v1"): 100_000, (pqn, "Breakout-MinAtar"): 5_000_000,
+    (pqn, "SpaceInvaders-MinAtar"): 5_000_000, (pqn, "Asterix-MinAtar"): 5_000_000,
 }
 CASES = [(module, env_id) for module, ids in EXPECTED.items() for env_id in sorted(ids)]
 
@@ -44,7 +48,7 @@ def test_every_listed_env_has_a_preset_and_nothing_else():
         assert set(module.PRESETS) == ids
 
 
-@pytest.mark.parametrize("module", [ppo, dqn, reinforce])
+@pytest.mark.parametrize("module", [ppo, dqn, reinforce, pqn])
 def test_an_env_without_a_preset_raises_listing_those_with_one(module):
     with pytest.raises(ValueError) as error:
         module.tuned("FrozenLake-v1")
