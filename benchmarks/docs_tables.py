@@ -252,6 +252,7 @@ def readme_algorithms(r: Results) -> Table:
     reinforce = r("reinforce_CartPole-v1.json")["runs"]
     dqn = r("dqn_CartPole-v1.json")
     q = r("q_learning.json")["results"]["4x4"]
+    pqn = r("pqn_learning.json")["cells"]["cartpole_default"]
     dqn_seeds = dqn["rljax"]["eval_returns_per_seed_mean"]["per_run"]
     rows = [
         ("PPO (clip, KL penalty, none)", "`rljax.ppo`", "Discrete, Box",
@@ -268,6 +269,10 @@ def readme_algorithms(r: Results) -> Table:
          f"({sum(v >= 500 for v in dqn_seeds)}/{len(dqn_seeds)} seeds at 500), "
          f"{steps(dqn['config']['total_timesteps'])} steps",
          "[DQN](docs/algorithms/dqn.md)"),
+        ("PQN (Q(lambda), LayerNorm, no replay or target network)", "`rljax.pqn`", "Discrete",
+         f"CartPole-v1 {pqn['mean']:.1f} (worst seed {pqn['min']:.1f}), "
+         f"{steps(pqn['config']['total_timesteps'])} steps",
+         "[PQN](docs/algorithms/pqn.md)"),
         ("tabular Q-learning", "`rljax.q_learning`", "Discrete (and Discrete observations)",
          f"FrozenLake-v1 4x4 slippery: greedy P(goal) {mean(q['learned_success_exact']):.3f} "
          f"(Q*'s policy: {q['optimal_policy_success_exact']:.3f})",
@@ -275,7 +280,7 @@ def readme_algorithms(r: Results) -> Table:
     ]
     return Table(("algorithm", "module", "action spaces", "at its defaults (8 seeds, greedy)", "page"),
                  rows, ("ppo_CartPole-v1.json", "reinforce_CartPole-v1.json",
-                        "dqn_CartPole-v1.json", "q_learning.json"))
+                        "dqn_CartPole-v1.json", "pqn_learning.json", "q_learning.json"))
 
 
 @table
@@ -855,10 +860,14 @@ def defaults_pqn(r: Results) -> Table:
                  blocks=(cell["provenance"],))
 
 
+PQN_LEARNING_FILES = ("pqn_learning.json", "pqn_tuned.json", "pqn_minatar.json")
+
+
 @table
 def pqn_learning(r: Results) -> Table:
     rows = []
-    for name, cell in r("pqn_learning.json")["cells"].items():
+    sources = tuple(name for name in PQN_LEARNING_FILES if r.path(name).is_file())
+    for name, cell in ((n, c) for source in sources for n, c in r(source)["cells"].items()):
         config = cell["config"]
         met = cell["meets_target"]
         rows.append((config["env_id"], PQN_CELLS.get(name, name), steps(config["total_timesteps"]),
@@ -867,7 +876,7 @@ def pqn_learning(r: Results) -> Table:
                      "-" if met is None else yes_no(met),
                      f"{cell['compile_s'] + cell['run_s']:.0f}", run_label(cell["provenance"])))
     return Table(("env", "config", "env steps", "seeds", "mean", "worst seed", "IQM [95% CI]", "target",
-                  "met", "compile + run, s"), rows, ("pqn_learning.json",), row_runs=True)
+                  "met", "compile + run, s"), rows, sources, row_runs=True)
 
 
 PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",

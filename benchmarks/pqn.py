@@ -4,7 +4,8 @@
     python -m benchmarks.pqn --cells cartpole_default acrobot_default
     python -m benchmarks.pqn --cells breakout_minatar --seeds 2 --total-timesteps 1000000
 
-Writes results/pqn_learning.json: a provenance block for the invocation and one entry per cell (config, per-seed greedy means over
+Writes results/pqn_learning.json (or `--out`: the tuned and MinAtar cells go to
+results/pqn_tuned.json and results/pqn_minatar.json): a provenance block for the invocation and one entry per cell (config, per-seed greedy means over
 `--eval-episodes` episodes, mean, IQM with its 95% CI, worst seed, the target and whether it
 was met, compile and run seconds, env steps per second), each with its own provenance block;
 cells already in the file and not rerun are kept. `--total-timesteps` and `--seeds` override
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from pathlib import Path
 
 from benchmarks._common import (
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
@@ -40,6 +42,8 @@ def main() -> None:
     parser.add_argument("--cells", nargs="+", choices=list(CELLS), default=list(CELLS))
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--out", type=Path, default=OUT,
+                        help="the results file (default results/pqn_learning.json); cells merge into it")
     parser.add_argument("--total-timesteps", type=int, default=None,
                         help="override every chosen cell's budget (recorded in its entry)")
     args = parser.parse_args()
@@ -61,9 +65,12 @@ def main() -> None:
         return entry
 
     block = provenance()
-    cells = run_cells(read_results(OUT).get("cells", {}), args.cells, list(CELLS), run_cell)
-    write_json(OUT, {"provenance": finish(block), "cells": cells})
-    print(f"wrote {OUT}")
+    fresh = run_cells({}, args.cells, list(CELLS), run_cell)
+    # merged with the file as it is now, not as it was at the start: runs of other cells may
+    # have written it meanwhile
+    cells = {**read_results(args.out).get("cells", {}), **fresh}
+    write_json(args.out, {"provenance": finish(block), "cells": {n: cells[n] for n in CELLS if n in cells}})
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
