@@ -21,6 +21,11 @@ five-value gymnax step for the peers). Pairs:
   epochs and minibatches; its evaluation callback is replaced by one that does nothing (set on
   the created object, rejax's code unchanged), so both time training only.
 
+The floor (as benchmarks/ppo_roofline.py's): `products_only` and `products_only_64` run the
+network's matrix products alone for as many iterations (`products_only`), in the same rounds;
+"speedup" gives each peer's run time over rljax's and over the floor's (the most any program
+whose time includes those products could beat the peer by).
+
 Time to solve (`--part solve`): for `ALGO.tuned("CartPole-v1")` of PQN, DQN and PPO, the wall
 time of compiling and running `--seeds` vmapped seeds plus a greedy evaluation of 100 episodes
 per seed, and whether every seed's mean is >= 475.
@@ -205,6 +210,60 @@ def rejax_train(config: pqn.Config):
 
 
 # ---------------------------------------------------------------------------------------------
+# The floor: the network's products alone (as benchmarks/ppo_roofline.py builds PPO's)
+# ---------------------------------------------------------------------------------------------
+
+
+def iteration_flops(config: pqn.Config, obs_size: int = 4, num_actions: int = 2) -> int:
+    """Floating-point operations of one iteration's matrix products (2 per multiply-add): the
+    rollout's forwards on num_envs x num_steps observations, then update_epochs x
+    num_minibatches forward and backward passes on minibatch_size rows."""
+    sizes = (obs_size, *config.hidden_sizes, num_actions)
+    return (_common.products_flops(sizes, config.num_envs * config.num_steps, backward=False)
+            + config.update_epochs * config.num_minibatches
+            * _common.products_flops(sizes, config.minibatch_size))
+
+
+def products_only(config: pqn.Config, obs_size: int = 4, num_actions: int = 2):
+    """train(key) -> a scalar: `config.num_iterations` iterations of PQN's products alone: the
+    rollout's forwards one step after the other (each step's input depending on the last
+    step's output, as a rollout's does), then every epoch's and minibatch's forward and backward
+    on a minibatch of the rollout's inputs; plain `@` of the same shapes and nothing else (no
+    biases, LayerNorm, activations, env, epsilon, targets, loss, clip or RAdam)."""
+    sizes = (obs_size, *config.hidden_sizes, num_actions)
+    envs, steps, minibatch = config.num_envs, config.num_steps, config.minibatch_size
+
+    def train(key):
+        keys = iter(jax.random.split(key, len(sizes) + 1))
+        weights = [0.1 * jax.random.normal(next(keys), (i, o)) for i, o in zip(sizes[:-1], sizes[1:])]
+        observations = jax.random.normal(next(keys), (steps, envs, obs_size))
+
+        def iteration(weights, _):
+            def rollout_step(previous, obs):
+                x = obs + 1e-6 * previous
+                q = x
+                for w in weights:
+                    q = q @ w
+                return jnp.sum(q, axis=-1, keepdims=True), x
+
+            _, inputs = jax.lax.scan(rollout_step, jnp.zeros((envs, 1)), observations)
+            batch = inputs.reshape(steps * envs, -1)
+
+            def minibatch_step(weights, index):
+                x = jax.lax.dynamic_slice_in_dim(batch, index * minibatch, minibatch)
+                return _common.plain_products_step(weights, x)[0], None
+
+            indices = jnp.arange(config.update_epochs * config.num_minibatches) % config.num_minibatches
+            weights, _ = jax.lax.scan(minibatch_step, weights, indices)
+            return weights, None
+
+        weights, _ = jax.lax.scan(iteration, weights, None, length=config.num_iterations)
+        return sum(jnp.sum(w) for w in weights)
+
+    return train
+
+
+# ---------------------------------------------------------------------------------------------
 # Parts
 # ---------------------------------------------------------------------------------------------
 
@@ -213,7 +272,9 @@ def speed(args) -> dict:
     config = pqn.Config(total_timesteps=args.total_timesteps)
     small = dataclasses.replace(config, hidden_sizes=(64, 64))
     functions = {"rljax": (lambda key: pqn.train(key, config)[0].params, "new"),
-                 "rljax_64": (lambda key: pqn.train(key, small)[0].params, "new")}
+                 "rljax_64": (lambda key: pqn.train(key, small)[0].params, "new"),
+                 "products_only": (products_only(config), "new"),
+                 "products_only_64": (products_only(small), "new")}
     stubbed = []
     if args.purejaxql:
         module, stubbed = load_purejaxql(args.purejaxql)
@@ -238,11 +299,15 @@ def speed(args) -> dict:
         rows[name] = {"seeds": seeds_of[name], "run_s": rounds, "median_run_s": median,
                       "compile_s": compile_s[name],
                       "env_steps_per_s": seeds_of[name] * steps / median}
+        flops = iteration_flops(small if name.rpartition("_")[0].endswith("64") else config)
+        rows[name]["products_gflop_per_s"] = seeds_of[name] * config.num_iterations * flops / median / 1e9
         print(f"{name:16s} median {median:7.2f} s  {rows[name]['env_steps_per_s']:10,.0f} env steps/s",
               flush=True)
     ratios = {}
     for seeds in (1, args.seeds):
-        for ours, peer in (("rljax", "purejaxql"), ("rljax_64", "rejax_64")):
+        for ours, peer in (("rljax", "purejaxql"), ("rljax_64", "rejax_64"),
+                           ("products_only", "purejaxql"), ("products_only_64", "rejax_64"),
+                           ("products_only", "rljax"), ("products_only_64", "rljax_64")):
             if f"{peer}_{seeds}" in rows:
                 ratios[f"{ours}_over_{peer}_{seeds}"] = (
                     rows[f"{peer}_{seeds}"]["median_run_s"] / rows[f"{ours}_{seeds}"]["median_run_s"])

@@ -54,8 +54,9 @@ PRESETS: dict[str, dict[str, Preset]] = {
             dict(total_timesteps=98_304, num_envs=16, num_steps=32, num_minibatches=4,
                  epsilon_end=0.05, epsilon_decay_fraction=0.25, learning_rate=1e-3, q_lambda=0.9),
             f"{PUREJAXQL}/pqn_cartpole.yaml at under 100k steps: 16 x 32-step rollouts in 4 "
-            "minibatches, lr 1e-3 and lambda 0.9 (a sweep on other seeds, "
-            "results/probes/pqn_sweep_cartpole_100k_a.json)",
+            "minibatches, lr 1e-3 and lambda 0.9 (sweeps on other seeds: lambda 0.9 reached 500 "
+            "at lr 3e-4, 1e-3 and 3e-3, 0.65 did not; half the budget did not, "
+            "results/probes/pqn_sweep_cartpole_*.json)",
         ),
     },
     "Acrobot-v1": {
