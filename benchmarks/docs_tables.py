@@ -874,9 +874,26 @@ def pqn_learning(r: Results) -> Table:
                      str(cell["num_seeds"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
                      ci(cell["iqm"], cell["iqm_ci95"]), target(cell),
                      "-" if met is None else yes_no(met),
-                     f"{cell['compile_s'] + cell['run_s']:.0f}", run_label(cell["provenance"])))
+                     f"{cell['compile_s'] + cell['run_s']:.0f}", rate(cell["env_steps_per_s_all_seeds"]),
+                     run_label(cell["provenance"])))
     return Table(("env", "config", "env steps", "seeds", "mean", "worst seed", "IQM [95% CI]", "target",
-                  "met", "compile + run, s"), rows, sources, row_runs=True)
+                  "met", "compile + run, s", "env steps/s (all seeds)"), rows, sources, row_runs=True)
+
+
+@table
+def pqn_minatar_cost(r: Results) -> Table:
+    """What the MinAtar presets' full runs (their budget, 8 seeds) would take at the measured rate."""
+    from_presets = {"breakout_minatar": 5_000_000, "space_invaders_minatar": 5_000_000,
+                    "asterix_minatar": 5_000_000}
+    rows = []
+    for name, cell in r("pqn_minatar.json")["cells"].items():
+        per_s = cell["env_steps_per_s_all_seeds"]
+        full = from_presets[name] * 8
+        rows.append((cell["config"]["env_id"], f"{steps(cell['config']['total_timesteps'])} x {cell['num_seeds']}",
+                     rate(per_s), f"{full / per_s / 3600:.1f}"))
+    return Table(("env", "measured: env steps x seeds", "env steps/s (all seeds)",
+                  "5M steps x 8 seeds at that rate, hours"), rows, ("pqn_minatar.json",),
+                 blocks=tuple(c["provenance"] for c in r("pqn_minatar.json")["cells"].values()))
 
 
 PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",
@@ -900,19 +917,6 @@ def pqn_speedup(r: Results) -> Table:
     data = r("pqn_speed.json")["speed"]
     rows = [(name.replace("_over_", " over ").replace("_", " "), x(value)) for name, value in data["speedup"].items()]
     return Table(("pair (seeds)", "run-time ratio, peer / rljax"), rows, ("pqn_speed.json",),
-                 blocks=(data["provenance"],))
-
-
-@table
-def pqn_time_to_solve(r: Results) -> Table:
-    data = r("pqn_speed.json")["solve"]
-    rows = []
-    for name in ("pqn", "dqn", "ppo"):
-        row = data[name]
-        rows.append((f"`{name}.tuned(\"CartPole-v1\")`", steps(row["total_timesteps"]), f"{row['compile_s']:.1f}",
-                     f"{row['wall_s_compile_included']:.1f}", f"{row['min']:.1f}", yes_no(row["solved_every_seed"])))
-    return Table(("preset", "env steps", "compile, s", "wall, s (compile and evaluation included)",
-                  "worst seed", f"every one of {data['seeds']} seeds >= 475"), rows, ("pqn_speed.json",),
                  blocks=(data["provenance"],))
 
 

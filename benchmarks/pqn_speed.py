@@ -21,8 +21,8 @@ five-value gymnax step for the peers). Pairs:
   epochs and minibatches; its evaluation callback is replaced by one that does nothing (set on
   the created object, rejax's code unchanged), so both time training only.
 
-The floor (as benchmarks/ppo_roofline.py's): `products_only` and `products_only_64` run the
-network's matrix products alone for as many iterations (`products_only`), in the same rounds;
+The floor (as benchmarks/ppo_roofline.py's): `products_only` runs the default network's matrix
+products alone for as many iterations (`products_only`), in the same rounds;
 "speedup" gives each peer's run time over rljax's and over the floor's (the most any program
 whose time includes those products could beat the peer by).
 
@@ -273,8 +273,7 @@ def speed(args) -> dict:
     small = dataclasses.replace(config, hidden_sizes=(64, 64))
     functions = {"rljax": (lambda key: pqn.train(key, config)[0].params, "new"),
                  "rljax_64": (lambda key: pqn.train(key, small)[0].params, "new"),
-                 "products_only": (products_only(config), "new"),
-                 "products_only_64": (products_only(small), "new")}
+                 "products_only": (products_only(config), "new")}
     stubbed = []
     if args.purejaxql:
         module, stubbed = load_purejaxql(args.purejaxql)
@@ -306,8 +305,7 @@ def speed(args) -> dict:
     ratios = {}
     for seeds in (1, args.seeds):
         for ours, peer in (("rljax", "purejaxql"), ("rljax_64", "rejax_64"),
-                           ("products_only", "purejaxql"), ("products_only_64", "rejax_64"),
-                           ("products_only", "rljax"), ("products_only_64", "rljax_64")):
+                           ("products_only", "purejaxql"), ("products_only", "rljax")):
             if f"{peer}_{seeds}" in rows:
                 ratios[f"{ours}_over_{peer}_{seeds}"] = (
                     rows[f"{peer}_{seeds}"]["median_run_s"] / rows[f"{ours}_{seeds}"]["median_run_s"])
