@@ -874,7 +874,7 @@ def pqn_learning(r: Results) -> Table:
                      str(cell["num_seeds"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
                      ci(cell["iqm"], cell["iqm_ci95"]), target(cell),
                      "-" if met is None else yes_no(met),
-                     f"{cell['compile_s'] + cell['run_s']:.0f}", rate(cell["env_steps_per_s_all_seeds"]),
+                     f"{cell['compile_s'] + cell['run_s']:.0f}", f"{cell['env_steps_per_s_all_seeds']:,.0f}",
                      run_label(cell["provenance"])))
     return Table(("env", "config", "env steps", "seeds", "mean", "worst seed", "IQM [95% CI]", "target",
                   "met", "compile + run, s", "env steps/s (all seeds)"), rows, sources, row_runs=True)
@@ -890,7 +890,7 @@ def pqn_minatar_cost(r: Results) -> Table:
         per_s = cell["env_steps_per_s_all_seeds"]
         full = from_presets[name] * 8
         rows.append((cell["config"]["env_id"], f"{steps(cell['config']['total_timesteps'])} x {cell['num_seeds']}",
-                     rate(per_s), f"{full / per_s / 3600:.1f}"))
+                     f"{per_s:,.0f}", f"{full / per_s / 3600:.1f}"))
     return Table(("env", "measured: env steps x seeds", "env steps/s (all seeds)",
                   "5M steps x 8 seeds at that rate, hours"), rows, ("pqn_minatar.json",),
                  blocks=tuple(c["provenance"] for c in r("pqn_minatar.json")["cells"].values()))

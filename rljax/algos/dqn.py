@@ -67,7 +67,7 @@ class Config:
 
     ALGORITHM = "DQN"
     ACTION_SPACES = ("Discrete",)  # argmax over a finite set of actions
-    OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLP
+    OBSERVATION_SPACES = ("Box",)  # images [H, W, C] through the CNN torso, others flattened
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
     total_timesteps: int = static(

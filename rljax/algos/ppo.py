@@ -51,7 +51,7 @@ class Config:
 
     ALGORITHM = "PPO"
     ACTION_SPACES = ("Discrete", "Box")  # categorical or Gaussian head
-    OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
+    OBSERVATION_SPACES = ("Box",)  # images [H, W, C] through the CNN torsos, others flattened
 
     env_id: str = static("CartPole-v1", "environment id for rljax.make")
     total_timesteps: int = static(
