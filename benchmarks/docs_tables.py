@@ -897,6 +897,7 @@ def pqn_minatar_cost(r: Results) -> Table:
 
 
 PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",
+                "products_only": "the 256-256 network's products alone (the floor)",
                 "rljax_64": "rljax PQN, 64-64", "rejax_64": "rejax 0.1.3 PQN, 64-64"}
 
 
@@ -907,7 +908,7 @@ def pqn_speed(r: Results) -> Table:
     for name, row in data["rows"].items():
         program, _, seeds_ = name.rpartition("_")
         rows.append((PQN_PROGRAMS.get(program, program), seeds_, f"{row['median_run_s']:.2f}",
-                     rate(row["env_steps_per_s"]), f"{row['compile_s']:.1f}"))
+                     f"{row['env_steps_per_s']:,.0f}", f"{row['compile_s']:.1f}"))
     return Table(("program", "seeds", "median run, s", "env steps/s (all seeds)", "compile, s"), rows,
                  ("pqn_speed.json",), blocks=(data["provenance"],))
 
@@ -916,7 +917,7 @@ def pqn_speed(r: Results) -> Table:
 def pqn_speedup(r: Results) -> Table:
     data = r("pqn_speed.json")["speed"]
     rows = [(name.replace("_over_", " over ").replace("_", " "), x(value)) for name, value in data["speedup"].items()]
-    return Table(("pair (seeds)", "run-time ratio, peer / rljax"), rows, ("pqn_speed.json",),
+    return Table(("X over Y (seeds)", "Y's median run time over X's"), rows, ("pqn_speed.json",),
                  blocks=(data["provenance"],))
 
 
