@@ -18,15 +18,14 @@ ZOO = "rl-baselines3-zoo hyperparams"
 # keep: the notes' REINFORCE (8 episodes per update, no entropy bonus, pure Monte-Carlo returns).
 REINFORCE_EARLIER_DEFAULTS = dict(num_envs=8, ent_coef=0.0, bootstrap_truncation=False)
 
-PUREJAXQL = "purejaxql (github.com/mttga/purejaxql, 47af6d7) purejaxql/config/alg"
 # purejaxql's pqn_minatar.yaml (written for Asterix, run for every MinAtar game) at 5M of its 10M
 # steps: epsilon decays over its first 1M steps (0.2 of 5M; its 0.1 of 10M); its input scaling by
 # 1/255 is left out (the torso's LayerNorm makes the scale of an image all but irrelevant).
 PQN_MINATAR = dict(total_timesteps=5_000_000, num_envs=128, num_steps=32, update_epochs=2,
                    num_minibatches=32, learning_rate=5e-4, q_lambda=0.65, epsilon_end=0.05,
                    epsilon_decay_fraction=0.2, reward_scale=1.0, hidden_sizes=(128,))
-PQN_MINATAR_SOURCE = (f"{PUREJAXQL}/pqn_minatar.yaml at 5M of its 10M steps, epsilon over its "
-                      "first 1M; its conv 16 + dense 128 network")
+PQN_MINATAR_SOURCE = ("purejaxql's (github.com/mttga/purejaxql, 47af6d7) pqn_minatar.yaml at 5M of "
+                      "its 10M steps, epsilon over its first 1M; its conv 16 + dense 128 network")
 
 PRESETS: dict[str, dict[str, Preset]] = {
     "CartPole-v1": {
@@ -53,10 +52,8 @@ PRESETS: dict[str, dict[str, Preset]] = {
         "pqn": Preset(
             dict(total_timesteps=98_304, num_envs=16, num_steps=32, num_minibatches=4,
                  epsilon_end=0.05, epsilon_decay_fraction=0.25, learning_rate=1e-3, q_lambda=0.9),
-            f"{PUREJAXQL}/pqn_cartpole.yaml at under 100k steps: 16 x 32-step rollouts in 4 "
-            "minibatches, lr 1e-3 and lambda 0.9 (sweeps on other seeds: lambda 0.9 reached 500 "
-            "at lr 3e-4, 1e-3 and 3e-3, 0.65 did not; half the budget did not, "
-            "results/probes/pqn_sweep_cartpole_*.json)",
+            "purejaxql's pqn_cartpole.yaml in 98k steps: 16 x 32-step rollouts, 4 minibatches, lr "
+            "1e-3, lambda 0.9 (sweeps on other seeds, results/probes/pqn_sweep_*.json)",
         ),
     },
     "Acrobot-v1": {
