@@ -38,7 +38,7 @@ CELLS = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.pqn", description=__doc__.split("\n")[0])
     parser.add_argument("--cells", nargs="+", choices=list(CELLS), default=list(CELLS))
     parser.add_argument("--seeds", type=int, default=8)
     parser.add_argument("--eval-episodes", type=int, default=100)

@@ -25,7 +25,8 @@ from rljax.runtime import sweep
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.pqn_sweep",
+                                     description=__doc__.split("\n")[0])
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--name", required=True)
     parser.add_argument("--set", nargs="*", default=[])
