@@ -252,6 +252,7 @@ def readme_algorithms(r: Results) -> Table:
     reinforce = r("reinforce_CartPole-v1.json")["runs"]
     dqn = r("dqn_CartPole-v1.json")
     q = r("q_learning.json")["results"]["4x4"]
+    pqn = r("pqn_learning.json")["cells"]["cartpole_default"]
     dqn_seeds = dqn["rljax"]["eval_returns_per_seed_mean"]["per_run"]
     rows = [
         ("PPO (clip, KL penalty, none)", "`rljax.ppo`", "Discrete, Box",
@@ -268,6 +269,10 @@ def readme_algorithms(r: Results) -> Table:
          f"({sum(v >= 500 for v in dqn_seeds)}/{len(dqn_seeds)} seeds at 500), "
          f"{steps(dqn['config']['total_timesteps'])} steps",
          "[DQN](docs/algorithms/dqn.md)"),
+        ("PQN (Q(lambda), LayerNorm, no replay or target network)", "`rljax.pqn`", "Discrete",
+         f"CartPole-v1 {pqn['mean']:.1f} (worst seed {pqn['min']:.1f}), "
+         f"{steps(pqn['config']['total_timesteps'])} steps",
+         "[PQN](docs/algorithms/pqn.md)"),
         ("tabular Q-learning", "`rljax.q_learning`", "Discrete (and Discrete observations)",
          f"FrozenLake-v1 4x4 slippery: greedy P(goal) {mean(q['learned_success_exact']):.3f} "
          f"(Q*'s policy: {q['optimal_policy_success_exact']:.3f})",
@@ -275,7 +280,7 @@ def readme_algorithms(r: Results) -> Table:
     ]
     return Table(("algorithm", "module", "action spaces", "at its defaults (8 seeds, greedy)", "page"),
                  rows, ("ppo_CartPole-v1.json", "reinforce_CartPole-v1.json",
-                        "dqn_CartPole-v1.json", "q_learning.json"))
+                        "dqn_CartPole-v1.json", "pqn_learning.json", "q_learning.json"))
 
 
 @table
@@ -861,6 +866,88 @@ def defaults_reinforce(r: Results) -> Table:
 @table
 def defaults_dqn(r: Results) -> Table:
     return _defaults(r, "dqn/CartPole-v1")
+
+
+# ---------------------------------------------------------------------------------------------
+# docs/algorithms/pqn.md
+# ---------------------------------------------------------------------------------------------
+
+PQN_CELLS = {"cartpole_default": "defaults", "acrobot_default": "defaults",
+             "cartpole_tuned": "`pqn.tuned`", "breakout_minatar": "`pqn.tuned`",
+             "space_invaders_minatar": "`pqn.tuned`", "asterix_minatar": "`pqn.tuned`"}
+
+
+@table
+def defaults_pqn(r: Results) -> Table:
+    """PQN's defaults: the config its CartPole-v1 learning cell ran, two fields a row."""
+    cell = r("pqn_learning.json")["cells"]["cartpole_default"]
+    items = [(f"`{k}`", _value(v)) for k, v in cell["config"].items() if k != "env_id"]
+    items += [("", "")] * (len(items) % 2)
+    half = len(items) // 2
+    rows = [(*items[i], *items[half + i]) for i in range(half)]
+    return Table(("field", "default", "field", "default"), rows, ("pqn_learning.json",),
+                 blocks=(cell["provenance"],))
+
+
+PQN_LEARNING_FILES = ("pqn_learning.json", "pqn_tuned.json", "pqn_minatar.json")
+
+
+@table
+def pqn_learning(r: Results) -> Table:
+    rows = []
+    sources = tuple(name for name in PQN_LEARNING_FILES if r.path(name).is_file())
+    for name, cell in ((n, c) for source in sources for n, c in r(source)["cells"].items()):
+        config = cell["config"]
+        met = cell["meets_target"]
+        rows.append((config["env_id"], PQN_CELLS.get(name, name), steps(config["total_timesteps"]),
+                     str(cell["num_seeds"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
+                     ci(cell["iqm"], cell["iqm_ci95"]), target(cell),
+                     "-" if met is None else yes_no(met),
+                     f"{cell['compile_s'] + cell['run_s']:.0f}", f"{cell['env_steps_per_s_all_seeds']:,.0f}",
+                     run_label(cell["provenance"])))
+    return Table(("env", "config", "env steps", "seeds", "mean", "worst seed", "IQM [95% CI]", "target",
+                  "met", "compile + run, s", "env steps/s (all seeds)"), rows, sources, row_runs=True)
+
+
+@table
+def pqn_minatar_cost(r: Results) -> Table:
+    """What the MinAtar presets' full runs (their budget, 8 seeds) would take at the measured rate."""
+    from_presets = {"breakout_minatar": 5_000_000, "space_invaders_minatar": 5_000_000,
+                    "asterix_minatar": 5_000_000}
+    rows = []
+    for name, cell in r("pqn_minatar.json")["cells"].items():
+        per_s = cell["env_steps_per_s_all_seeds"]
+        full = from_presets[name] * 8
+        rows.append((cell["config"]["env_id"], f"{steps(cell['config']['total_timesteps'])} x {cell['num_seeds']}",
+                     f"{per_s:,.0f}", f"{full / per_s / 3600:.1f}"))
+    return Table(("env", "measured: env steps x seeds", "env steps/s (all seeds)",
+                  "5M steps x 8 seeds at that rate, hours"), rows, ("pqn_minatar.json",),
+                 blocks=tuple(c["provenance"] for c in r("pqn_minatar.json")["cells"].values()))
+
+
+PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",
+                "products_only": "the 256-256 network's products alone (the floor)",
+                "rljax_64": "rljax PQN, 64-64", "rejax_64": "rejax 0.1.3 PQN, 64-64"}
+
+
+@table
+def pqn_speed(r: Results) -> Table:
+    data = r("pqn_speed.json")["speed"]
+    rows = []
+    for name, row in data["rows"].items():
+        program, _, seeds_ = name.rpartition("_")
+        rows.append((PQN_PROGRAMS.get(program, program), seeds_, f"{row['median_run_s']:.2f}",
+                     f"{row['env_steps_per_s']:,.0f}", f"{row['compile_s']:.1f}"))
+    return Table(("program", "seeds", "median run, s", "env steps/s (all seeds)", "compile, s"), rows,
+                 ("pqn_speed.json",), blocks=(data["provenance"],))
+
+
+@table
+def pqn_speedup(r: Results) -> Table:
+    data = r("pqn_speed.json")["speed"]
+    rows = [(name.replace("_over_", " over ").replace("_", " "), x(value)) for name, value in data["speedup"].items()]
+    return Table(("X over Y (seeds)", "Y's median run time over X's"), rows, ("pqn_speed.json",),
+                 blocks=(data["provenance"],))
 
 
 # ---------------------------------------------------------------------------------------------
