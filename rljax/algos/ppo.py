@@ -21,8 +21,9 @@ import optax
 
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
-from rljax.core import algorithm
+from rljax.core import algorithm, normalize
 from rljax.core.config import (
+    BOOL,
     HALF_OPEN_UNIT,
     HIDDEN_SIZES,
     NON_NEGATIVE,
@@ -76,6 +77,8 @@ class Config:
         1.0, "rewards are multiplied by this for learning (Brax's reward_scaling; metrics and "
         "evaluation see the env's rewards), > 0", positive_number
     )
+    normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)
+    normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)
     learning_rate: float = leaf(2.5e-4, "Adam step size (initial value when annealed)", POSITIVE)
     gamma: float = leaf(0.99, "discount, in (0, 1]", HALF_OPEN_UNIT)
     gae_lambda: float = leaf(0.95, "GAE lambda, in [0, 1]", UNIT_INTERVAL)
@@ -134,6 +137,7 @@ class TrainState:
     diverged: jax.Array  # bool: a non-finite loss, gradient or parameter was seen
     last_return: jax.Array  # float: mean return of the latest completed episodes
     last_length: jax.Array  # float: their mean length
+    normalizer: normalize.Normalizer  # running obs/return statistics (None where off)
 
 
 class Batch(NamedTuple):
@@ -299,18 +303,28 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         runner=init_runner(env_key, parts.env, parts.env_params, config.num_envs),
         rng=run_key,
         kl_beta=jnp.asarray(config.kl_beta_init, jnp.result_type(float)),
+        normalizer=normalize.init(
+            config.normalize_observations, config.normalize_rewards, obs_shape, config.num_envs
+        ),
         **algorithm.bookkeeping(),
     )
 
 
 def collect(
-    key: jax.Array, params: Any, runner: EnvRunner, config: Config, parts: Parts
+    key: jax.Array,
+    params: Any,
+    runner: EnvRunner,
+    config: Config,
+    parts: Parts,
+    normalizer: normalize.Normalizer = normalize.Normalizer(None, None),
 ) -> tuple[EnvRunner, Transition, Any, jax.Array, jax.Array]:
     """Roll out the current policy and compute GAE.
 
     Returns (runner, transitions [T, N], completed episodes [T, N], advantages [T, N],
     targets [T, N]). V(next observation) is one batched critic pass over all T·N final
-    observations, so a truncated step's target is r + gamma·V(final observation).
+    observations, so a truncated step's target is r + gamma·V(final observation). The
+    networks see observations normalised by `normalizer` and GAE its scaled rewards; the
+    transitions keep the env's raw observations and rewards.
     """
     network, head = parts.network, parts.head
 
@@ -320,7 +334,7 @@ def collect(
         return head.noise(step_key, (config.num_envs,), dtype)
 
     def policy(params, obs, noise):
-        dist, value = network.apply(params, obs)
+        dist, value = network.apply(params, normalize.observations(normalizer, obs))
         action = head.sample_from_noise(dist, noise)
         extras = {"log_prob": head.log_prob(dist, action), "value": value}
         if config.objective == "kl_penalty":  # the exact KL needs pi_old's whole distribution
@@ -331,8 +345,10 @@ def collect(
         key, runner, policy, params, parts.env, parts.env_params, config.num_steps, head.to_env,
         policy_noise,
     )
-    next_values = network.apply(params, transitions.next_obs, method=ActorCritic.value)
-    rewards = transitions.reward
+    next_values = network.apply(
+        params, normalize.observations(normalizer, transitions.next_obs), method=ActorCritic.value
+    )
+    rewards = normalize.rewards(normalizer, transitions.reward)
     if config.reward_scale != 1.0:  # static: the default program has no extra multiply
         rewards = rewards * jnp.asarray(config.reward_scale, rewards.dtype)
     advantages, targets = gae(
@@ -398,9 +414,10 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     """One PPO iteration; returns the new state and this iteration's scalar metrics."""
     rng, rollout_key, update_key = jax.random.split(state.rng, 3)
     runner, transitions, completed, advantages, targets = collect(
-        rollout_key, state.params, state.runner, config, parts
+        rollout_key, state.params, state.runner, config, parts, state.normalizer
     )
     batch = flatten_batch(transitions, advantages, targets)
+    batch = batch._replace(obs=normalize.observations(state.normalizer, batch.obs))
     lr = linear_decay(config.learning_rate, state.iteration, config.num_iterations, config.anneal_lr)
     learner, losses = update(
         update_key,
@@ -425,6 +442,10 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     episode_return, episode_length = mean_completed(
         completed, state.last_return, state.last_length
     )
+    normalizer = normalize.update(
+        state.normalizer, transitions.obs, transitions.reward,
+        jnp.logical_or(transitions.terminated, transitions.truncated), config.gamma,
+    )
     iteration = state.iteration + 1
     metrics = {
         "env_steps": iteration * config.steps_per_iteration,
@@ -439,6 +460,7 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     new_state = state.replace(
         params=params, opt_state=opt_state, runner=runner, rng=rng, iteration=iteration,
         kl_beta=kl_beta, diverged=diverged, last_return=episode_return, last_length=episode_length,
+        normalizer=normalizer,
     )
     return new_state, metrics
 
@@ -465,9 +487,11 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     """Env actions for observations [N, ...]: int32[N] (Discrete) or float[N, d] (Box).
 
     Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
-    clipped to the bounds, as in training.
+    clipped to the bounds, as in training. Observations are normalised by the state's frozen
+    statistics (`normalize_observations`).
     """
     parts = make_parts(config)
+    obs = normalize.observations(state.normalizer, obs)
     dist = parts.network.apply(state.params, obs, method=ActorCritic.distribution)
     return parts.head.act(key, dist, greedy)
 

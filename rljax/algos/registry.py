@@ -77,6 +77,7 @@ def check_env_id(config: Any) -> None:
         raise ValueError(
             f"{name}.env_id = {config.env_id!r} is invalid: not a known "
             "environment id; rljax provides " + ", ".join(repr(i) for i in envs.known_ids())
+            + ", with the brax extra " + ", ".join(repr(i) for i in envs.brax_ids())
             + " and gymnax's registry the rest"
         )
     if not hasattr(type(config), "ACTION_SPACES"):

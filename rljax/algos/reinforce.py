@@ -56,7 +56,7 @@ import optax
 from rljax.envs import make
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
-from rljax.core import algorithm
+from rljax.core import algorithm, normalize
 from rljax.core.config import (
     BOOL,
     HALF_OPEN_UNIT,
@@ -118,6 +118,8 @@ class Config:
         " (plain REINFORCE has no V and never bootstraps)",
         BOOL,
     )
+    normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)
+    normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)
     ent_coef: float = leaf(
         0.01, "entropy bonus per real step, in the surrogate's units (PPO's ent_coef scale), >= 0",
         NON_NEGATIVE,
@@ -170,6 +172,7 @@ class TrainState:
     diverged: jax.Array  # bool[]: a non-finite loss, gradient or parameter was seen
     last_return: jax.Array  # float[]: mean return of the last update's episodes
     last_length: jax.Array  # float[]: their mean length
+    normalizer: normalize.Normalizer  # running obs/return statistics (None where off)
 
 
 def _networks(
@@ -223,6 +226,9 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         value_opt_state=value_opt_state,
         rng=rng,
         env_steps=jnp.zeros((), jnp.int32),
+        normalizer=normalize.init(
+            config.normalize_observations, config.normalize_rewards, obs_shape, config.num_envs
+        ),
         **algorithm.bookkeeping(),
     )
 
@@ -279,14 +285,23 @@ class Episodes(NamedTuple):
 
 
 def collect_episodes(
-    key: jax.Array, config: Config, policy_params: Any, env: Any, env_params: Any
+    key: jax.Array,
+    config: Config,
+    policy_params: Any,
+    env: Any,
+    env_params: Any,
+    normalizer: normalize.Normalizer = normalize.Normalizer(None, None),
 ) -> Episodes:
-    """Reset N envs and play one whole episode each under the policy (a T-step `lax.scan`)."""
+    """Reset N envs and play one whole episode each under the policy (a T-step `lax.scan`).
+
+    The policy sees observations normalised by `normalizer`, and the returns-to-go are of its
+    scaled rewards; the other fields keep the env's raw observations and rewards.
+    """
     head, policy_net, _ = _networks(config, env, env_params)
     reset_key, rollout_key = jax.random.split(key)
 
     def act(params, obs, key):
-        return head.sample(key, policy_net.apply(params, obs)), None
+        return head.sample(key, policy_net.apply(params, normalize.observations(normalizer, obs))), None
 
     runner = init_runner(reset_key, env, env_params, config.num_envs)
     _, batch, completed = rollout(
@@ -302,7 +317,7 @@ def collect_episodes(
     mask = alive_mask(batch.terminated, batch.truncated)
     # Pure Monte-Carlo: zeros for next_values, so neither termination nor the cut bootstraps.
     returns = discounted_returns(
-        batch.reward, batch.terminated, batch.truncated, jnp.zeros_like(batch.reward), config.gamma
+        normalize.rewards(normalizer, batch.reward), batch.terminated, batch.truncated, jnp.zeros_like(batch.reward), config.gamma
     )
     ended = jnp.logical_and(mask, completed.done)  # the episode's last step
     return Episodes(
@@ -396,7 +411,18 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     env, env_params = parts.env, parts.env_params
     policy_opt, value_opt = parts.policy_optimizer, parts.value_optimizer
     rng, episodes_key = jax.random.split(state.rng)
-    batch = collect_episodes(episodes_key, config, state.params["policy"], env, env_params)
+    batch = collect_episodes(
+        episodes_key, config, state.params["policy"], env, env_params, state.normalizer
+    )
+    # Every update plays fresh episodes: the running returns start at 0 and only real steps count.
+    normalizer = normalize.update(
+        normalize.restart_returns(state.normalizer), batch.obs, batch.reward,
+        jnp.logical_not(batch.mask), config.gamma, batch.mask,
+    )
+    batch = batch._replace(
+        obs=normalize.observations(state.normalizer, batch.obs),
+        final_obs=normalize.observations(state.normalizer, batch.final_obs),
+    )
     real_steps = jnp.sum(batch.episode_length).astype(jnp.int32)
     grads = loss_gradients(state.params, batch, config, env, env_params)
     updates, opt_state = policy_opt.update(
@@ -433,6 +459,7 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         diverged=diverged,
         last_return=mean_return,
         last_length=mean_length,
+        normalizer=normalize.restart_returns(normalizer),
     )
     metrics = {
         "env_steps": env_steps,
@@ -470,9 +497,11 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     """Env actions for observations [N, ...]: int32[N] (Discrete) or float[N, d] (Box).
 
     Greedy: the most probable action (a Gaussian's mean); else sampled. A Box action is
-    clipped to the bounds, as in training.
+    clipped to the bounds, as in training. Observations are normalised by the state's frozen
+    statistics (`normalize_observations`).
     """
     parts = make_parts(config)
+    obs = normalize.observations(state.normalizer, obs)
     return parts.head.act(key, parts.policy.apply(state.params["policy"], obs), greedy)
 
 

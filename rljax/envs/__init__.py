@@ -1,9 +1,11 @@
-"""Pure-JAX environments (gymnax 1.0 API) and `make`, which falls back to gymnax's registry."""
+"""Pure-JAX environments (gymnax 1.0 API) and `make`, which falls back to gymnax's registry;
+"brax/<name>" ids are Brax's environments (`rljax.envs.brax`, the extra `rljax[brax]`)."""
 
 from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
+from rljax.envs import brax as _brax_ids  # imports brax itself only when a Brax env is made
 from rljax.envs.acrobot import Acrobot
 from rljax.envs.cartpole import CartPole
 from rljax.envs.continuous_mountain_car import ContinuousMountainCar
@@ -31,16 +33,25 @@ def known_ids() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
+def brax_ids() -> tuple[str, ...]:
+    """The "brax/<name>" ids `make` knows (Brax's environments, with the extra `rljax[brax]`)."""
+    return _brax_ids.IDS
+
+
 def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
     """`(env, default_params)` for `env_id`; ids rljax does not own go to `gymnax.make`.
 
-    Raises ValueError naming rljax's ids when neither rljax nor gymnax knows `env_id`.
+    "brax/<name>" ids make a Brax env (`rljax.envs.brax.make`; ImportError naming the extra
+    where brax is not installed). Raises ValueError naming rljax's and the Brax ids when
+    neither rljax, Brax nor gymnax knows `env_id`.
     """
     if not isinstance(env_id, str):
         raise TypeError(f"env_id must be a string, got {type(env_id).__name__}")
     if env_id in _REGISTRY:
         env = _REGISTRY[env_id](**env_kwargs)
         return env, env.default_params
+    if env_id.startswith(_brax_ids.PREFIX):
+        return _brax_ids.make(env_id, **env_kwargs)
     import gymnax
 
     try:
@@ -49,6 +60,8 @@ def make(env_id: str, **env_kwargs: Any) -> tuple[Any, Any]:
         raise ValueError(
             f"unknown environment id {env_id!r}: rljax provides "
             + ", ".join(repr(i) for i in _REGISTRY)
+            + "; with the brax extra, "
+            + ", ".join(repr(i) for i in _brax_ids.IDS)
             + "; other ids must be registered in gymnax"
         ) from None
 
@@ -76,7 +89,7 @@ def make_env_info(env_id: str, **env_kwargs: Any) -> EnvInfo:
 
 def is_known(env_id: str) -> bool:
     """Whether `make(env_id)` would succeed (rljax's ids or gymnax's registry)."""
-    if env_id in _REGISTRY:
+    if env_id in _REGISTRY or env_id in _brax_ids.IDS:
         return True
     import gymnax
 
@@ -95,5 +108,6 @@ __all__ = [
     "make_env_info",
     "register",
     "known_ids",
+    "brax_ids",
     "is_known",
 ]

@@ -1,0 +1,233 @@
+"""Running normalisation (rljax.core.normalize, issue 37): the statistics against numpy over the
+same stream, through an algorithm's iterations, across a chunk boundary and a checkpoint resume;
+acting and evaluation with the frozen statistics; the Config fields that switch it on."""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import probe_envs  # noqa: F401  (registers the Probe-* environments)
+from rljax.algos import ppo, reinforce
+from rljax.core import normalize
+from rljax.runtime import checkpoint
+
+PRIOR = 1e-4  # SB3's pseudo-count of a prior observation with mean 0 and variance 1
+
+
+def stream_moments(stream: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Mean and variance of `stream` [n, *shape] joined with SB3's prior (count 1e-4, mean 0,
+    var 1), from the definition: mean = sum x / (n + c), var = (c (1 + m^2) + sum (x - m)^2) / (n + c)."""
+    stream = np.asarray(stream, np.float64)
+    n = stream.shape[0]
+    mean = stream.sum(0) / (n + PRIOR)
+    var = (PRIOR * (1.0 + mean**2) + np.square(stream - mean).sum(0)) / (n + PRIOR)
+    return mean, var, n + PRIOR
+
+
+def numpy_running_returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> np.ndarray:
+    """VecNormalize's per-env discounted return at every step [T, N], a loop over steps."""
+    ret = np.zeros(rewards.shape[1])
+    out = []
+    for r, d in zip(rewards, dones):
+        ret = gamma * ret + r
+        out.append(ret.copy())
+        ret[d] = 0.0
+    return np.stack(out)
+
+
+def test_merged_batches_are_the_mean_and_variance_of_the_whole_stream():
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(3.0, 2.0, size=(7, 3, 2)) for _ in range(4)]
+    masks = [rng.random((7, 3)) < 0.6 for _ in range(4)]
+    stats = normalize.running_mean_std((2,))
+    masked = normalize.running_mean_std((2,))
+    for batch, mask in zip(batches, masks):
+        stats = normalize.merge(stats, jnp.asarray(batch, jnp.float32))
+        masked = normalize.merge(masked, jnp.asarray(batch, jnp.float32), jnp.asarray(mask))
+    whole = np.concatenate([b.reshape(-1, 2) for b in batches])
+    mean, var, count = stream_moments(whole)
+    chex.assert_trees_all_close(tuple(stats), (mean, var, count), rtol=1e-5)
+    # and (the prior's weight is 1e-4 / 84) numpy's own mean and variance
+    chex.assert_trees_all_close((stats.mean, stats.var), (whole.mean(0), whole.var(0)), rtol=1e-5)
+    kept = np.concatenate([b[m] for b, m in zip(batches, masks)])
+    chex.assert_trees_all_close(tuple(masked), stream_moments(kept), rtol=1e-5)
+
+
+def test_standardize_clips_at_ten_standard_deviations():
+    stats = normalize.RunningMeanStd(jnp.array([1.0, -2.0]), jnp.array([4.0, 0.25]), jnp.array(5.0))
+    x = jnp.array([[2.0, -2.0], [100.0, -100.0]])
+    expected = np.array([[0.5, 0.0], [10.0, -10.0]])  # (x - mean) / sqrt(var), clipped to 10
+    chex.assert_trees_all_close(normalize.standardize(stats, x), expected, rtol=1e-6)
+
+
+def small_ppo(**fields) -> ppo.Config:
+    base = dict(env_id="CartPole-v1", num_envs=3, num_steps=16, num_minibatches=2, update_epochs=1,
+                total_timesteps=3 * 16 * 5, actor_hidden=(8,), critic_hidden=(8,), gamma=0.9,
+                normalize_observations=True, normalize_rewards=True)
+    return ppo.Config(**{**base, **fields})
+
+
+def test_ppo_statistics_are_those_of_every_observation_and_return_it_acted_on():
+    """Three iterations, the stream rebuilt with iterate's own keys: the observation statistics
+    are numpy's moments of all 3 x 16 x 3 observations, the return statistics those of the
+    running discounted returns, which carry across iterations and reset at episode ends."""
+    config = small_ppo()
+    parts = ppo.make_parts(config)
+    state = ppo.init(jax.random.key(0), config)
+    step = jax.jit(lambda s: ppo.iterate(s, config, parts))
+    observations, rewards, dones = [], [], []
+    for _ in range(3):
+        _, rollout_key, _ = jax.random.split(state.rng, 3)
+        _, transitions, _, _, _ = ppo.collect(
+            rollout_key, state.params, state.runner, config, parts, state.normalizer
+        )
+        observations.append(np.asarray(transitions.obs))
+        rewards.append(np.asarray(transitions.reward))
+        dones.append(np.asarray(transitions.terminated | transitions.truncated))
+        state, _ = step(state)
+    obs = np.concatenate(observations).reshape(-1, 4)
+    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(obs), rtol=1e-4)
+    returns = numpy_running_returns(np.concatenate(rewards), np.concatenate(dones), 0.9)
+    assert np.concatenate(dones).any()  # the resets were exercised
+    chex.assert_trees_all_close(
+        tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4
+    )
+    final = returns[-1] * ~np.concatenate(dones)[-1]
+    chex.assert_trees_all_close(state.normalizer.returns.returns, final, rtol=1e-5)
+
+
+def test_the_statistics_continue_across_a_chunk_boundary_and_a_checkpoint_resume(tmp_path):
+    """2 + 3 iterations, with a save and load between, give bitwise the state of 5 in one go."""
+    config = small_ppo()
+    run = jax.jit(ppo.run, static_argnums=(1, 2))
+    state = ppo.init(jax.random.key(1), config)
+    whole, _ = run(state, config, 5)
+    first, _ = run(state, config, 2)
+    path = checkpoint.save(tmp_path / "run.ckpt", "ppo", config, first)
+    loaded = checkpoint.load(path, config).state
+    chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
+    resumed, _ = run(loaded, config, 3)
+    chex.assert_trees_all_equal(resumed.normalizer, whole.normalizer)
+    chex.assert_trees_all_equal(resumed.params, whole.params)
+    assert float(whole.normalizer.obs.count) == pytest.approx(5 * 16 * 3 + PRIOR)
+
+
+def test_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them():
+    """act(obs) under the state's statistics = act, without normalisation, of numpy's
+    clip((obs - mean) / sqrt(var + 1e-8), -10, 10); moving the statistics changes the greedy
+    actions and the evaluation returns; evaluating leaves the statistics where they were."""
+    config = small_ppo(normalize_rewards=False)
+    state, _ = jax.jit(ppo.train, static_argnums=1)(jax.random.key(2), config)
+    stats = state.normalizer.obs
+    obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
+    expected_input = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    plain_config = small_ppo(normalize_observations=False, normalize_rewards=False)
+    plain_state = state.replace(normalizer=normalize.Normalizer(None, None))
+    key = jax.random.key(4)
+    chex.assert_trees_all_equal(
+        ppo.act(config, state, obs, key),
+        ppo.act(plain_config, plain_state, jnp.asarray(expected_input, obs.dtype), key),
+    )
+    # stats centred far from the data: every input clips, so the greedy actions change
+    shifted = state.replace(normalizer=normalize.Normalizer(stats._replace(mean=stats.mean + 5.0), None))
+    assert np.any(np.asarray(ppo.act(config, shifted, obs, key)) != np.asarray(ppo.act(config, state, obs, key)))
+    before = jax.tree.map(np.asarray, state.normalizer)
+    returns = jax.jit(ppo.evaluate, static_argnums=(1, 3))(jax.random.key(5), config, state, 8)
+    shifted_returns = jax.jit(ppo.evaluate, static_argnums=(1, 3))(jax.random.key(5), config, shifted, 8)
+    assert not np.array_equal(np.asarray(returns), np.asarray(shifted_returns))
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, state.normalizer), before)
+
+
+def test_normalize_rewards_divides_the_rewards_gae_sees_by_the_return_std_and_clips_at_ten():
+    """Probe-ConstantReward: reward 1 and an episode end at every step, so each target is the
+    scaled reward: 1 / sqrt(4 + 1e-8) = 0.5 at return variance 4, and min(1 / 0.01, 10) = 10 at
+    variance 1e-4; the transitions keep the env's reward 1."""
+    config = ppo.Config(env_id="Probe-ConstantReward-v0", num_envs=2, num_steps=4, num_minibatches=1,
+                        update_epochs=1, total_timesteps=8, actor_hidden=(4,), critic_hidden=(4,),
+                        normalize_rewards=True)
+    parts = ppo.make_parts(config)
+    state = ppo.init(jax.random.key(0), config)
+    for var, target in ((4.0, 0.5), (1e-4, 10.0)):
+        returns = state.normalizer.returns
+        normalizer = normalize.Normalizer(None, returns._replace(stats=returns.stats._replace(var=jnp.asarray(var))))
+        _, transitions, _, _, targets = ppo.collect(
+            state.rng, state.params, state.runner, config, parts, normalizer
+        )
+        chex.assert_trees_all_close(targets, np.full((4, 2), target), rtol=1e-5)
+        chex.assert_trees_all_equal(transitions.reward, np.ones((4, 2), np.float32))
+
+
+def test_normalize_observations_feeds_the_networks_standardised_observations_in_the_rollout():
+    """The rollout's values are the critic's at numpy-standardised observations, and an
+    iteration's loss batch is standardised with the statistics the rollout used."""
+    config = small_ppo(normalize_rewards=False)
+    parts = ppo.make_parts(config)
+    state = ppo.init(jax.random.key(0), config)
+    stats = normalize.RunningMeanStd(jnp.array([0.1, -0.2, 0.03, 0.4]), jnp.array([0.01, 0.5, 2.0, 0.04]), jnp.array(10.0))
+    normalizer = normalize.Normalizer(stats, None)
+    _, transitions, _, _, _ = ppo.collect(state.rng, state.params, state.runner, config, parts, normalizer)
+    standardised = np.clip((np.asarray(transitions.obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    values = parts.network.apply(state.params, jnp.asarray(standardised, jnp.float32), method=ppo.ActorCritic.value)
+    chex.assert_trees_all_close(transitions.extras["value"], values, rtol=1e-5, atol=1e-6)
+
+
+def test_both_fields_are_off_by_default_and_leave_no_state():
+    for module in (ppo, reinforce):
+        config = module.Config()
+        assert not config.normalize_observations and not config.normalize_rewards
+        state = jax.eval_shape(module.init, jax.random.key(0), config)
+        assert jax.tree.leaves(state.normalizer) == []
+
+
+def small_reinforce(**fields) -> reinforce.Config:
+    base = dict(env_id="CartPole-v1", num_envs=3, total_timesteps=3 * 500 * 2, policy_hidden=(8,),
+                value_hidden=(8,), gamma=0.9, normalize_observations=True, normalize_rewards=True)
+    return reinforce.Config(**{**base, **fields})
+
+
+def test_reinforce_statistics_are_those_of_its_episodes_real_steps():
+    """Two updates: the observation statistics are the moments of the real (unmasked) steps'
+    observations, the return statistics of each episode's running discounted return."""
+    config = small_reinforce()
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    step = jax.jit(lambda s: reinforce.iterate(s, config, parts))
+    observations, returns = [], []
+    for _ in range(2):
+        _, key = jax.random.split(state.rng)
+        batch = reinforce.collect_episodes(key, config, state.params["policy"], parts.env, parts.env_params, state.normalizer)
+        mask = np.asarray(batch.mask)
+        observations.append(np.asarray(batch.obs)[mask])
+        running = numpy_running_returns(np.asarray(batch.reward), np.zeros_like(mask), 0.9)
+        returns.append(running[mask])
+        state, _ = step(state)
+    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(np.concatenate(observations)), rtol=1e-4)
+    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(np.concatenate(returns)), rtol=1e-4)
+
+
+def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewards():
+    """act = act without normalisation on numpy-standardised observations; the returns-to-go
+    are of rewards / sqrt(var_return + 1e-8) (CartPole's reward 1 at variance 4: 0.5 a step)."""
+    config = small_reinforce()
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    stats = normalize.RunningMeanStd(jnp.array([0.1, -0.2, 0.03, 0.4]), jnp.array([0.01, 0.5, 2.0, 0.04]), jnp.array(10.0))
+    ret = state.normalizer.returns
+    normalizer = normalize.Normalizer(stats, ret._replace(stats=ret.stats._replace(var=jnp.asarray(4.0))))
+    state = state.replace(normalizer=normalizer)
+    obs = jax.random.normal(jax.random.key(3), (16, 4)) * 0.3
+    standardised = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    plain = small_reinforce(normalize_observations=False, normalize_rewards=False)
+    key = jax.random.key(4)
+    chex.assert_trees_all_equal(
+        reinforce.act(config, state, obs, key, greedy=False),
+        reinforce.act(plain, state.replace(normalizer=normalize.Normalizer(None, None)), jnp.asarray(standardised, jnp.float32), key, greedy=False),
+    )
+    batch = reinforce.collect_episodes(jax.random.key(5), config, state.params["policy"], parts.env, parts.env_params, normalizer)
+    length = int(batch.episode_length[0])
+    expected = 0.5 * (1 - 0.9 ** np.arange(length, 0, -1)) / (1 - 0.9)  # sum of 0.5 * 0.9^k to the end
+    chex.assert_trees_all_close(batch.returns[:length, 0], expected, rtol=1e-5)
