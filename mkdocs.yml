@@ -50,6 +50,8 @@ nav:
   - Home: index.md
   - Architecture: architecture.md
   - Environments: environments.md
+  - Brax environments: brax.md
+  - Running normalisation: normalization.md
   - Algorithms:
       - PPO: algorithms/ppo.md
       - REINFORCE: algorithms/reinforce.md

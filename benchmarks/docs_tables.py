@@ -1133,6 +1133,57 @@ def problems(root: Path = ROOT, results: Results | None = None) -> list[str]:
     return found
 
 
+# ---------------------------------------------------------------------------------------------
+# docs/normalization.md and docs/brax.md (issue 37)
+# ---------------------------------------------------------------------------------------------
+
+
+def normalization_flags(config: dict) -> str:
+    on = [name for name, flag in (("observations", "normalize_observations"), ("rewards", "normalize_rewards"))
+          if config.get(flag)]
+    return " and ".join(on) if on else "none"
+
+
+@table
+def normalized_presets(r: Results) -> Table:
+    rows = []
+    for name, cell in r("presets.json")["cells"].items():
+        if normalization_flags(cell.get("config", {})) == "none":
+            continue
+        algo, env_id = name.split("/")
+        rows.append((PRESET_ROWS[algo], env_id, normalization_flags(cell["config"]),
+                     steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
+                     target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"])))
+    return Table(("preset", "env", "normalised", "budget", "mean (8 seeds)", "lowest seed", "target", "met"),
+                 rows, ("presets.json",), row_runs=True)
+
+
+def brax_results(r: Results) -> list[str]:
+    return sorted(path.name for path in r.root.glob("brax_*.json"))
+
+
+@table
+def brax_ppo(r: Results) -> Table:
+    rows = []
+    names = brax_results(r)
+    for name in names:
+        data = r(name)
+        ours = data["rljax_ppo"]
+        rows.append((data["env"], "rljax PPO", steps(data["budget_env_steps"]), str(ours["num_seeds"]),
+                     f"{ours['mean']:.1f}", f"{ours['min']:.1f}", f"{ours['compile_s']:.0f}",
+                     f"{ours['run_s']:.0f}", rate(ours["env_steps_per_s"]) + f" ({ours['num_seeds']} seeds at once)"))
+        theirs = data.get("brax_ppo")
+        if theirs:
+            final = theirs["final_eval"]
+            sps = theirs["env_steps_per_s"]
+            rows.append((data["env"], "Brax's PPO trainer", steps(data["budget_env_steps"]),
+                         str(theirs["num_seeds"]), f"{final['mean']:.1f}", f"{final['min']:.1f}", "-",
+                         f"{sum(run['wall_s'] for run in theirs['runs']):.0f} (compile included)",
+                         (rate(sps) + " (one seed)") if sps else "-"))
+    return Table(("env", "trainer", "env steps per seed", "seeds", "mean return", "lowest seed",
+                  "compile s", "run s", "env steps/s"), rows, tuple(names))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.docs_tables",
                                      description=__doc__.splitlines()[0])

@@ -138,11 +138,12 @@ def test_tuned_refusals_are_these_messages():
 ZOO_PPO = {
     "CartPole-v1": (dict(n_envs=8, n_timesteps=1e5, n_steps=32, batch_size=256, gae_lambda=0.8,
                          gamma=0.98, n_epochs=20, ent_coef=0.0, learning_rate="lin_0.001"), {}),
-    "Acrobot-v1": (dict(n_envs=16, n_timesteps=1e6, n_steps=256, gae_lambda=0.94, gamma=0.99,
+    "Acrobot-v1": (dict(normalize=True, n_envs=16, n_timesteps=1e6, n_steps=256, gae_lambda=0.94, gamma=0.99,
                         n_epochs=4, ent_coef=0.0),
-                   {"learning_rate": 1e-3}),  # 1e-3 instead of 3e-4 (a sweep on other seeds)
-    "MountainCar-v0": (dict(n_envs=16, n_timesteps=1e6, n_steps=16, gae_lambda=0.98, gamma=0.99,
-                            n_epochs=4, ent_coef=0.0), {}),
+                   # 1e-3 instead of 3e-4 (a sweep on other seeds), without the zoo's VecNormalize
+                   {"learning_rate": 1e-3, "normalize_observations": False, "normalize_rewards": False}),
+    "MountainCar-v0": (dict(normalize=True, n_envs=16, n_timesteps=1e6, n_steps=16, gae_lambda=0.98,
+                            gamma=0.99, n_epochs=4, ent_coef=0.0), {}),
     "Pendulum-v1": (dict(n_envs=4, n_timesteps=1e5, n_steps=1024, gae_lambda=0.95, gamma=0.9,
                          n_epochs=10, ent_coef=0.0, learning_rate=1e-3, clip_range=0.2),
                     {"total_timesteps": 500_000}),  # 5x the zoo's budget, without gSDE
@@ -161,6 +162,9 @@ def test_ppo_presets_are_the_zoo_hyperparameters_they_cite(env_id):
         "gae_lambda": zoo["gae_lambda"], "ent_coef": zoo["ent_coef"],
         "learning_rate": float(learning_rate.removeprefix("lin_")) if annealed else learning_rate,
         "anneal_lr": annealed, "clip_eps": zoo.get("clip_range", 0.2),
+        # the zoo's `normalize: true` is SB3's VecNormalize of observations and rewards
+        "normalize_observations": zoo.get("normalize", False),
+        "normalize_rewards": zoo.get("normalize", False),
         **departures,
     }
     config = ppo.tuned(env_id)

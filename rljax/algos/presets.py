@@ -66,8 +66,9 @@ PRESETS: dict[str, dict[str, Preset]] = {
         "ppo": Preset(
             dict(total_timesteps=1_000_000, num_envs=16, num_steps=16, update_epochs=4,
                  num_minibatches=4, gamma=0.99, gae_lambda=0.98, ent_coef=0.0,
-                 learning_rate=3e-4, anneal_lr=False, clip_value_loss=False),
-            f"{ZOO}/ppo.yml MountainCar-v0 without VecNormalize",
+                 learning_rate=3e-4, anneal_lr=False, clip_value_loss=False,
+                 normalize_observations=True, normalize_rewards=True),
+            f"{ZOO}/ppo.yml MountainCar-v0 with its VecNormalize (observations and rewards)",
         ),
         "dqn": Preset(
             dict(total_timesteps=120_000, num_envs=4, learning_rate=4e-3, batch_size=128,

@@ -28,6 +28,8 @@ def command_render(args: list[str]) -> int:
         args, "rljax render",
     )
     path, info, ckpt = load_run(values.run)
+    if ckpt.config.env_id.startswith("brax/"):
+        raise UsageError(f"rljax render: {ckpt.config.env_id} cannot be drawn: {render.BRAX_REFUSAL}")
     if ckpt.config.env_id not in render.renderable_ids():
         raise UsageError(f"rljax render: {ckpt.config.env_id} cannot be drawn; drawable: "
                          + ", ".join(render.renderable_ids()))

@@ -255,7 +255,12 @@ def default_fps(env_id: str) -> float:
     return _FPS[env_id]
 
 
+BRAX_REFUSAL = "rljax does not draw Brax environments (Brax's brax.io.html renders its states)"
+
+
 def _drawer(env_id: str):
+    if env_id.startswith("brax/"):
+        raise ValueError(f"cannot render {env_id!r}: {BRAX_REFUSAL}")
     if env_id not in _DRAWERS:
         raise ValueError(
             f"cannot render {env_id!r}: rljax draws " + ", ".join(repr(i) for i in _DRAWERS)
