@@ -44,9 +44,9 @@ MODULES = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
 CELLS = {
     "ppo/CartPole-v1": (490.0, 450.0),
     "ppo/Acrobot-v1": (-78.0, None),
-    "ppo/MountainCar-v0": (None, None),
+    "ppo/MountainCar-v0": (-120.0, None),  # issue 37, with VecNormalize
     "ppo/Pendulum-v1": (-250.0, None),
-    "ppo/MountainCarContinuous-v0": (None, None),
+    "ppo/MountainCarContinuous-v0": (85.0, None),  # issue 37, with VecNormalize, <= 100k steps
     "dqn/CartPole-v1": (475.0, None),
     "dqn/Acrobot-v1": (-85.0, None),
     "dqn/MountainCar-v0": (-120.0, None),

@@ -16,7 +16,8 @@ import pytest
 import rljax
 from rljax.envs import brax as brax_envs
 
-pytestmark = [pytest.mark.timeout(600), pytest.mark.xdist_group("brax")]
+# Brax compiles slowly on a CPU (minutes for a PPO program on a loaded 2-core machine)
+pytestmark = [pytest.mark.timeout(1800), pytest.mark.xdist_group("brax")]
 
 
 def test_without_the_extra_make_says_in_one_line_how_to_install_it():

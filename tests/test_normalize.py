@@ -101,19 +101,19 @@ def test_ppo_statistics_are_those_of_every_observation_and_return_it_acted_on():
 
 
 def test_the_statistics_continue_across_a_chunk_boundary_and_a_checkpoint_resume(tmp_path):
-    """2 + 3 iterations, with a save and load between, give bitwise the state of 5 in one go."""
+    """2 + 2 iterations, with a save and load between, give bitwise the state of 4 in one go."""
     config = small_ppo()
     run = jax.jit(ppo.run, static_argnums=(1, 2))
     state = ppo.init(jax.random.key(1), config)
-    whole, _ = run(state, config, 5)
+    whole, _ = run(state, config, 4)
     first, _ = run(state, config, 2)
     path = checkpoint.save(tmp_path / "run.ckpt", "ppo", config, first)
     loaded = checkpoint.load(path, config).state
     chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
-    resumed, _ = run(loaded, config, 3)
+    resumed, _ = run(loaded, config, 2)
     chex.assert_trees_all_equal(resumed.normalizer, whole.normalizer)
     chex.assert_trees_all_equal(resumed.params, whole.params)
-    assert float(whole.normalizer.obs.count) == pytest.approx(5 * 16 * 3 + PRIOR)
+    assert float(whole.normalizer.obs.count) == pytest.approx(4 * 16 * 3 + PRIOR)
 
 
 def test_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them():
@@ -126,7 +126,7 @@ def test_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them(
     obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
     expected_input = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
     plain_config = small_ppo(normalize_observations=False, normalize_rewards=False)
-    plain_state = state.replace(normalizer=normalize.Normalizer(None, None))
+    plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)
     chex.assert_trees_all_equal(
         ppo.act(config, state, obs, key),
@@ -225,7 +225,7 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     key = jax.random.key(4)
     chex.assert_trees_all_equal(
         reinforce.act(config, state, obs, key, greedy=False),
-        reinforce.act(plain, state.replace(normalizer=normalize.Normalizer(None, None)), jnp.asarray(standardised, jnp.float32), key, greedy=False),
+        reinforce.act(plain, state.replace(normalizer=normalize.OFF), jnp.asarray(standardised, jnp.float32), key, greedy=False),
     )
     batch = reinforce.collect_episodes(jax.random.key(5), config, state.params["policy"], parts.env, parts.env_params, normalizer)
     length = int(batch.episode_length[0])

@@ -21,7 +21,7 @@ EXPECTED = {
 BUDGETS = {
     (ppo, "CartPole-v1"): 100_000, (ppo, "Acrobot-v1"): 1_000_000,
     (ppo, "MountainCar-v0"): 1_000_000, (ppo, "Pendulum-v1"): 500_000,
-    (ppo, "MountainCarContinuous-v0"): 500_000,
+    (ppo, "MountainCarContinuous-v0"): 100_000,  # issue 37
     (dqn, "CartPole-v1"): 50_000, (dqn, "Acrobot-v1"): 100_000, (dqn, "MountainCar-v0"): 120_000,
 }
 CASES = [(module, env_id) for module, ids in EXPECTED.items() for env_id in sorted(ids)]

@@ -316,7 +316,7 @@ def collect(
     runner: EnvRunner,
     config: Config,
     parts: Parts,
-    normalizer: normalize.Normalizer = normalize.Normalizer(None, None),
+    normalizer: normalize.Normalizer = normalize.OFF,
 ) -> tuple[EnvRunner, Transition, Any, jax.Array, jax.Array]:
     """Roll out the current policy and compute GAE.
 

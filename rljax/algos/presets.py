@@ -94,11 +94,13 @@ PRESETS: dict[str, dict[str, Preset]] = {
     },
     "MountainCarContinuous-v0": {
         "ppo": Preset(
-            dict(total_timesteps=500_000, num_envs=4, num_steps=256, update_epochs=10,
-                 num_minibatches=4, gamma=0.9999, gae_lambda=0.9, ent_coef=0.00429,
+            dict(total_timesteps=100_000, num_envs=4, num_steps=256, update_epochs=10,
+                 num_minibatches=4, gamma=0.9999, gae_lambda=0.9, ent_coef=0.0,
                  learning_rate=7.77e-5, clip_eps=0.1, max_grad_norm=5.0, vf_coef=0.19,
-                 anneal_lr=False, clip_value_loss=False),
-            f"{ZOO}/ppo.yml MountainCarContinuous-v0 without gSDE and VecNormalize",
+                 anneal_lr=False, clip_value_loss=False, normalize_observations=True,
+                 normalize_rewards=True),
+            f"{ZOO}/ppo.yml MountainCarContinuous-v0 with its VecNormalize, without gSDE, "
+            "ent_coef 0 instead of 0.00429 (a sweep on 8 other seeds)",
         ),
     },
     "FrozenLake-v1": {

@@ -290,7 +290,7 @@ def collect_episodes(
     policy_params: Any,
     env: Any,
     env_params: Any,
-    normalizer: normalize.Normalizer = normalize.Normalizer(None, None),
+    normalizer: normalize.Normalizer = normalize.OFF,
 ) -> Episodes:
     """Reset N envs and play one whole episode each under the policy (a T-step `lax.scan`).
 

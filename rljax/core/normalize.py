@@ -73,6 +73,10 @@ class Normalizer(NamedTuple):
     returns: ReturnStats | None
 
 
+OFF = Normalizer(None, None)
+"""The Normalizer of a run with both statistics off (no leaves)."""
+
+
 def running_mean_std(shape: tuple[int, ...], dtype=None) -> RunningMeanStd:
     """SB3's starting statistics: mean 0, var 1, count INITIAL_COUNT (float of `dtype`,
     default the run's float)."""
