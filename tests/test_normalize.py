@@ -219,14 +219,15 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     ret = state.normalizer.returns
     normalizer = normalize.Normalizer(stats, ret._replace(stats=ret.stats._replace(var=jnp.asarray(4.0))))
     state = state.replace(normalizer=normalizer)
-    obs = jax.random.normal(jax.random.key(3), (16, 4)) * 0.3
+    obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
     standardised = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
     plain = small_reinforce(normalize_observations=False, normalize_rewards=False)
+    plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)
-    chex.assert_trees_all_equal(
-        reinforce.act(config, state, obs, key, greedy=False),
-        reinforce.act(plain, state.replace(normalizer=normalize.OFF), jnp.asarray(standardised, jnp.float32), key, greedy=False),
-    )
+    greedy_on_standardised = reinforce.act(plain, plain_state, jnp.asarray(standardised, jnp.float32), key)
+    # the check can tell: the greedy actions on the raw observations are other ones
+    assert not np.array_equal(reinforce.act(plain, plain_state, obs, key), greedy_on_standardised)
+    chex.assert_trees_all_equal(reinforce.act(config, state, obs, key), greedy_on_standardised)
     batch = reinforce.collect_episodes(jax.random.key(5), config, state.params["policy"], parts.env, parts.env_params, normalizer)
     length = int(batch.episode_length[0])
     expected = 0.5 * (1 - 0.9 ** np.arange(length, 0, -1)) / (1 - 0.9)  # sum of 0.5 * 0.9^k to the end
