@@ -1170,18 +1170,19 @@ def brax_ppo(r: Results) -> Table:
         data = r(name)
         ours = data["rljax_ppo"]
         rows.append((data["env"], "rljax PPO", steps(data["budget_env_steps"]), str(ours["num_seeds"]),
-                     f"{ours['mean']:.1f}", f"{ours['min']:.1f}", f"{ours['compile_s']:.0f}",
+                     f"{ours['mean']:.1f}", f"{ours['min']:.1f}", f"{ours['curve_episode_return_min'][-1]:.1f}",
+                     f"{ours['compile_s']:.0f}",
                      f"{ours['run_s']:.0f}", rate(ours["env_steps_per_s"]) + f" ({ours['num_seeds']} seeds at once)"))
         theirs = data.get("brax_ppo")
         if theirs:
             final = theirs["final_eval"]
             sps = theirs["env_steps_per_s"]
             rows.append((data["env"], "Brax's PPO trainer", steps(data["budget_env_steps"]),
-                         str(theirs["num_seeds"]), f"{final['mean']:.1f}", f"{final['min']:.1f}", "-",
+                         str(theirs["num_seeds"]), f"{final['mean']:.1f}", f"{final['min']:.1f}", "-", "-",
                          f"{sum(run['wall_s'] for run in theirs['runs']):.0f} (compile included)",
                          (rate(sps) + " (one seed)") if sps else "-"))
-    return Table(("env", "trainer", "env steps per seed", "seeds", "mean return", "lowest seed",
-                  "compile s", "run s", "env steps/s"), rows, tuple(names))
+    return Table(("env", "trainer", "env steps per seed", "seeds", "mean return (greedy)", "lowest seed (greedy)",
+                  "last training episodes, lowest seed", "compile s", "run s", "env steps/s"), rows, tuple(names))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
