@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import time
 from pathlib import Path
 
 from rljax.runtime.devices import use_cpu_cores  # (imports no jax)
 
-use_cpu_cores()
+if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
+    use_cpu_cores()
 
 import numpy as np  # noqa: E402
 
@@ -108,7 +110,7 @@ def run_brax_trainer(env: str, timesteps: int, seeds: int, num_evals: int) -> di
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.brax_ppo", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="inverted_pendulum")
     parser.add_argument("--timesteps", type=int, default=200_000)
     parser.add_argument("--seeds", type=int, default=8)

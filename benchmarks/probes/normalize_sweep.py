@@ -12,10 +12,12 @@ Writes results/probes/normalize_sweep_<env>.json: each grid point's per-seed gre
 from __future__ import annotations
 
 import argparse
+import os
 
 from rljax.runtime.devices import use_cpu_cores  # (imports no jax)
 
-use_cpu_cores()
+if "XLA_FLAGS" not in os.environ:  # one CPU device per core: the seeds are sharded over them
+    use_cpu_cores()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -27,7 +29,7 @@ from rljax.runtime import sweep  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.probes.normalize_sweep", description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="MountainCarContinuous-v0")
     parser.add_argument("--timesteps", type=int, default=100_000)
     parser.add_argument("--grid", default="ent_coef=0.0,0.00429,0.01,0.1", help="FIELD=V1,V2,...")
