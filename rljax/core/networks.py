@@ -16,7 +16,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from rljax.core.policies import GaussianParams
+from rljax.core.policies import LOG_STD_MAX, LOG_STD_MIN, GaussianParams
 
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
     "tanh": nn.tanh,
@@ -236,3 +236,53 @@ class QNetwork(nn.Module):
         return MLP(
             self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal
         )(flatten_observations(obs, self.obs_ndim))
+
+
+class ContinuousActor(nn.Module):
+    """An off-policy actor over d Box actions in [-1, 1] (rescaled to the bounds outside).
+
+    `stochastic` (SAC): obs -> `GaussianParams(mean, log_std)` [..., d], both from the torso,
+    the log-std clipped to [LOG_STD_MIN, LOG_STD_MAX], for `squashed_gaussian_sample`.
+    Deterministic (TD3): obs -> tanh(MLP(obs)) float[..., d]. ReLU, flax's default init.
+    """
+
+    action_dim: int
+    hidden_sizes: Sequence[int] = (256, 256)
+    stochastic: bool = False
+    obs_ndim: int = 1
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array | GaussianParams:
+        obs = flatten_observations(obs, self.obs_ndim)
+        width = 2 * self.action_dim if self.stochastic else self.action_dim
+        outputs = MLP(self.hidden_sizes, width, "relu", orthogonal=False)(obs)
+        if not self.stochastic:
+            return jnp.tanh(outputs)
+        mean, log_std = outputs[..., : self.action_dim], outputs[..., self.action_dim :]
+        return GaussianParams(mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX))
+
+
+class QCritic(nn.Module):
+    """An action value Q(s, a): obs [..., *obs_shape] and action [..., d] -> float[...], an MLP
+    of ReLU layers (flax's default init) over their concatenation (SB3's and CleanRL's critic)."""
+
+    hidden_sizes: Sequence[int] = (256, 256)
+    obs_ndim: int = 1
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        obs = flatten_observations(obs, self.obs_ndim)
+        inputs = jnp.concatenate([obs, action.astype(obs.dtype)], axis=-1)
+        return MLP(self.hidden_sizes, 1, "relu", orthogonal=False)(inputs)[..., 0]
+
+
+def init_critics(critic: nn.Module, key: jax.Array, obs: jax.Array, action: jax.Array,
+                 count: int = 2) -> dict:
+    """`count` independently initialised critics' parameters, stacked: leaves [count, ...]."""
+    return jax.vmap(lambda k: critic.init(k, obs, action))(jax.random.split(key, count))
+
+
+def apply_critics(critic: nn.Module, params: dict, obs: jax.Array, action: jax.Array) -> jax.Array:
+    """Every stacked critic at once, one batched product per layer: Q float[count, ...] for
+    params with leaves [count, ...], obs [..., *obs_shape] and action [..., d] shared by all."""
+    return jax.vmap(critic.apply, in_axes=(0, None, None))(params, obs, action)

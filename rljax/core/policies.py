@@ -10,8 +10,8 @@ parameters, initialised to 0 (std 1), beside the state-dependent mean. That is t
 PureJaxRL, CleanRL and SB3's PPO/A2C, which are the figures rljax is compared with; it keeps the
 exploration noise the same in every state, so the entropy bonus acts uniformly and an unfamiliar
 observation cannot send the std to 0 or infinity; and on-policy methods gain little from a
-state-dependent std (it matters for max-entropy off-policy methods such as SAC, which rljax
-does not have).
+state-dependent std (it matters for max-entropy off-policy methods: SAC's tanh-squashed Gaussian,
+`squashed_gaussian_sample`, has one).
 
 Bounds: an action a ~ N(mean, std) is sampled unbounded, and that unclipped sample is what the
 rollout stores and what log_prob, the PPO ratio and the entropy are about; the environment is
@@ -187,6 +187,42 @@ class Gaussian(PolicyHead):
         low = jnp.asarray(self.low, action.dtype)
         high = jnp.asarray(self.high, action.dtype)
         return jnp.clip(action, low, high)
+
+
+# Where a state-dependent log-std is clipped (SB3's LOG_STD_MIN and LOG_STD_MAX for SAC): below
+# e^-20 the density overflows, above e^2 the squashed samples are all at the bounds.
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+
+
+def squashed_gaussian_sample(dist: GaussianParams, noise: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """A tanh-squashed Gaussian draw and its log-density: (a float[..., d] in (-1, 1), log pi(a)
+    float[...]) for u = mean + exp(log_std) * noise, a = tanh(u) (SAC's policy).
+
+        log pi(a) = sum_i [ log N(u_i; mean_i, std_i) - log(1 - tanh(u_i)^2) ]
+
+    (the change of variables a = tanh(u), whose Jacobian is diagonal with entries 1 - tanh(u)^2),
+    with log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), exact and finite where tanh(u)
+    rounds to +-1. The density is of the action in (-1, 1); the env's action
+    `to_box(a, low, high)` has density log pi(a) - sum_i log((high_i - low_i) / 2).
+    """
+    std = jnp.exp(dist.log_std)
+    u = dist.mean + std * noise
+    gaussian = -0.5 * jnp.square(noise) - dist.log_std - 0.5 * _LOG_2PI
+    log_det = 2.0 * (math.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+    return jnp.tanh(u), jnp.sum(gaussian - log_det, axis=-1)
+
+
+def squashed_gaussian_mode(dist: GaussianParams) -> jax.Array:
+    """The squashed Gaussian's deterministic action tanh(mean), float[..., d] (SAC's greedy
+    action: the image of the Gaussian's mode, as SB3's and CleanRL's evaluation take it)."""
+    return jnp.tanh(dist.mean)
+
+
+def to_box(action: jax.Array, low: Any, high: Any) -> jax.Array:
+    """An action in [-1, 1]^d rescaled to the Box [low, high]: low + (a + 1) (high - low) / 2."""
+    low = jnp.asarray(low, action.dtype)
+    high = jnp.asarray(high, action.dtype)
+    return low + (action + 1.0) * (0.5 * (high - low))
 
 
 # ---------------------------------------------------------------------------------------------
