@@ -36,10 +36,10 @@ from benchmarks._common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
 from rljax.tools import plotting  # noqa: E402
-from rljax.algos import dqn, ppo, reinforce  # noqa: E402
+from rljax.algos import dqn, ppo, reinforce, sac, td3  # noqa: E402
 from rljax.cli.plot import learning_curve  # noqa: E402
 
-MODULES = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
+MODULES = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce, "sac": sac, "td3": td3}
 # name -> (target mean over seeds or None: reported only, floor every seed must reach or None)
 CELLS = {
     "ppo/CartPole-v1": (490.0, 450.0),
@@ -53,6 +53,10 @@ CELLS = {
     "reinforce/CartPole-v1": (475.0, None),
     "reinforce/Acrobot-v1": (-100.0, None),
     "reinforce/Pendulum-v1": (None, None),
+    "sac/Pendulum-v1": (-175.0, -250.0),
+    "td3/Pendulum-v1": (-175.0, -250.0),
+    "sac/MountainCarContinuous-v0": (85.0, None),
+    "td3/MountainCarContinuous-v0": (85.0, None),
 }
 SOLVED = 475.0  # CartPole-v1's reward threshold: time to solve needs every seed at or above it
 CURVE_POINTS = 100

@@ -1,13 +1,14 @@
 """Robustness of the documented defaults: 32 seeds per algorithm x environment, vmapped.
 
 Every cell is the algorithm's default Config at its documented budget (PPO and DQN 500k env
-steps, REINFORCE 1M step slots), trained for 32 seeds in one program (sharded over the CPU
+steps, REINFORCE 1M step slots), or a tuned preset where its name says so (SAC's and TD3's
+Pendulum-v1 presets), trained for 32 seeds in one program (sharded over the CPU
 devices) and evaluated greedily over 100 episodes per seed. The seeds come from `--seed`, which
 no other benchmark uses, so no default was tuned on them. Prints and records, per cell: mean, IQM
 with its stratified-bootstrap 95% CI, the worst and best seed, how many seeds fall below the
 issue's floor, and whether the cell meets its target.
 
-    python -m benchmarks.robustness                       # all eight cells
+    python -m benchmarks.robustness                       # every cell
     python -m benchmarks.robustness --cells dqn/CartPole-v1 --seeds 32
 
 Writes results/robustness.json (cells given with --cells replace their entries, the others are
@@ -30,7 +31,7 @@ import numpy as np  # noqa: E402
 from benchmarks._common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
-from rljax.algos import dqn, ppo, reinforce  # noqa: E402
+from rljax.algos import dqn, ppo, reinforce, sac, td3  # noqa: E402
 
 # name -> (module, Config fields beyond env_id, target mean, floor every seed must reach or None)
 CELLS = {
@@ -42,6 +43,9 @@ CELLS = {
     "reinforce_baseline/Acrobot-v1": (reinforce, {"baseline": "value"}, -100.0, -200.0),
     "dqn/CartPole-v1": (dqn, {}, 475.0, 400.0),
     "dqn/Acrobot-v1": (dqn, {}, -100.0, None),
+    # the tuned Pendulum presets (the issue asks for their worst seed over 32)
+    "sac_tuned/Pendulum-v1": (sac, sac.PRESETS["Pendulum-v1"].fields, -175.0, -250.0),
+    "td3_tuned/Pendulum-v1": (td3, td3.PRESETS["Pendulum-v1"].fields, -175.0, -250.0),
 }
 CURVE_POINTS = 100
 

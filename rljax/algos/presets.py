@@ -90,6 +90,17 @@ PRESETS: dict[str, dict[str, Preset]] = {
             dict(total_timesteps=1_000_000, baseline="value", gamma=0.9),
             "rljax's REINFORCE defaults with the zoo's PPO discount for Pendulum-v1",
         ),
+        "sac": Preset(
+            dict(total_timesteps=10_000, learning_rate=1e-3, buffer_size=10_000,
+                 actor_hidden=(64, 64), critic_hidden=(64, 64)),
+            f"{ZOO}/sac.yml Pendulum-v1 (lr 1e-3) with 64-64 networks at half its 20k steps",
+        ),
+        "td3": Preset(
+            dict(total_timesteps=10_000, learning_rate=1e-3, buffer_size=10_000, gamma=0.98,
+                 learning_starts=1_000, actor_hidden=(64, 64), critic_hidden=(64, 64)),
+            f"{ZOO}/td3.yml Pendulum-v1 (lr 1e-3, gamma 0.98, noise 0.1) with 64-64 networks, "
+            "1k random steps, half its 20k steps",
+        ),
     },
     "MountainCarContinuous-v0": {
         "ppo": Preset(
@@ -98,6 +109,19 @@ PRESETS: dict[str, dict[str, Preset]] = {
                  learning_rate=7.77e-5, clip_eps=0.1, max_grad_norm=5.0, vf_coef=0.19,
                  anneal_lr=False, clip_value_loss=False),
             f"{ZOO}/ppo.yml MountainCarContinuous-v0 without gSDE and VecNormalize",
+        ),
+        "sac": Preset(
+            dict(total_timesteps=50_000, learning_rate=3e-4, buffer_size=50_000, batch_size=512,
+                 learn_temperature=False, temperature=0.1, train_frequency=32, gradient_steps=32,
+                 gamma=0.9999, tau=0.01, learning_starts=0, actor_hidden=(64, 64),
+                 critic_hidden=(64, 64), action_noise="pink"),
+            f"{ZOO}/sac.yml MountainCarContinuous-v0 with pink noise in place of gSDE",
+        ),
+        "td3": Preset(
+            dict(total_timesteps=300_000, learning_rate=1e-3, buffer_size=300_000,
+                 action_noise="ou", exploration_noise=0.913),
+            f"{ZOO}/td3.yml MountainCarContinuous-v0: OU noise of sigma 0.5 (stationary std "
+            "0.913), SB3's TD3 defaults",
         ),
     },
     "FrozenLake-v1": {

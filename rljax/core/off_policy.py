@@ -222,9 +222,11 @@ def init(state_cls: type, rng: jax.Array, config: Any, parts: Parts, bookkeeping
 
 
 def colored_noise(key: jax.Array, beta: float, shape: tuple[int, ...], horizon: int) -> jax.Array:
-    """Gaussian noise float[*shape, horizon] of power spectrum 1 / f^beta along its last axis,
-    each sequence of unit variance (Timmer and Koenig's method, as the `colorednoise` package
-    that Eberhard et al. use: random Fourier amplitudes scaled by f^(-beta/2), one inverse FFT).
+    """Gaussian noise float[*shape, horizon] of power spectrum 1 / f^beta along its last axis
+    (Timmer and Koenig's method, as the `colorednoise` package that Eberhard et al. use: random
+    Fourier amplitudes scaled by f^(-beta/2), one inverse FFT), normalised as that package does:
+    unit variance for beta 0 and, up to a few percent, 1 (the zero-frequency term is left out of
+    the normalisation).
 
     beta 0 is white noise, 1 pink, 2 red (Brownian-like); the lowest frequency is 1 / horizon.
     """
