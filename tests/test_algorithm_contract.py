@@ -26,10 +26,10 @@ CONTRACT = ("Config", "TrainState", "Parts", "make_parts", "init", "iterate", "r
 NAMES = algos.algorithm_names()
 
 
-def test_the_registry_finds_the_four_algorithms_by_their_files():
-    assert NAMES == ("dqn", "ppo", "q_learning", "reinforce")
+def test_the_registry_finds_the_algorithms_by_their_files():
+    assert NAMES == ("dqn", "ppo", "q_learning", "reinforce", "sac", "td3")
     assert [algos.name_of(algos.get(n)) for n in NAMES] == list(NAMES)
-    with pytest.raises(ValueError, match="allowed are dqn, ppo, q_learning, reinforce"):
+    with pytest.raises(ValueError, match="allowed are dqn, ppo, q_learning, reinforce, sac, td3"):
         algos.get("presets")
 
 

@@ -42,7 +42,7 @@ def report(tmp_path_factory):
 pytestmark = [pytest.mark.timeout(960), pytest.mark.xdist_group("x64")]  # one worker runs its module fixtures
 
 
-@pytest.mark.parametrize("algo_name", ["ppo", "reinforce", "dqn", "q_learning"])
+@pytest.mark.parametrize("algo_name", ["ppo", "reinforce", "dqn", "q_learning", "sac", "td3"])
 def test_every_algorithm_trains_in_float64(report, algo_name):
     assert report["x64"] is True
     result = report["algorithms"][algo_name]

@@ -10,6 +10,10 @@ TINY = {
     "dqn": dict(num_envs=2, buffer_size=64, batch_size=8, total_timesteps=48, learning_starts=8,
                 train_frequency=2, target_update_interval=8, epsilon_decay_steps=20, hidden_sizes=(8,)),
     "q_learning": dict(num_envs=2, num_steps=10, total_timesteps=2 * 10 * 3),
+    "sac": dict(num_envs=2, buffer_size=64, batch_size=8, total_timesteps=48, learning_starts=8,
+                train_frequency=2, actor_hidden=(8,), critic_hidden=(8,)),
+    "td3": dict(num_envs=2, buffer_size=64, batch_size=8, total_timesteps=48, learning_starts=8,
+                train_frequency=2, actor_hidden=(8,), critic_hidden=(8,)),
 }
 
 

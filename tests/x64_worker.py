@@ -23,7 +23,7 @@ jax.config.update("jax_enable_x64", True)
 from rljax import cli
 from rljax.runtime import checkpoint
 from rljax.runtime import sweep  # noqa: E402
-from rljax.algos import dqn, ppo, q_learning, reinforce  # noqa: E402
+from rljax.algos import dqn, ppo, q_learning, reinforce, sac, td3  # noqa: E402
 from tests.tiny import tiny_config, tiny_flags  # noqa: E402
 
 
@@ -40,7 +40,8 @@ def float_dtypes(metrics):
 
 float32_run, work = Path(sys.argv[1]), Path(sys.argv[2])
 report = {"x64": bool(jax.config.jax_enable_x64), "algorithms": {}}
-for name, module in [("ppo", ppo), ("reinforce", reinforce), ("dqn", dqn), ("q_learning", q_learning)]:
+for name, module in [("ppo", ppo), ("reinforce", reinforce), ("dqn", dqn), ("q_learning", q_learning),
+                     ("sac", sac), ("td3", td3)]:
     state, metrics = jax.jit(module.train)(jax.random.key(0), tiny_config(name))
     params = state.q_table if name == "q_learning" else state.params
     report["algorithms"][name] = {

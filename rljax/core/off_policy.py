@@ -11,9 +11,11 @@ Counting follows SB3's off-policy algorithms, every count in env steps summed ov
   exceed `learning_starts`; a step acts uniformly at random while the env steps before it are
   fewer than `learning_starts` (SB3's `num_timesteps < learning_starts`);
 - one *iteration* is `rounds` rounds: the fewest after which the pattern of delayed updates
-  (TD3's actor and targets on every `policy_delay`-th gradient step of the run, SB3's
-  `_n_updates % policy_delay == 0`) repeats, so whether a gradient step updates the actor is
-  known when the program is written, never a branch on a traced counter.
+  repeats (TD3's actor and targets on every gradient-step slot k of the run with
+  k % policy_delay == 0, counting the G slots of every round, before learning_starts too: SB3's
+  `_n_updates % policy_delay == 0` whenever learning_starts / train_frequency x G is a whole
+  number of delay periods, as with the defaults), so whether a gradient step updates the actor
+  is known when the program is written, never a branch on a traced counter.
 
 Shapes: N = envs, d = action dims, R = rounds per iteration, V = vector steps per round,
 G = gradient steps per round, B = batch size.
