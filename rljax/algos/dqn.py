@@ -46,6 +46,7 @@ from rljax.core.config import (
     static,
 )
 from rljax.core.networks import QNetwork
+from rljax.core.off_policy import check_replay_counts
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
 from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
 from rljax.core.training import adam, guarded_gradient_step, target_update
@@ -114,39 +115,11 @@ class Config:
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        if (
-            isinstance(self.learning_starts, bool)
-            or not isinstance(self.learning_starts, int)
-            or not 0 <= self.learning_starts <= self.total_timesteps
-        ):
-            raise ValueError(
-                f"Config.learning_starts = {self.learning_starts!r} is invalid: "
-                f"must be an integer in [0, total_timesteps = {self.total_timesteps}]"
-            )
-        if self.buffer_size < self.batch_size:
-            raise ValueError(
-                f"Config.buffer_size = {self.buffer_size} is invalid: "
-                f"must be >= batch_size = {self.batch_size}"
-            )
-        if self.buffer_size < self.num_envs:
-            raise ValueError(
-                f"Config.buffer_size = {self.buffer_size} is invalid: "
-                f"must be >= num_envs = {self.num_envs} (one vectorised step must fit)"
-            )
-        if self.train_frequency % self.num_envs:
-            raise ValueError(
-                f"Config.train_frequency = {self.train_frequency} is invalid: must be a multiple "
-                f"of num_envs = {self.num_envs} (whole vectorised steps per gradient step)"
-            )
+        check_replay_counts(self)
         if self.target_update_interval % self.train_frequency:
             raise ValueError(
                 f"Config.target_update_interval = {self.target_update_interval} is invalid: must "
                 f"be a multiple of train_frequency = {self.train_frequency}"
-            )
-        if self.total_timesteps < self.train_frequency:
-            raise ValueError(
-                f"Config.total_timesteps = {self.total_timesteps} is invalid: must be >= "
-                f"train_frequency = {self.train_frequency} (at least one iteration)"
             )
 
     @property

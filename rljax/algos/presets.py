@@ -96,10 +96,10 @@ PRESETS: dict[str, dict[str, Preset]] = {
             f"{ZOO}/sac.yml Pendulum-v1 (lr 1e-3) with 64-64 networks at half its 20k steps",
         ),
         "td3": Preset(
-            dict(total_timesteps=10_000, learning_rate=1e-3, buffer_size=10_000, gamma=0.98,
+            dict(total_timesteps=20_000, learning_rate=1e-3, buffer_size=20_000, gamma=0.98,
                  learning_starts=1_000, actor_hidden=(64, 64), critic_hidden=(64, 64)),
-            f"{ZOO}/td3.yml Pendulum-v1 (lr 1e-3, gamma 0.98, noise 0.1) with 64-64 networks, "
-            "1k random steps, half its 20k steps",
+            f"{ZOO}/td3.yml Pendulum-v1 (20k steps, lr 1e-3, gamma 0.98, noise 0.1) with 64-64 "
+            "networks and 1k random steps",
         ),
     },
     "MountainCarContinuous-v0": {

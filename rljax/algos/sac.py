@@ -168,26 +168,28 @@ def iterate(state: TrainState, config: Config, parts: Parts,
     """One iteration (`rljax.core.off_policy.iterate`): train_frequency env steps into the
     buffer, then gradient_steps updates once learning has started. Metrics: env_steps,
     episode_return, episode_length, critic_loss, actor_loss, q_mean, temperature (the last
-    gradient step's; 0 before learning starts), diverged."""
+    gradient step's; 0 before learning starts), diverged. `noise`: `draw_noise`'s, one
+    iteration's slice (None: drawn here)."""
     if noise is None:
         noise = jax.tree.map(lambda x: x[0], draw_noise(state, 1, config, parts))
-    return off_policy.iterate(
-        state, config, parts, noise, explore(config, parts),
-        lambda learner, batch, normals, flag: update(learner, batch, normals, flag, config, parts),
-        METRICS)
+    step = lambda learner, batch, normals, flag: update(learner, batch, normals, flag, config, parts)  # noqa: E731
+    return off_policy.iterate(state, config, parts, noise, explore(config, parts), step, METRICS)
 
 
 def run(state: TrainState, config: Config, num_iterations: int,
         progress: Callable[[dict[str, jax.Array]], Any] | None = None) -> tuple[TrainState, dict]:
-    """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations]."""
-    return algorithm.run_iterations(
-        iterate, make_parts(config), state, config, num_iterations, progress, draw=draw_noise)
+    """`num_iterations` iterations as one `lax.scan`, the random numbers drawn in blocks;
+    metrics have leading axis [num_iterations]. Two calls of n and m iterations give bitwise
+    the run of one call of n + m."""
+    parts = make_parts(config)
+    return algorithm.run_iterations(iterate, parts, state, config, num_iterations, progress,
+                                    draw=draw_noise)
 
 
 def train(rng: jax.Array, config: Config,
           progress: Callable[[dict[str, jax.Array]], Any] | None = None
           ) -> tuple[TrainState, dict[str, jax.Array]]:
-    """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
+    """A whole SAC run: `run(init(rng, config), config, config.num_iterations, progress)`."""
     return algorithm.train(init, run, rng, config, progress)
 
 

@@ -160,21 +160,21 @@ def draw_noise(state: TrainState, count: int, config: Config, parts: Parts) -> o
 
 def iterate(state: TrainState, config: Config, parts: Parts,
             noise: off_policy.IterationNoise | None = None) -> tuple[TrainState, dict]:
-    """One iteration (`rljax.core.off_policy.iterate`): enough rounds of train_frequency env
-    steps and gradient_steps updates that the delayed updates fall on fixed positions. Metrics:
-    env_steps, episode_return, episode_length, critic_loss, actor_loss, q_mean (the last gradient
-    step's, an actor step; 0 before learning starts), diverged."""
-    if noise is None:
-        noise = jax.tree.map(lambda x: x[0], draw_noise(state, 1, config, parts))
-    return off_policy.iterate(
-        state, config, parts, noise, explore(config, parts),
-        lambda learner, batch, normals, flag: update(learner, batch, normals, flag, config, parts),
-        METRICS)
+    """One iteration (`rljax.core.off_policy.iterate`): `config.rounds` rounds of train_frequency
+    env steps and gradient_steps updates, so that the delayed updates fall on fixed positions.
+    Metrics: env_steps, episode_return, episode_length, critic_loss, actor_loss, q_mean (those
+    of the iteration's last gradient step, an actor step; 0 before learning starts), diverged."""
+    noise = jax.tree.map(lambda x: x[0], draw_noise(state, 1, config, parts)) if noise is None else noise
+
+    def step(learner, batch, normals, update_actor):
+        return update(learner, batch, normals, update_actor, config, parts)
+
+    return off_policy.iterate(state, config, parts, noise, explore(config, parts), step, METRICS)
 
 
 def run(state: TrainState, config: Config, num_iterations: int,
         progress: Callable[[dict[str, jax.Array]], Any] | None = None) -> tuple[TrainState, dict]:
-    """`num_iterations` iterations as one `lax.scan`; metrics have leading axis [num_iterations]."""
+    """`num_iterations` iterations as one `lax.scan` (metrics [num_iterations])."""
     return algorithm.run_iterations(
         iterate, make_parts(config), state, config, num_iterations, progress, draw=draw_noise)
 
@@ -182,7 +182,8 @@ def run(state: TrainState, config: Config, num_iterations: int,
 def train(rng: jax.Array, config: Config,
           progress: Callable[[dict[str, jax.Array]], Any] | None = None
           ) -> tuple[TrainState, dict[str, jax.Array]]:
-    """A whole run: `run(init(rng, config), config, config.num_iterations, progress)`."""
+    """A whole TD3 run, `run(init(rng, config), config, config.num_iterations, progress)`:
+    `config.num_iterations` iterations of `config.steps_per_iteration` env steps each."""
     return algorithm.train(init, run, rng, config, progress)
 
 

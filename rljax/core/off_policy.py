@@ -144,7 +144,7 @@ def check_replay_counts(config: Any) -> None:
     if config.total_timesteps < config.steps_per_iteration:
         raise ValueError(
             f"Config.total_timesteps = {config.total_timesteps} is invalid: must be >= "
-            f"{config.steps_per_iteration} env steps (at least one iteration)"
+            f"{config.steps_per_iteration} env steps per iteration (at least one iteration)"
         )
 
 
