@@ -54,6 +54,8 @@ nav:
       - PPO: algorithms/ppo.md
       - REINFORCE: algorithms/reinforce.md
       - DQN: algorithms/dqn.md
+      - SAC: algorithms/sac.md
+      - TD3: algorithms/td3.md
       - Tabular Q-learning: algorithms/q_learning.md
   - Presets and robustness:
       - Presets and robustness: presets.md

@@ -273,9 +273,16 @@ def readme_algorithms(r: Results) -> Table:
          f"(Q*'s policy: {q['optimal_policy_success_exact']:.3f})",
          "[Q-learning](docs/algorithms/q_learning.md)"),
     ]
+    cells = r("presets.json")["cells"]
+    for algo, label in (("sac", "SAC (twin critics, learned temperature)"),
+                        ("td3", "TD3 (clipped double-Q, delayed actor)")):
+        cell = cells[f"{algo}/Pendulum-v1"]
+        rows.append((label, f"`rljax.{algo}`", "Box",
+                     f"Pendulum-v1 {cell['mean']:.1f} (worst seed {cell['min']:.1f}) with its preset, "
+                     f"{steps(cell['env_steps_budget'])} steps", f"[{algo.upper()}](docs/algorithms/{algo}.md)"))
     return Table(("algorithm", "module", "action spaces", "at its defaults (8 seeds, greedy)", "page"),
                  rows, ("ppo_CartPole-v1.json", "reinforce_CartPole-v1.json",
-                        "dqn_CartPole-v1.json", "q_learning.json"))
+                        "dqn_CartPole-v1.json", "q_learning.json", "presets.json"))
 
 
 @table
@@ -839,8 +846,9 @@ def defaults_dqn(r: Results) -> Table:
 # ---------------------------------------------------------------------------------------------
 
 ROBUSTNESS_ROWS = {"ppo": "PPO", "reinforce": "REINFORCE", "reinforce_baseline": "REINFORCE + baseline",
-                   "dqn": "DQN"}
+                   "dqn": "DQN", "sac_tuned": "SAC (Pendulum preset)", "td3_tuned": "TD3 (Pendulum preset)"}
 PRESET_ROWS = {"ppo": "PPO", "dqn": "DQN", "reinforce": "REINFORCE + baseline"}
+OFF_POLICY_ROWS = {"sac": "SAC", "td3": "TD3"}  # presets without a CartPole cell (time_to_solve)
 
 
 def target(cell: dict) -> str:
@@ -868,11 +876,42 @@ def presets(r: Results) -> Table:
     rows = []
     for name, cell in r("presets.json")["cells"].items():
         algo, env_id = name.split("/")
-        rows.append((PRESET_ROWS[algo], env_id, steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}",
+        rows.append(({**PRESET_ROWS, **OFF_POLICY_ROWS}[algo], env_id, steps(cell["env_steps_budget"]),
+                     f"{cell['mean']:.1f}",
                      ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}", target(cell),
                      yes_no(cell["meets_target"]), run_label(cell["provenance"])))
     return Table(("preset", "env", "budget", "mean", "IQM [95% CI]", "lowest seed", "target", "met"), rows,
                  ("presets.json",), row_runs=True)
+
+
+def _off_policy_results(r: Results, algo: str) -> Table:
+    """`algo`'s tuned presets: 8 seeds each from presets.json, the Pendulum preset's 32 from
+    robustness.json where it has run."""
+    rows = []
+    for name, cell in r("presets.json")["cells"].items():
+        if name.split("/")[0] == algo:
+            rows.append((name.split("/")[1], "8", steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}",
+                         ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}", target(cell),
+                         yes_no(cell["meets_target"]), run_label(cell["provenance"])))
+    sources = ["presets.json"]
+    for name, cell in r("robustness.json")["cells"].items():
+        if name.split("/")[0] == f"{algo}_tuned":
+            sources = ["presets.json", "robustness.json"]
+            rows.append((name.split("/")[1], str(cell["num_seeds"]), steps(cell["config"]["total_timesteps"]),
+                         f"{cell['mean']:.1f}", ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}",
+                         target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"])))
+    return Table(("env", "seeds", "budget", "mean", "IQM [95% CI]", "worst seed", "target", "met"), rows,
+                 tuple(sources), row_runs=True)
+
+
+@table
+def sac_presets(r: Results) -> Table:
+    return _off_policy_results(r, "sac")
+
+
+@table
+def td3_presets(r: Results) -> Table:
+    return _off_policy_results(r, "td3")
 
 
 @table

@@ -1,6 +1,6 @@
 """rljax: reinforcement learning as pure JAX functions.
 
-Environments (`make`), algorithms (`ppo`, `reinforce`, `dqn`, `q_learning`), sweeps (`sweep`)
+Environments (`make`), algorithms (`ppo`, `reinforce`, `dqn`, `q_learning`, `sac`, `td3`), sweeps (`sweep`)
 and the tools around them. Submodules load on first use, so `import rljax` stays cheap and does not import jax
 (which lets `rljax.runtime.devices.use_cpu_cores()` set XLA flags before jax starts).
 """
@@ -22,6 +22,8 @@ _SUBMODULES = {
     "reinforce": "rljax.algos.reinforce",
     "dqn": "rljax.algos.dqn",
     "q_learning": "rljax.algos.q_learning",
+    "sac": "rljax.algos.sac",
+    "td3": "rljax.algos.td3",
     "sweep": "rljax.runtime.sweep",
     "evaluate": "rljax.core.evaluate",
     "checkpoint": "rljax.runtime.checkpoint",

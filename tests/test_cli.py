@@ -181,7 +181,7 @@ def test_interrupted_chunked_run_resumes_to_the_same_result(tmp_path, monkeypatc
     assert (cut / "metrics.csv").read_text() == (whole / "metrics.csv").read_text()
 
 
-@pytest.mark.parametrize("algo_name", ["reinforce", "dqn", "q_learning"])
+@pytest.mark.parametrize("algo_name", ["reinforce", "dqn", "q_learning", "sac", "td3"])
 def test_every_algorithm_trains_and_evaluates_from_the_command_line(algo_name, tmp_path, capsys):
     out = tmp_path / algo_name
     argv = ["train", algo_name, "--seeds", "2", "--no-progress", "--eval-episodes", "2",
