@@ -21,6 +21,7 @@ library. To add a table, write a function returning a `Table` and decorate it wi
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import statistics
@@ -887,31 +888,21 @@ def presets(r: Results) -> Table:
 def _off_policy_results(r: Results, algo: str) -> Table:
     """`algo`'s tuned presets: 8 seeds each from presets.json, the Pendulum preset's 32 from
     robustness.json where it has run."""
-    rows = []
-    for name, cell in r("presets.json")["cells"].items():
-        if name.split("/")[0] == algo:
-            rows.append((name.split("/")[1], "8", steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}",
-                         ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}", target(cell),
-                         yes_no(cell["meets_target"]), run_label(cell["provenance"])))
-    sources = ["presets.json"]
-    for name, cell in r("robustness.json")["cells"].items():
-        if name.split("/")[0] == f"{algo}_tuned":
-            sources = ["presets.json", "robustness.json"]
-            rows.append((name.split("/")[1], str(cell["num_seeds"]), steps(cell["config"]["total_timesteps"]),
-                         f"{cell['mean']:.1f}", ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}",
-                         target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"])))
+    cells = [(name, cell, "presets.json") for name, cell in r("presets.json")["cells"].items()
+             if name.split("/")[0] == algo]
+    cells += [(name, cell, "robustness.json") for name, cell in r("robustness.json")["cells"].items()
+              if name.split("/")[0] == f"{algo}_tuned"]
+    rows = [(name.split("/")[1], str(cell["num_seeds"]), steps(cell["config"]["total_timesteps"]),
+             f"{cell['mean']:.1f}", ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}",
+             target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"]))
+            for name, cell, _ in cells]
     return Table(("env", "seeds", "budget", "mean", "IQM [95% CI]", "worst seed", "target", "met"), rows,
-                 tuple(sources), row_runs=True)
+                 tuple(sorted({source for _, _, source in cells}, reverse=True)), row_runs=True)
 
 
-@table
-def sac_presets(r: Results) -> Table:
-    return _off_policy_results(r, "sac")
-
-
-@table
-def td3_presets(r: Results) -> Table:
-    return _off_policy_results(r, "td3")
+# one table per off-policy algorithm page: sac_presets, td3_presets
+for _algo in ("sac", "td3"):
+    TABLES[f"{_algo}_presets"] = functools.partial(_off_policy_results, algo=_algo)
 
 
 @table

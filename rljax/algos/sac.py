@@ -208,7 +208,8 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array,
 
 def evaluate(key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100,
              greedy: bool = True) -> jax.Array:
-    """Undiscounted returns float[num_episodes] of the actor (greedy: its mean action)."""
+    """Undiscounted returns float[num_episodes] of complete episodes under the actor: greedy,
+    the rescaled tanh of its Gaussian's mean; otherwise its squashed samples."""
     return algorithm.evaluate(act, make_parts(config), key, config, state, num_episodes,
                               greedy=greedy)
 
@@ -218,8 +219,6 @@ PRESETS = presets.for_algorithm("sac")
 
 
 def tuned(env_id: str, **overrides: Any) -> Config:
-    """The Config tuned for `env_id` (PRESETS), with `overrides` applied to its fields.
-
-    ValueError if `env_id` has no preset (the message lists those that have one).
-    """
+    """SAC's Config tuned for `env_id` (PRESETS, budget included), `overrides` applied to its
+    fields; ValueError if `env_id` has no preset (listing those that have one)."""
     return presets.tuned(Config, "sac", env_id, overrides)
