@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
 from rljax.core import algorithm, off_policy, replay
-from rljax.core.config import NON_NEGATIVE, POSITIVE_INT, config_dataclass, leaf, static
+from rljax.core.config import NON_NEGATIVE, POSITIVE, POSITIVE_INT, config_dataclass, leaf, static
 from rljax.core.networks import QCritic, apply_critics
 from rljax.core.policies import to_box
 from rljax.core.training import guarded_gradient_step
@@ -39,7 +39,7 @@ class Config(off_policy.Config):
     OBSERVATION_SPACES = ("Box",)  # any shape: flattened for the MLPs
 
     learning_rate: float = leaf(1e-3, "Adam step size of the actor and the critics",
-                                off_policy.POSITIVE)
+                                POSITIVE)
     exploration_noise: float = leaf(
         0.1, "scale of the exploration noise added to the actor's action in [-1, 1]", NON_NEGATIVE
     )
