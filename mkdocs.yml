@@ -57,6 +57,8 @@ nav:
       - REINFORCE: algorithms/reinforce.md
       - DQN: algorithms/dqn.md
       - PQN: algorithms/pqn.md
+      - SAC: algorithms/sac.md
+      - TD3: algorithms/td3.md
       - Tabular Q-learning: algorithms/q_learning.md
   - Presets and robustness:
       - Presets and robustness: presets.md
