@@ -492,6 +492,76 @@ def roofline_setup(r: Results) -> Table:
                  ("dqn_roofline.json", "ppo_roofline.json"))
 
 
+SAC_SPEED_ROWS = (("rljax SAC, whole run", "rljax_sac"), ("rejax SAC, whole run", "rejax_sac"),
+                  ("SAC's products alone", "products_sac"), ("rljax TD3, whole run", "rljax_td3"),
+                  ("rejax TD3, whole run", "rejax_td3"), ("TD3's products alone", "products_td3"))
+
+
+@table
+def sac_speed(r: Results) -> Table:
+    data = r("sac_speed.json")
+    p, c = data["programs"], data["comparisons"]
+    rows = []
+    for label, key in SAC_SPEED_ROWS:
+        one, eight = p[f"{key}_1"], p[f"{key}_8"]
+        rows.append((label, f"{one['env_steps_per_s']:.0f} ({one['env_steps_per_s_fastest']:.0f})",
+                     f"{one['products_gflop_per_s']:.1f}",
+                     f"{eight['env_steps_per_s']:.0f} ({eight['env_steps_per_s_fastest']:.0f})",
+                     f"{eight['products_gflop_per_s']:.1f}"))
+    for algo in ("sac", "td3"):
+        one, eight = c[f"{algo}_1"], c[f"{algo}_8"]
+        for label, key in ((f"rljax {algo.upper()}'s speed over rejax's", "rljax_speed_over_rejax"),
+                           (f"rljax {algo.upper()}'s time over the products'", "rljax_over_floor"),
+                           (f"rejax {algo.upper()}'s time over the products'", "rejax_over_floor")):
+            rows.append((label, f"{x(one[key])} ({x(one[key + '_fastest'])})", "",
+                         f"{x(eight[key])} ({x(eight[key + '_fastest'])})", ""))
+    return Table(("Pendulum-v1, matched config", "1 seed: env steps/s, median (fastest round)",
+                  "its products, GFLOP/s", "8 seeds: env steps/s, aggregate", "its products, GFLOP/s"),
+                 rows, ("sac_speed.json",))
+
+
+@table
+def sac_speed_setup(r: Results) -> Table:
+    data = r("sac_speed.json")
+    flops, xla = data["products_flops_per_gradient_step"], data["xla_flops_per_gradient_step"]
+    rows = []
+    for seeds in ("1", "8"):
+        rows.append((seeds, f"{data['env_steps_per_seed'][seeds]:,}", f"{data['gradient_steps_per_seed'][seeds]:,}",
+                     f"{data['matched']['learning_starts']:,}", str(data["rounds"])))
+    rows.append(("MFLOP per gradient step (SAC / TD3)", f"{flops['sac'] / 1e6:.1f} / {flops['td3'] / 1e6:.1f}",
+                 f"XLA's count: {xla['sac'] / 1e6:.1f} / {xla['td3'] / 1e6:.1f}", "-", "-"))
+    return Table(("seeds", "env steps per seed", "gradient steps per seed", "learning_starts",
+                  "timed rounds"), rows, ("sac_speed.json",))
+
+
+TIME_TO_SOLVE_ROWS = (("sac", "rljax SAC (tuned)"), ("td3", "rljax TD3 (tuned)"),
+                      ("sbx", "SBX SAC (zoo)"), ("sb3", "SB3 SAC (zoo)"))
+
+
+@table
+def sac_time_to_solve(r: Results) -> Table:
+    data = r("sac_time_to_solve.json")
+    rows = []
+    for key, label in TIME_TO_SOLVE_ROWS:
+        entry = data["entries"].get(key)
+        if entry is None:
+            continue
+        if key in ("sac", "td3"):
+            rows.append((label, steps(entry["env_steps_per_seed"]), str(entry["num_seeds"]), "one program",
+                         f"{entry['mean']:.1f}", f"{entry['min']:.1f}", yes_no(entry["meets_target"]),
+                         f"{entry['wall_s']:.0f} ({entry['compile_s']:.0f} compile)",
+                         f"{entry['wall_s_per_seed']:.1f}", run_label(entry["provenance"])))
+        else:
+            sac = entry["sac"]
+            seeds = len(sac["per_seed_mean_eval"])
+            rows.append((label, steps(sac["timesteps"]), str(seeds), "one after another", f"{sac['mean']:.1f}",
+                         f"{sac['min']:.1f}", yes_no(sac["solved"]), f"{sac['train_s']:.0f}",
+                         f"{sac['train_s_per_seed']:.1f}", run_label(entry["provenance"])))
+    return Table(("Pendulum-v1", "env steps per seed", "seeds", "how", "mean greedy return", "lowest seed",
+                  "solved (mean >= -200)", "seconds, compile included", "seconds per seed"),
+                 rows, ("sac_time_to_solve.json",), row_runs=True)
+
+
 ONE_CORE = [(algo, f"probes/one_core/{algo}_speed_CartPole-v1_{cores}.json")
             for algo in ("ppo", "dqn") for cores in ("both_cores", "one_core")]
 

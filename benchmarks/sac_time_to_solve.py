@@ -13,7 +13,8 @@ to a trained agent beside rljax's whole program over its seeds.
     python -m benchmarks.sac_time_to_solve --sbx-python /work/peers/sbx-venv/bin/python \\
         --sb3-python /work/peers/sb3-venv/bin/python
     python -m benchmarks.sac_time_to_solve --only rljax            # rljax's cells alone
-    python -m benchmarks.sac_time_to_solve --only sb3 --sb3-python PY --peer-seeds 2
+    python -m benchmarks.sac_time_to_solve --only sb3 --sb3-python PY --peer-seeds 2 --out /tmp/sb3.json
+    python -m benchmarks.sac_time_to_solve --only rljax --merge /tmp/sb3.json   # the runs, one file
 
 Writes results/sac_time_to_solve.json; a run with --only replaces only the entries it ran, each
 with its own provenance block (the machine, its load before and after).
@@ -109,6 +110,8 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes per seed, every library")
     parser.add_argument("--sbx-python", help="a Python with sbx-rl (separate venv)")
     parser.add_argument("--sb3-python", help="a Python with stable-baselines3 and torch (separate venv)")
+    parser.add_argument("--merge", nargs="+", default=[],
+                        help="results files of earlier runs (--out elsewhere) whose entries to keep")
     parser.add_argument("--out", default=str(OUT))
     args = parser.parse_args()
 
@@ -133,6 +136,8 @@ def main() -> None:
             entries[peer]["provenance"] = finish(block)
     # read last, so that runs of other entries that ended meanwhile are kept
     previous = read_results(out).get("entries", {})
+    for other in args.merge:  # each entry keeps the provenance block it ran under
+        previous.update(read_results(Path(other)).get("entries", {}))
     merged = {**previous, **entries}
     payload = {"env_id": "Pendulum-v1", "solved_mean": SOLVED, "eval_episodes": args.eval_episodes,
                "entries": {k: merged[k] for k in (*RLJAX_CELLS, *PEERS) if k in merged}}
