@@ -242,12 +242,16 @@ def products_only(algorithm: str, gradient_steps: int, batch: int, policy_delay:
 
 
 def xla_flops_per_step(algorithm: str, batch: int, policy_delay: int = 2) -> float:
-    """XLA's own FLOP count of one step of the products' program (TD3: per gradient step, its
-    group of `policy_delay` divided by it)."""
-    group = _group(algorithm, policy_delay)
+    """XLA's own FLOP count of one step of the products' loop, its batches taken from the pool
+    inside the program as the loop takes them (TD3: per gradient step, its group of
+    `policy_delay` divided by it)."""
+    group, step = _group(algorithm, policy_delay), _step_function(algorithm)
     carry = _initial(jax.random.key(0), algorithm)
-    example = _batches(_pool(jax.random.key(1), batch), 0, group)
-    analysis = jax.jit(_step_function(algorithm)).lower(carry, example).compile().cost_analysis()
+
+    def loop_step(carry, pool, index):  # as the products' scan runs it: batches taken inside
+        return step(carry, _batches(pool, index, group))
+
+    analysis = jax.jit(loop_step).lower(carry, _pool(jax.random.key(1), batch), 0).compile().cost_analysis()
     analysis = analysis[0] if isinstance(analysis, (list, tuple)) else analysis
     return float(analysis["flops"]) / group
 
@@ -283,15 +287,26 @@ def functions_for(timesteps: int, learning_starts: int, with_rejax: bool) -> dic
     return {name: functions[name] for name in order if name in functions}
 
 
-def compile_all(functions: dict, seeds: int, programs: dict, seeds_of: dict) -> dict[str, float]:
-    """`_common.compile_for_seeds` one program at a time; name -> its trace + compile seconds."""
-    seconds = {}
-    for name, function in functions.items():
+def compile_all(functions: dict, seeds: int, programs: dict, seeds_of: dict,
+                threads: int = 1) -> dict[str, float]:
+    """`_common.compile_for_seeds` of each program, `threads` at a time (XLA's compile releases
+    the GIL); name -> its trace + compile seconds (inflated where several compile together)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(name):
         start = time.perf_counter()
-        _common.compile_for_seeds({name: (function, seed_keys(seeds))}, seeds, programs, seeds_of)
-        seconds[f"{name}_{seeds}"] = time.perf_counter() - start
-        print(f"  {name}_{seeds:<3d} compile {seconds[f'{name}_{seeds}']:6.1f} s", flush=True)
-    return seconds
+        _common.compile_for_seeds({name: (functions[name], seed_keys(seeds))}, seeds, programs, seeds_of)
+        seconds = time.perf_counter() - start
+        print(f"  {name}_{seeds:<3d} compile {seconds:6.1f} s", flush=True)
+        return f"{name}_{seeds}", seconds
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        seconds = dict(pool.map(one, list(functions)))
+    # the rounds run the programs in this order, whatever order they compiled in
+    order = [f"{name}_{seeds}" for name in functions]
+    for name in order:
+        programs[name] = programs.pop(name)
+    return {name: seconds[name] for name in order}
 
 
 def rows_for(walls: dict, seeds_of: dict, env_steps: dict, flops: dict, compile_s: dict) -> dict:
@@ -337,6 +352,8 @@ def main() -> None:
     parser.add_argument("--learning-starts", type=int, default=100,
                         help="env steps before the first gradient step (both libraries)")
     parser.add_argument("--repeats", type=int, default=2, help="timed rounds after the untimed one")
+    parser.add_argument("--compile-threads", type=int, default=1,
+                        help="programs compiled at a time (their compile seconds then overlap)")
     parser.add_argument("--no-rejax", action="store_true", help="leave rejax out (not installed)")
     parser.add_argument("--out", default=str(_common.RESULTS_DIR / "sac_speed.json"))
     args = parser.parse_args()
@@ -350,7 +367,7 @@ def main() -> None:
     programs, seeds_of, compile_s = {}, {}, {}
     for seeds, steps in timesteps.items():
         compile_s.update(compile_all(functions_for(steps, args.learning_starts, with_rejax), seeds,
-                                     programs, seeds_of))
+                                     programs, seeds_of, args.compile_threads))
     walls = _common.time_rounds(programs, args.repeats)
     gradient_steps = {s: t - args.learning_starts for s, t in timesteps.items()}
     flops = {a: {s: gradient_steps[s] * f for s in timesteps} for a, f in flops_per_step.items()}
@@ -366,6 +383,7 @@ def main() -> None:
         "products_flops_per_gradient_step": flops_per_step,
         "xla_flops_per_gradient_step": xla_flops,
         "rounds": args.repeats,
+        "compile_threads": args.compile_threads,
         "rejax_version": _rejax.version() if with_rejax else None,
         "settings": {"xla_flags": os.environ.get("XLA_FLAGS", ""), "cpu_devices": jax.local_device_count(),
                      "cpu_affinity": _common.usable_cores()},
