@@ -52,10 +52,16 @@ TD3_NOISE = dict(policy_delay=2, exploration_noise=0.1, target_noise=0.2, target
 POOL = 64  # distinct batches the products' loop cycles through
 
 
+def buffer_size(total_timesteps: int) -> int:
+    """A buffer holding the whole run, and at least a batch (rljax's rule)."""
+    return max(total_timesteps, MATCHED["batch_size"])
+
+
 def rljax_configs(total_timesteps: int, learning_starts: int) -> dict[str, Any]:
     """{"sac": sac.Config, "td3": td3.Config} at the matched config (module doc)."""
     shared = dict(env_id=ENV_ID, total_timesteps=total_timesteps, learning_starts=learning_starts,
-                  buffer_size=total_timesteps, actor_hidden=HIDDEN, critic_hidden=HIDDEN, **MATCHED)
+                  buffer_size=buffer_size(total_timesteps), actor_hidden=HIDDEN, critic_hidden=HIDDEN,
+                  **MATCHED)
     return {"sac": sac.Config(**shared),
             "td3": td3.Config(**shared, policy_delay=TD3_NOISE["policy_delay"],
                               exploration_noise=TD3_NOISE["exploration_noise"],
@@ -65,7 +71,7 @@ def rljax_configs(total_timesteps: int, learning_starts: int) -> dict[str, Any]:
 def rejax_kwargs(total_timesteps: int, learning_starts: int) -> dict[str, dict]:
     """{"sac": ..., "td3": ...}: rejax's create arguments at the same config."""
     shared = dict(total_timesteps=total_timesteps, learning_starts=learning_starts, hidden=HIDDEN,
-                  buffer_size=total_timesteps, **MATCHED)
+                  buffer_size=buffer_size(total_timesteps), **MATCHED)
     return {"sac": _rejax.sac_kwargs(**shared), "td3": _rejax.td3_kwargs(**shared, **TD3_NOISE)}
 
 
