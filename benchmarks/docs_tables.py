@@ -534,6 +534,11 @@ def sac_speed_setup(r: Results) -> Table:
                   "timed rounds"), rows, ("sac_speed.json",))
 
 
+def load(block: dict) -> str:
+    """A provenance block's 1-minute load average before and after the run: "20.4 / 25.6"."""
+    return f"{block['load_average_before'][0]:.1f} / {block['load_average_after'][0]:.1f}"
+
+
 TIME_TO_SOLVE_ROWS = (("sac", "rljax SAC (tuned)"), ("td3", "rljax TD3 (tuned)"),
                       ("sbx", "SBX SAC (zoo)"), ("sb3", "SB3 SAC (zoo)"))
 
@@ -550,15 +555,18 @@ def sac_time_to_solve(r: Results) -> Table:
             rows.append((label, steps(entry["env_steps_per_seed"]), str(entry["num_seeds"]), "one program",
                          f"{entry['mean']:.1f}", f"{entry['min']:.1f}", yes_no(entry["meets_target"]),
                          f"{entry['wall_s']:.0f} ({entry['compile_s']:.0f} compile)",
-                         f"{entry['wall_s_per_seed']:.1f}", run_label(entry["provenance"])))
+                         f"{entry['wall_s_per_seed']:.1f}", load(entry["provenance"]),
+                         run_label(entry["provenance"])))
         else:
             sac = entry["sac"]
             seeds = len(sac["per_seed_mean_eval"])
             rows.append((label, steps(sac["timesteps"]), str(seeds), "one after another", f"{sac['mean']:.1f}",
                          f"{sac['min']:.1f}", yes_no(sac["solved"]), f"{sac['train_s']:.0f}",
-                         f"{sac['train_s_per_seed']:.1f}", run_label(entry["provenance"])))
+                         f"{sac['train_s_per_seed']:.1f}", load(entry["provenance"]),
+                         run_label(entry["provenance"])))
     return Table(("Pendulum-v1", "env steps per seed", "seeds", "how", "mean greedy return", "lowest seed",
-                  "solved (mean >= -200)", "seconds, compile included", "seconds per seed"),
+                  "solved (mean >= -200)", "seconds, compile included", "seconds per seed",
+                  "1-minute load before / after"),
                  rows, ("sac_time_to_solve.json",), row_runs=True)
 
 
