@@ -15,6 +15,7 @@ to a trained agent beside rljax's whole program over its seeds.
     python -m benchmarks.sac_time_to_solve --only rljax            # rljax's cells alone
     python -m benchmarks.sac_time_to_solve --only sb3 --sb3-python PY --peer-seeds 2 --out /tmp/sb3.json
     python -m benchmarks.sac_time_to_solve --only rljax --merge /tmp/sb3.json   # the runs, one file
+    python -m benchmarks.sac_time_to_solve --merge-only --merge /tmp/rljax.json /tmp/sb3.json
 
 Writes results/sac_time_to_solve.json; a run with --only replaces only the entries it ran, each
 with its own provenance block (the machine, its load before and after).
@@ -112,10 +113,11 @@ def main() -> None:
     parser.add_argument("--sb3-python", help="a Python with stable-baselines3 and torch (separate venv)")
     parser.add_argument("--merge", nargs="+", default=[],
                         help="results files of earlier runs (--out elsewhere) whose entries to keep")
+    parser.add_argument("--merge-only", action="store_true", help="run nothing: only merge --merge's files")
     parser.add_argument("--out", default=str(OUT))
     args = parser.parse_args()
 
-    wanted = set(args.only or [*RLJAX_CELLS, *PEERS])
+    wanted = set() if args.merge_only else set(args.only or [*RLJAX_CELLS, *PEERS])
     if "rljax" in wanted:
         wanted |= set(RLJAX_CELLS)
     pythons = {"sbx": args.sbx_python, "sb3": args.sb3_python}
