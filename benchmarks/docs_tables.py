@@ -492,48 +492,6 @@ def roofline_setup(r: Results) -> Table:
                  ("dqn_roofline.json", "ppo_roofline.json"))
 
 
-SAC_SPEED_ROWS = (("rljax SAC, whole run", "rljax_sac"), ("rejax SAC, whole run", "rejax_sac"),
-                  ("SAC's products alone", "products_sac"), ("rljax TD3, whole run", "rljax_td3"),
-                  ("rejax TD3, whole run", "rejax_td3"), ("TD3's products alone", "products_td3"))
-
-
-@table
-def sac_speed(r: Results) -> Table:
-    data = r("sac_speed.json")
-    p, c = data["programs"], data["comparisons"]
-    rows = []
-    for label, key in SAC_SPEED_ROWS:
-        one, eight = p[f"{key}_1"], p[f"{key}_8"]
-        rows.append((label, f"{one['env_steps_per_s']:.0f} ({one['env_steps_per_s_fastest']:.0f})",
-                     f"{one['products_gflop_per_s']:.1f}",
-                     f"{eight['env_steps_per_s']:.0f} ({eight['env_steps_per_s_fastest']:.0f})",
-                     f"{eight['products_gflop_per_s']:.1f}"))
-    for algo in ("sac", "td3"):
-        one, eight = c[f"{algo}_1"], c[f"{algo}_8"]
-        for label, key in ((f"rljax {algo.upper()}'s speed over rejax's", "rljax_speed_over_rejax"),
-                           (f"rljax {algo.upper()}'s time over the products'", "rljax_over_floor"),
-                           (f"rejax {algo.upper()}'s time over the products'", "rejax_over_floor")):
-            rows.append((label, f"{x(one[key])} ({x(one[key + '_fastest'])})", "",
-                         f"{x(eight[key])} ({x(eight[key + '_fastest'])})", ""))
-    return Table(("Pendulum-v1, matched config", "1 seed: env steps/s, median (fastest round)",
-                  "its products, GFLOP/s", "8 seeds: env steps/s, aggregate", "its products, GFLOP/s"),
-                 rows, ("sac_speed.json",))
-
-
-@table
-def sac_speed_setup(r: Results) -> Table:
-    data = r("sac_speed.json")
-    flops, xla = data["products_flops_per_gradient_step"], data["xla_flops_per_gradient_step"]
-    rows = []
-    for seeds in ("1", "8"):
-        rows.append((seeds, f"{data['env_steps_per_seed'][seeds]:,}", f"{data['gradient_steps_per_seed'][seeds]:,}",
-                     f"{data['matched']['learning_starts']:,}", str(data["rounds"])))
-    rows.append(("MFLOP per gradient step (SAC / TD3)", f"{flops['sac'] / 1e6:.1f} / {flops['td3'] / 1e6:.1f}",
-                 f"XLA's count: {xla['sac'] / 1e6:.1f} / {xla['td3'] / 1e6:.1f}", "-", "-"))
-    return Table(("seeds", "env steps per seed", "gradient steps per seed", "learning_starts",
-                  "timed rounds"), rows, ("sac_speed.json",))
-
-
 def load(block: dict) -> str:
     """A provenance block's 1-minute load average before and after the run: "20.4 / 25.6"."""
     return f"{block['load_average_before'][0]:.1f} / {block['load_average_after'][0]:.1f}"

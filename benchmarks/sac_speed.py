@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -402,7 +403,7 @@ def main() -> None:
               f"{row['env_steps_per_s']:8.0f} env steps/s  products at {row['products_gflop_per_s']:5.1f} GFLOP/s")
     for name, entry in result["comparisons"].items():
         print(name, {k: round(v, 3) for k, v in entry.items()})
-    _common.write_json(args.out, result)
+    _common.write_json(Path(args.out), result)
     print(f"wrote {args.out}")
 
 
