@@ -109,7 +109,7 @@ def test_plot_objective(tmp_path):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["train", "sac"], "unknown algorithm 'sac'"),
+        (["train", "a2c"], "unknown algorithm 'a2c'"),
         (["train", "ppo", "--env", "Pong-v9"], "env_id"),
         (["train", "ppo", "--learnin-rate", "0.1"], "unknown option --learnin-rate"),
         (["train", "ppo", "--gamma", "2.0"], "gamma"),

@@ -242,13 +242,14 @@ register("Probe-DictObservation-v0", DictObservation)
             lambda: dqn.Config(env_id="Pendulum-v1"),
             "Config.env_id = 'Pendulum-v1' is invalid for DQN: its action space is "
             "Box(low=-2, high=2, shape=(1,)) and DQN acts only in Discrete action spaces; "
-            "algorithms that can run 'Pendulum-v1': PPO, REINFORCE",
+            "algorithms that can run 'Pendulum-v1': PPO, REINFORCE, SAC, TD3",
         ),
         (
             lambda: q_learning.Config(env_id="MountainCarContinuous-v0"),
             "Config.env_id = 'MountainCarContinuous-v0' is invalid for Q-learning: its action "
             "space is Box(low=-1, high=1, shape=(1,)) and Q-learning acts only in Discrete "
-            "action spaces; algorithms that can run 'MountainCarContinuous-v0': PPO, REINFORCE",
+            "action spaces; algorithms that can run 'MountainCarContinuous-v0': PPO, REINFORCE, SAC, "
+            "TD3",
         ),
         (
             lambda: ppo.Config(env_id="FrozenLake-v1"),
@@ -260,7 +261,8 @@ register("Probe-DictObservation-v0", DictObservation)
             lambda: q_learning.Config(env_id="Breakout-MinAtar"),
             "Config.env_id = 'Breakout-MinAtar' is invalid for Q-learning: its observation space "
             "is Box(low=0, high=1, shape=(10, 10, 4)) and Q-learning reads only Discrete "
-            "observation spaces; algorithms that can run 'Breakout-MinAtar': DQN, PPO, REINFORCE",
+            "observation spaces; algorithms that can run 'Breakout-MinAtar': DQN, PPO, PQN, "
+            "REINFORCE",
         ),
         (
             lambda: ppo.Config(env_id="Probe-DictActions-v0"),
@@ -327,7 +329,10 @@ def test_ppo_runs_on_breakout_minatar_with_finite_metrics():
     )
     state, metrics = jax.jit(ppo.train)(jax.random.key(0), config)
     _assert_finite_metrics(metrics, 2)
-    chex.assert_shape(state.params["params"]["actor"]["Dense_0"]["kernel"], (400, 16))
+    # MinAtar's [10, 10, 4] frames go through the CNN torso: a 3x3 conv of 16 filters (VALID),
+    # 8 x 8 x 16 = 1024 features into the first dense layer
+    chex.assert_shape(state.params["params"]["actor_conv"]["Conv_0"]["kernel"], (3, 3, 4, 16))
+    chex.assert_shape(state.params["params"]["actor"]["Dense_0"]["kernel"], (1024, 16))
     obs = state.runner.obs
     chex.assert_shape(obs, (2, 10, 10, 4))
     actions = ppo.act(config, state, obs, jax.random.key(1))
@@ -345,5 +350,6 @@ def test_dqn_runs_on_breakout_minatar_with_finite_metrics():
     state, metrics = jax.jit(dqn.train)(jax.random.key(0), config)
     _assert_finite_metrics(metrics, 24)
     assert float(jnp.max(metrics["q_loss"])) > 0.0  # gradient steps happened
-    chex.assert_shape(state.params["params"]["MLP_0"]["Dense_0"]["kernel"], (400, 16))
+    chex.assert_shape(state.params["params"]["ConvTorso_0"]["Conv_0"]["kernel"], (3, 3, 4, 16))
+    chex.assert_shape(state.params["params"]["MLP_0"]["Dense_0"]["kernel"], (1024, 16))
     chex.assert_shape(dqn.act(config, state, state.runner.obs, jax.random.key(1)), (2,))

@@ -27,13 +27,14 @@ def learned(state):
             if name in {f.name for f in dataclasses.fields(state)}}
 
 
-def poisoned_run(module, state, config, num_iterations):
-    """`module.run` with gamma NaN: built inside the trace, where Config checks skip tracers."""
+def poisoned_run(module, state, config, num_iterations, field="gamma", value=jnp.nan):
+    """`module.run` with `field` (gamma) set to `value` (NaN): built inside the trace, where
+    Config checks skip tracers."""
 
-    def run(state, gamma):
-        return module.run(state, dataclasses.replace(config, gamma=gamma), num_iterations)
+    def run(state, poison):
+        return module.run(state, dataclasses.replace(config, **{field: poison}), num_iterations)
 
-    return jax.jit(run)(state, jnp.asarray(jnp.nan, jnp.result_type(float)))
+    return jax.jit(run)(state, jnp.asarray(value, jnp.result_type(float)))
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -60,3 +61,24 @@ def test_a_non_finite_update_keeps_the_previous_iterations_state_for_good(name):
     later, metrics = run(after, config, 1)
     assert bool(later.diverged) and bool(metrics["diverged"][-1])
     chex.assert_trees_all_equal(raw(learned(later)), raw(learned(before)))
+
+
+# Those whose gradient steps go through core.training.guarded_gradient_step, which checks the
+# loss and gradients only: with a finite step size, finite gradients give finite Adam updates.
+CHECKS_LOSS_AND_GRADIENTS_ONLY = {"dqn", "sac", "td3"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_an_update_that_overflows_the_parameters_alone_is_discarded(name):
+    """An infinite step size: the loss and gradients, computed at the old parameters, are
+    finite; only the new parameters are not, so a rule that checks them must discard it."""
+    if name in CHECKS_LOSS_AND_GRADIENTS_ONLY:
+        pytest.skip("guarded_gradient_step's rule: finite step size assumed (core/training.py)")
+    module = algos.get(name)
+    config = tiny_config(name, **({"initial_q": 0.5} if name == "q_learning" else {}))
+    assert "learning_rate" in config.leaf_fields
+    run = jax.jit(module.run, static_argnums=2)
+    before, _ = run(module.init(jax.random.key(0), config), config, config.num_iterations - 1)
+    after, metrics = poisoned_run(module, before, config, 1, "learning_rate", jnp.inf)
+    assert bool(after.diverged) and bool(metrics["diverged"][-1])
+    chex.assert_trees_all_equal(raw(learned(after)), raw(learned(before)))

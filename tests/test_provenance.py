@@ -137,7 +137,8 @@ def test_every_benchmark_that_writes_results_records_provenance():
         source = script.read_text()
         if script.name.startswith("_") or "results" not in source:
             continue
-        if re.search(r"json\.dump|write_json|write_text\(json", source):
+        # json.dumps alone prints (a worker reporting to its caller); these write a file
+        if re.search(r"json\.dump\(|write_json|write_text\(json", source):
             assert "provenance" in source, f"{script.name} writes results without provenance"
 
 

@@ -104,10 +104,12 @@ class TensorBoardLogger:
 
         logdir = Path(logdir)
         logdir.mkdir(parents=True, exist_ok=True)
-        # TensorBoard's file name, with a unique suffix: a writer opened in the same second (a
-        # quick resume) must not replace the earlier file
+        # TensorBoard's file name, with a suffix that is unique and sorts in the order the
+        # writers opened: TensorBoard reads a folder's files in name order, and a writer opened
+        # in the same second (a quick resume) must neither replace the earlier file nor be read
+        # before it (a pid or a random suffix would order them by chance)
         name = (f"events.out.tfevents.{int(time.time()):010d}.{socket.gethostname()}"
-                f".{os.getpid()}.{secrets.token_hex(4)}")
+                f".{time.time_ns():020d}.{os.getpid()}")
         self.path = logdir / name
         self._writer = RecordWriter(str(self.path))
         self._flush_secs = flush_secs
