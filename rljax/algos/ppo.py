@@ -30,6 +30,8 @@ from rljax.core.config import (
     POSITIVE,
     POSITIVE_INT,
     UNIT_INTERVAL,
+    RolloutCounts,
+    check_rollout_counts,
     config_dataclass,
     leaf,
     positive_number,
@@ -47,7 +49,7 @@ OBJECTIVES = ("clip", "kl_penalty", "none")
 
 
 @config_dataclass
-class Config:
+class Config(RolloutCounts):
     """PPO hyperparameters; defaults are PureJaxRL's and CleanRL's CartPole setting."""
 
     ALGORITHM = "PPO"
@@ -92,26 +94,7 @@ class Config:
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        if (self.num_envs * self.num_steps) % self.num_minibatches:
-            raise ValueError(
-                f"Config.num_minibatches = {self.num_minibatches!r} is invalid: must divide "
-                f"num_envs * num_steps = {self.num_envs * self.num_steps}"
-            )
-        if self.total_timesteps < self.steps_per_iteration:
-            raise ValueError(
-                f"Config.total_timesteps = {self.total_timesteps!r} is invalid: must be at least "
-                f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
-            )
-
-    @property
-    def steps_per_iteration(self) -> int:
-        """Environment steps per iteration, all envs: num_envs * num_steps."""
-        return self.num_envs * self.num_steps
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // steps_per_iteration."""
-        return self.total_timesteps // self.steps_per_iteration
+        check_rollout_counts(self, self.num_minibatches)
 
     @property
     def batch_size(self) -> int:

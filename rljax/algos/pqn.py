@@ -36,6 +36,8 @@ from rljax.core.config import (
     POSITIVE,
     POSITIVE_INT,
     UNIT_INTERVAL,
+    RolloutCounts,
+    check_rollout_counts,
     config_dataclass,
     leaf,
     static,
@@ -49,7 +51,7 @@ from rljax.envs import make
 
 
 @config_dataclass
-class Config:
+class Config(RolloutCounts):
     """PQN hyperparameters; defaults are purejaxql's CartPole setting
     (`purejaxql/config/alg/pqn_cartpole.yaml`, commit 47af6d7)."""
 
@@ -92,26 +94,7 @@ class Config:
 
     def __post_init__(self) -> None:
         check_env_id(self)
-        if (self.num_envs * self.num_steps) % self.num_minibatches:
-            raise ValueError(
-                f"Config.num_minibatches = {self.num_minibatches!r} is invalid: must divide "
-                f"num_envs * num_steps = {self.num_envs * self.num_steps}"
-            )
-        if self.total_timesteps < self.steps_per_iteration:
-            raise ValueError(
-                f"Config.total_timesteps = {self.total_timesteps!r} is invalid: must be at least "
-                f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
-            )
-
-    @property
-    def steps_per_iteration(self) -> int:
-        """Env steps per iteration, all envs: num_envs * num_steps."""
-        return self.num_envs * self.num_steps
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // steps_per_iteration."""
-        return self.total_timesteps // self.steps_per_iteration
+        check_rollout_counts(self, self.num_minibatches)
 
     @property
     def minibatch_size(self) -> int:

@@ -23,7 +23,9 @@ from rljax.core.config import (
     HALF_OPEN_UNIT,
     POSITIVE_INT,
     UNIT_INTERVAL,
+    RolloutCounts,
     check_choice,
+    check_rollout_counts,
     config_dataclass,
     leaf,
     static,
@@ -34,7 +36,7 @@ from rljax.core.training import all_finite, guarded_update
 
 
 @config_dataclass
-class Config:
+class Config(RolloutCounts):
     """Q-learning hyperparameters. Static fields fix the program; the rest are vmappable leaves.
 
     Fields:
@@ -78,21 +80,7 @@ class Config:
     def __post_init__(self) -> None:
         check_env_id(self)
         check_choice(self, "env_id", self.ENV_IDS)
-        if self.total_timesteps < self.steps_per_iteration:
-            raise ValueError(
-                f"Config.total_timesteps = {self.total_timesteps} is invalid: must be at least "
-                f"num_envs * num_steps = {self.steps_per_iteration} (one iteration)"
-            )
-
-    @property
-    def steps_per_iteration(self) -> int:
-        """Environment steps per iteration, all envs: num_envs * num_steps."""
-        return self.num_envs * self.num_steps
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // steps_per_iteration."""
-        return self.total_timesteps // self.steps_per_iteration
+        check_rollout_counts(self)
 
 
 @struct.dataclass

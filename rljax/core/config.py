@@ -240,6 +240,37 @@ def stack(configs: list[Any]) -> Any:
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *configs)
 
 
+class RolloutCounts:
+    """The counts of a Config whose iteration is `num_steps` vectorised steps of its `num_envs`
+    environments (PPO, PQN, Q-learning): a base class beside the fields, with
+    `check_rollout_counts` in the Config's `__post_init__`."""
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Environment steps per iteration, all envs: num_envs * num_steps."""
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_iterations(self) -> int:
+        """Iterations in a full run: total_timesteps // steps_per_iteration."""
+        return self.total_timesteps // self.steps_per_iteration
+
+
+def check_rollout_counts(config: Any, num_minibatches: int | None = None) -> None:
+    """ValueError naming the field unless `num_minibatches` (when given) divides an iteration's
+    num_envs * num_steps transitions and `total_timesteps` holds at least one iteration."""
+    if num_minibatches is not None and config.steps_per_iteration % num_minibatches:
+        raise ValueError(
+            f"Config.num_minibatches = {num_minibatches!r} is invalid: must divide "
+            f"num_envs * num_steps = {config.steps_per_iteration}"
+        )
+    if config.total_timesteps < config.steps_per_iteration:
+        raise ValueError(
+            f"Config.total_timesteps = {config.total_timesteps!r} is invalid: must be at least "
+            f"num_envs * num_steps = {config.steps_per_iteration} (one iteration)"
+        )
+
+
 class Preset(NamedTuple):
     """A tuned Config for one environment: its fields (beyond env_id) and where they came from."""
 
