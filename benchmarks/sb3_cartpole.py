@@ -26,6 +26,8 @@ from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import LinearSchedule
 
+from benchmarks._sb3 import greedy_returns
+
 ENV_ID = "CartPole-v1"
 
 
@@ -51,22 +53,6 @@ SETTINGS = {
 }
 
 
-def greedy_returns(model, seed: int, episodes: int) -> list[float]:
-    """Undiscounted returns of `episodes` greedy episodes on a fresh CartPole-v1."""
-    env = gym.make(ENV_ID)
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
-        done, total = False, 0.0
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(int(action))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return returns
-
-
 def run(algo: str, seeds: int, episodes: int) -> dict:
     """Train and evaluate `seeds` seeds of one algorithm; its results entry."""
     setting = SETTINGS[algo]
@@ -78,7 +64,7 @@ def run(algo: str, seeds: int, episodes: int) -> dict:
         env = make_vec_env(ENV_ID, n_envs=setting["n_envs"], seed=seed)
         model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **setting["kwargs"])
         model.learn(total_timesteps=setting["timesteps"])
-        per_seed.append(float(np.mean(greedy_returns(model, seed, episodes))))
+        per_seed.append(float(np.mean(greedy_returns(model, ENV_ID, seed, episodes))))
         per_seed_s.append(time.perf_counter() - seed_start)
     wall_s = time.perf_counter() - start
     return {

@@ -21,6 +21,8 @@ from importlib import metadata
 
 import numpy as np
 
+from benchmarks._sb3 import greedy_returns
+
 ENV_ID = "Pendulum-v1"
 
 # rl-baselines3-zoo hyperparams/sac.yml, Pendulum-v1: n_timesteps 20000, policy MlpPolicy,
@@ -44,24 +46,6 @@ def sac_class(library: str):
     return SAC
 
 
-def greedy_returns(model, seed: int, episodes: int) -> list[float]:
-    """Undiscounted returns of `episodes` greedy episodes on a fresh Pendulum-v1."""
-    import gymnasium as gym
-
-    env = gym.make(ENV_ID)
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
-        done, total = False, 0.0
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return returns
-
-
 def run(library: str, seeds: int, episodes: int, timesteps: int) -> dict:
     """Train and evaluate `seeds` seeds one after another; the results entry."""
     from stable_baselines3.common.env_util import make_vec_env
@@ -75,7 +59,7 @@ def run(library: str, seeds: int, episodes: int, timesteps: int) -> dict:
                     **({"device": "cpu"} if library == "sb3" else {}))
         model.learn(total_timesteps=timesteps)
         trained = time.perf_counter()
-        per_seed.append(float(np.mean(greedy_returns(model, seed, episodes))))
+        per_seed.append(float(np.mean(greedy_returns(model, ENV_ID, seed, episodes))))
         train_s.append(trained - start)
         eval_s.append(time.perf_counter() - trained)
         print(f"{library} seed {seed}: {per_seed[-1]:.1f} in {train_s[-1]:.0f} s "
