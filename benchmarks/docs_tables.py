@@ -969,6 +969,91 @@ def pqn_minatar_cost(r: Results) -> Table:
                  blocks=tuple(c["provenance"] for c in r("pqn_minatar.json")["cells"].values()))
 
 
+# The sweeps behind pqn.tuned("CartPole-v1"), in the order they ran (results/probes/)
+PQN_PRESET_SWEEPS = (
+    "pqn_sweep_cartpole_50k.json",
+    "pqn_sweep_cartpole_100k_a.json",
+    "pqn_sweep_cartpole_64_98k.json",
+    "pqn_sweep_cartpole_64_98304_b.json",
+    "pqn_sweep_cartpole_64_49152_b.json",
+    "pqn_sweep_cartpole_64_98304_c.json",
+    "pqn_sweep_cartpole_64_98304_d.json",
+    "pqn_sweep_cp_128.json",
+    "pqn_sweep_cp_256.json",
+    "pqn_sweep_cp_64_e8.json",
+    "pqn_sweep_cp_64_eps.json",
+    "pqn_sweep_cp_64_eps2.json",
+    "pqn_sweep_cp_mb2.json",
+    "pqn_sweep_cp_mb4.json",
+    "pqn_sweep_cp_mb8.json",
+    "pqn_sweep_cp_rs1.json",
+    "pqn_sweep_cp_64_mb8_confirm.json",
+    "pqn_sweep_cp_64_mb16_confirm.json",
+    "pqn_sweep_cp_64_mb8_49152.json",
+    "pqn_sweep_cp_64_mb8_65536.json",
+)
+PQN_SWEEP_FIELDS = ("total_timesteps", "rollout", "hidden_sizes", "num_minibatches", "update_epochs",
+                    "epsilon_end", "epsilon_decay_fraction", "gamma", "reward_scale", "learning_rate",
+                    "q_lambda")
+
+
+def _sweep_value(field: str, value) -> str:
+    if field == "total_timesteps":
+        return steps(int(value))
+    if field == "hidden_sizes":
+        return "-".join(str(v) for v in value)
+    if field == "learning_rate":
+        return sci(float(value))
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+@table
+def pqn_preset_sweeps(r: Results) -> Table:
+    """Every point of the sweeps that chose pqn.tuned("CartPole-v1"), on seeds never reported."""
+    sources = tuple(f"probes/{name}" for name in PQN_PRESET_SWEEPS if r.path(f"probes/{name}").is_file())
+    rows = []
+    for source in sources:
+        data = r(source)
+        for point in data["points"]:
+            fields = {**data["config"], **point["point"]}
+            fields["rollout"] = f"{fields['num_envs']} x {fields['num_steps']}"
+            rows.append((f"{data['seeds']} (key {data['seed']})",
+                         *(_sweep_value(f, fields[f]) for f in PQN_SWEEP_FIELDS),
+                         f"{point['mean']:.1f}", f"{point['min']:.1f}"))
+    return Table(("seeds", "budget", "envs x steps", "network", "minibatches", "epochs", "epsilon end",
+                  "epsilon decay fraction", "gamma", "reward scale", "lr", "lambda",
+                  f"mean ({r(sources[0])['eval_episodes']} greedy episodes)", "worst seed"),
+                 rows, sources, blocks=tuple(r(s)["provenance"] for s in sources))
+
+
+@table
+def pqn_time_to_solve(r: Results) -> Table:
+    data = r("pqn_speed.json")["solve"]
+    labels = {"pqn": "PQN", "dqn": "DQN", "ppo": "PPO"}
+    rows = []
+    for name, label in labels.items():
+        for attempt in data[name]["attempts"]:
+            rows.append((f"`{name}.tuned`" + ("" if attempt["budget_multiple"] == 1
+                                              else f" at {attempt['budget_multiple']}x its budget"),
+                         steps(attempt["total_timesteps"]), f"{attempt['min']:.1f}",
+                         yes_no(attempt["solved_every_seed"]), f"{attempt['compile_s']:.1f}",
+                         f"{attempt['wall_s_compile_included']:.1f}"))
+    return Table((f"CartPole-v1, {data['seeds']} seeds", "env steps per seed", "lowest seed",
+                  "every seed >= 475", "compile, s", "wall-clock s, compile included"), rows,
+                 ("pqn_speed.json",), blocks=(data["provenance"],))
+
+
+@table
+def pqn_solve_ratio(r: Results) -> Table:
+    data = r("pqn_speed.json")["solve"]
+    rows = [(labels, f"{data[a]['time_to_solve_s']:.1f}", f"{data[b]['time_to_solve_s']:.1f}",
+             x(data[b]["time_to_solve_s"] / data[a]["time_to_solve_s"], 1))
+            for labels, a, b in (("PQN against DQN", "pqn", "dqn"), ("PQN against PPO", "pqn", "ppo"))
+            if data[a]["solved"] and data[b]["solved"]]
+    return Table(("", "PQN's time to solve, s", "the other's, s", "PQN faster by"), rows,
+                 ("pqn_speed.json",), blocks=(data["provenance"],))
+
+
 PQN_PROGRAMS = {"rljax": "rljax PQN, 256-256", "purejaxql": "purejaxql `pqn_gymnax.py`, 256-256",
                 "products_only": "the 256-256 network's products alone (the floor)",
                 "rljax_64": "rljax PQN, 64-64", "rejax_64": "rejax 0.1.3 PQN, 64-64"}
@@ -999,7 +1084,8 @@ def pqn_speedup(r: Results) -> Table:
 # ---------------------------------------------------------------------------------------------
 
 ROBUSTNESS_ROWS = {"ppo": "PPO", "reinforce": "REINFORCE", "reinforce_baseline": "REINFORCE + baseline",
-                   "dqn": "DQN", "sac_tuned": "SAC (Pendulum preset)", "td3_tuned": "TD3 (Pendulum preset)"}
+                   "dqn": "DQN", "sac_tuned": "SAC (Pendulum preset)", "td3_tuned": "TD3 (Pendulum preset)",
+                   "pqn_tuned": "PQN (CartPole preset)"}
 PRESET_ROWS = {"ppo": "PPO", "dqn": "DQN", "reinforce": "REINFORCE + baseline"}
 OFF_POLICY_ROWS = {"sac": "SAC", "td3": "TD3"}  # presets without a CartPole cell (time_to_solve)
 

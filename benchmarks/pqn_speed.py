@@ -28,7 +28,9 @@ whose time includes those products could beat the peer by).
 
 Time to solve (`--part solve`): for `ALGO.tuned("CartPole-v1")` of PQN, DQN and PPO, the wall
 time of compiling and running `--seeds` vmapped seeds plus a greedy evaluation of 100 episodes
-per seed, and whether every seed's mean is >= 475.
+per seed, and whether every seed's mean is >= 475; where a seed falls short, the preset again at
+2x and then 4x its budget (`SOLVE_BUDGETS`), and the time to solve is the first solving
+attempt's wall time.
 
 Writes results/pqn_speed.json (parts kept across calls), with provenance.
 """
@@ -315,30 +317,52 @@ def speed(args) -> dict:
             "purejaxql_commit": PUREJAXQL_COMMIT if args.purejaxql else None}
 
 
+SOLVE_BUDGETS = (1, 2, 4)  # multiples of a preset's budget tried until every seed solves
+
+
+def solve_attempt(module, config, seeds: int) -> dict:
+    """Compile, train `seeds` vmapped seeds of `config` and evaluate each greedily over 100
+    episodes, all in one program; its wall time (compile included) and per-seed means."""
+    keys = jax.random.split(jax.random.key(0), seeds)
+
+    def train_and_evaluate(keys):
+        states, _ = jax.vmap(module.train, in_axes=(0, None))(keys, config)
+        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
+        return jax.vmap(lambda k, s: module.evaluate(k, config, s, 100))(eval_keys, states)
+
+    start = time.perf_counter()
+    compiled = jax.jit(train_and_evaluate).lower(keys).compile()
+    compile_s = time.perf_counter() - start
+    returns = np.asarray(jax.block_until_ready(compiled(keys)))
+    wall_s = time.perf_counter() - start
+    per_seed = returns.mean(axis=-1)
+    return {"total_timesteps": config.total_timesteps, "compile_s": compile_s,
+            "wall_s_compile_included": wall_s, "per_seed_mean_eval": per_seed.tolist(),
+            "min": float(per_seed.min()), "solved_every_seed": bool((per_seed >= 475).all())}
+
+
 def solve(args) -> dict:
+    """Per algorithm: its preset, then (where a seed stays below 475) the preset at twice and
+    four times its budget, until every seed solves; the time to solve is the wall time of the
+    first attempt that solves (the failed attempts before it are listed, not added)."""
     rows = {}
     for name, module in (("pqn", pqn), ("dqn", dqn), ("ppo", ppo)):
-        config = module.tuned("CartPole-v1")
-        keys = jax.random.split(jax.random.key(0), args.seeds)
-
-        def train_and_evaluate(keys, module=module, config=config):
-            states, _ = jax.vmap(module.train, in_axes=(0, None))(keys, config)
-            eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, 1))(keys)
-            return jax.vmap(lambda k, s: module.evaluate(k, config, s, 100))(eval_keys, states)
-
-        start = time.perf_counter()
-        compiled = jax.jit(train_and_evaluate).lower(keys).compile()
-        compile_s = time.perf_counter() - start
-        returns = np.asarray(jax.block_until_ready(compiled(keys)))
-        wall_s = time.perf_counter() - start
-        per_seed = returns.mean(axis=-1)
-        rows[name] = {"config": to_dict(config), "total_timesteps": config.total_timesteps,
-                      "compile_s": compile_s, "wall_s_compile_included": wall_s,
-                      "per_seed_mean_eval": per_seed.tolist(), "min": float(per_seed.min()),
-                      "solved_every_seed": bool((per_seed >= 475).all())}
-        print(f"{name}: {wall_s:7.1f} s (compile {compile_s:.1f} s), worst seed {per_seed.min():.1f}, "
-              f"solved {rows[name]['solved_every_seed']}", flush=True)
-    rows["dqn_over_pqn"] = rows["dqn"]["wall_s_compile_included"] / rows["pqn"]["wall_s_compile_included"]
+        preset = module.tuned("CartPole-v1")
+        attempts = []
+        for multiple in SOLVE_BUDGETS:
+            config = dataclasses.replace(preset, total_timesteps=preset.total_timesteps * multiple)
+            attempt = solve_attempt(module, config, args.seeds)
+            attempts.append({"budget_multiple": multiple, **attempt})
+            print(f"{name} x{multiple}: {attempt['wall_s_compile_included']:7.1f} s (compile "
+                  f"{attempt['compile_s']:.1f} s), worst seed {attempt['min']:.1f}, solved "
+                  f"{attempt['solved_every_seed']}", flush=True)
+            if attempt["solved_every_seed"]:
+                break
+        solved = attempts[-1]["solved_every_seed"]
+        rows[name] = {"config": to_dict(preset), "attempts": attempts, "solved": solved,
+                      "time_to_solve_s": attempts[-1]["wall_s_compile_included"] if solved else None}
+    if rows["pqn"]["solved"] and rows["dqn"]["solved"]:
+        rows["dqn_over_pqn"] = rows["dqn"]["time_to_solve_s"] / rows["pqn"]["time_to_solve_s"]
     rows["seeds"] = args.seeds
     return rows
 

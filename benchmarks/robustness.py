@@ -2,7 +2,7 @@
 
 Every cell is the algorithm's default Config at its documented budget (PPO and DQN 500k env
 steps, REINFORCE 1M step slots), or a tuned preset where its name says so (SAC's and TD3's
-Pendulum-v1 presets), trained for 32 seeds in one program (sharded over the CPU
+Pendulum-v1 presets, PQN's CartPole-v1 preset), trained for 32 seeds in one program (sharded over the CPU
 devices) and evaluated greedily over 100 episodes per seed. The seeds come from `--seed`, which
 no other benchmark uses, so no default was tuned on them. Prints and records, per cell: mean, IQM
 with its stratified-bootstrap 95% CI, the worst and best seed, how many seeds fall below the
@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 from benchmarks._common import (  # noqa: E402
     RESULTS_DIR, cell_line, finish, provenance, read_results, run_cells, sweep_cell, write_json,
 )
-from rljax.algos import dqn, ppo, reinforce, sac, td3  # noqa: E402
+from rljax.algos import dqn, ppo, pqn, reinforce, sac, td3  # noqa: E402
 
 # name -> (module, Config fields beyond env_id, target mean, floor every seed must reach or None)
 CELLS = {
@@ -46,6 +46,8 @@ CELLS = {
     # the tuned Pendulum presets (the issue asks for their worst seed over 32)
     "sac_tuned/Pendulum-v1": (sac, sac.PRESETS["Pendulum-v1"].fields, -175.0, -250.0),
     "td3_tuned/Pendulum-v1": (td3, td3.PRESETS["Pendulum-v1"].fields, -175.0, -250.0),
+    # PQN's 98k-step CartPole-v1 preset (the issue asks for a mean of 475)
+    "pqn_tuned/CartPole-v1": (pqn, pqn.PRESETS["CartPole-v1"].fields, 475.0, None),
 }
 CURVE_POINTS = 100
 

@@ -50,10 +50,12 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "(both chosen by sweeps on other seeds)",
         ),
         "pqn": Preset(
-            dict(total_timesteps=98_304, num_envs=16, num_steps=32, num_minibatches=4,
-                 epsilon_end=0.05, epsilon_decay_fraction=0.25, learning_rate=1e-3, q_lambda=0.9),
-            "purejaxql's pqn_cartpole.yaml in 98k steps: 16 x 32-step rollouts, 4 minibatches, lr "
-            "1e-3, lambda 0.9 (sweeps on other seeds, results/probes/pqn_sweep_*.json)",
+            dict(total_timesteps=98_304, num_envs=16, num_steps=32, num_minibatches=8,
+                 hidden_sizes=(64, 64), learning_rate=5e-3, q_lambda=0.9, epsilon_end=0.01,
+                 epsilon_decay_fraction=0.3),
+            "purejaxql's pqn_cartpole.yaml in 98k steps: 16 x 32-step rollouts, 8 minibatches, a "
+            "64-64 network, lr 5e-3, lambda 0.9, epsilon 1 -> 0.01 over the first 30% (sweeps on "
+            "other seeds, results/probes/pqn_sweep_*.json)",
         ),
     },
     "Acrobot-v1": {
