@@ -1,12 +1,14 @@
 """PQN's Config fields, each against a number worked out here (issue 36): the run's and the
-rollout's sizes, the minibatch steps, the Q-network's layers and LayerNorm, the optimizer's
+rollout's sizes, the minibatch steps, the Q-network's layers, LayerNorm and BatchNorm, the optimizer's
 step size, clip and decay, the targets' gamma, lambda and reward scale, and epsilon in acting."""
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from rljax.algos import pqn
 
@@ -65,6 +67,64 @@ def test_layer_norm_normalises_every_hidden_layer_before_the_relu():
             h = (h - h.mean(-1, keepdims=True)) / np.sqrt(h.var(-1, keepdims=True) + 1e-6) * scale + bias
         expected = np.maximum(h, 0) @ layers["Dense_1"]["kernel"] + layers["Dense_1"]["bias"]
         np.testing.assert_allclose(network.apply(params, x), expected, rtol=1e-4, atol=1e-5)
+
+
+def _batch_norm_q(x, layers, stats, use):
+    """numpy Q = W2 relu(BN(W1 x + b1)) + b2, BN by the batch's statistics (`use` "batch": its
+    mean and biased variance) or by the running ones, epsilon 1e-5; and the hidden h."""
+    h = x.astype(np.float64) @ layers["Dense_0"]["kernel"] + layers["Dense_0"]["bias"]
+    mean, var = (h.mean(0), h.var(0)) if use == "batch" else (stats["mean"], stats["var"])
+    normed = (h - mean) / np.sqrt(var + 1e-5) * layers["BatchNorm_0"]["scale"] + layers["BatchNorm_0"]["bias"]
+    return np.maximum(normed, 0) @ layers["Dense_1"]["kernel"] + layers["Dense_1"]["bias"], h
+
+
+def test_batch_norm_uses_the_minibatchs_statistics_in_a_step_and_the_running_ones_when_acting():
+    """With batch_norm: acting normalises by the running mean and variance; a gradient step's
+    loss is 0.5 mean (Q(s, a) - G)^2 with Q normalised by the minibatch's own statistics, and
+    the step leaves the running averages at 0.99 old + 0.01 the minibatch's (RAdam does not move
+    them); layer_norm and batch_norm together are refused."""
+    x = np.array([[0.3, -1.2, 0.5, 2.0], [1.0, 0.1, -0.4, 0.2], [-0.7, 0.4, 0.9, -1.1]], np.float32)
+    config = small(hidden_sizes=(6,), layer_norm=False, batch_norm=True, num_envs=3, num_steps=1,
+                   total_timesteps=3)
+    parts = pqn.make_parts(config)
+    variables = jax.tree.map(np.asarray, pqn.init(jax.random.key(0), config).params)
+    layers = variables["params"]["MLP_0"]
+    assert "LayerNorm_0" not in layers
+    layers["BatchNorm_0"] = {"scale": np.linspace(0.5, 2.0, 6), "bias": np.linspace(-0.3, 0.3, 6)}
+    stats = {"mean": np.linspace(-0.2, 0.3, 6), "var": np.linspace(0.5, 1.5, 6)}
+    variables = jax.tree.map(jnp.float32, {"params": {"MLP_0": layers},
+                                           "batch_stats": {"MLP_0": {"BatchNorm_0": stats}}})
+    expected, _ = _batch_norm_q(x, layers, stats, "running")
+    np.testing.assert_allclose(parts.network.apply(variables, x), expected, rtol=1e-4, atol=1e-5)
+    state = pqn.init(jax.random.key(0), config).replace(params=variables)
+    np.testing.assert_array_equal(pqn.act(config, state, x, jax.random.key(1)), expected.argmax(-1))
+
+    action, target = np.array([0, 1, 1]), np.array([0.5, -0.2, 1.0])
+    learner = pqn.Learner(variables, parts.optimizer.init(variables), jnp.ones((), bool))
+    batch = pqn.Batch(jnp.asarray(x), jnp.asarray(action, jnp.int32), jnp.asarray(target, jnp.float32))
+    learner, loss, _ = jax.jit(pqn.update, static_argnums=(3, 4))(jax.random.key(2), learner, batch,
+                                                                    config, parts)
+    q_train, h = _batch_norm_q(x, layers, stats, "batch")
+    np.testing.assert_allclose(loss, 0.5 * np.mean((q_train[np.arange(3), action] - target) ** 2),
+                               rtol=1e-4)
+    new_stats = jax.tree.map(np.asarray, learner.params["batch_stats"]["MLP_0"]["BatchNorm_0"])
+    np.testing.assert_allclose(new_stats["mean"], 0.99 * stats["mean"] + 0.01 * h.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(new_stats["var"], 0.99 * stats["var"] + 0.01 * h.var(0), rtol=1e-5)
+    assert not np.allclose(learner.params["params"]["MLP_0"]["Dense_0"]["kernel"], layers["Dense_0"]["kernel"])
+
+    with pytest.raises(ValueError, match="layer_norm and batch_norm are exclusive"):
+        small(batch_norm=True)
+
+
+def test_a_batch_norm_run_trains_with_finite_metrics_and_moving_running_averages():
+    config = small(layer_norm=False, batch_norm=True, total_timesteps=45)
+    state, metrics = jax.jit(pqn.train)(jax.random.key(0), config)
+    chex.assert_tree_all_finite((state.params, metrics))
+    assert not bool(state.diverged)
+    stats = state.params["batch_stats"]["MLP_0"]["BatchNorm_0"]
+    assert not np.allclose(stats["mean"], 0.0) and not np.allclose(stats["var"], 1.0)
+    returns = pqn.evaluate(jax.random.key(1), config, state, 2)
+    chex.assert_tree_all_finite(returns)
 
 
 def test_the_optimizer_steps_by_learning_rate_decayed_over_the_run_with_anneal_lr():

@@ -106,3 +106,13 @@ def test_a_block_never_exceeds_the_run():
 def test_a_bitwise_across_programs_test_runs_under_the_fusion_emitters():
     # tests/conftest.py: the suite compiles with XLA's legacy emitters, except for these tests
     assert "--xla_cpu_use_fusion_emitters=false" not in os.environ.get("XLA_FLAGS", "").split()
+
+
+def test_norm_is_finite_flags_a_nan_an_inf_or_an_overflowing_sum_of_squares_and_skips_ints():
+    from rljax.core.training import norm_is_finite
+
+    finite = {"w": jnp.array([[3.0, -4.0]]), "b": jnp.array([1e18]), "count": jnp.array(7, jnp.int32)}
+    assert bool(norm_is_finite(finite))
+    for bad in (jnp.nan, jnp.inf, -jnp.inf, 3e19):  # 3e19 squared overflows float32
+        assert not bool(norm_is_finite({**finite, "b": jnp.array([bad])})), bad
+    assert bool(norm_is_finite({"count": jnp.array(7, jnp.int32)}))

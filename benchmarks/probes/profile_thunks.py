@@ -4,6 +4,7 @@
     python -m benchmarks.probes.profile_thunks --algo ppo                 # 1 seed, CartPole-v1
     python -m benchmarks.probes.profile_thunks --algo dqn --seeds 8 --top 30
     python -m benchmarks.probes.profile_thunks --algo dqn --reference      # at PureJaxRL's DQN config
+    python -m benchmarks.probes.profile_thunks --algo pqn --set 'hidden_sizes=(64,64)'
 
 XLA's CPU runtime executes a compiled program as a sequence of "thunks" (a fusion, a dot, a
 copy, a loop); the profiler records each one. This compiles `train` (vmapped over `--seeds`
@@ -17,15 +18,16 @@ compare programs with each other, not with wall-clock rates. Prints only; writes
 from __future__ import annotations
 
 import argparse
+import ast
 import collections
 import tempfile
 from pathlib import Path
 
 import jax
 
-from rljax.algos import dqn, ppo, reinforce
+from rljax.algos import dqn, ppo, pqn, reinforce
 
-ALGOS = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce}
+ALGOS = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce, "pqn": pqn}
 NESTED = ("while", "cond", "conditional")
 
 
@@ -48,6 +50,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--top", type=int, default=20)
+    parser.add_argument("--set", nargs="*", default=[],
+                        help="Config fields as field=value (Python literals), e.g. hidden_sizes=(64,64)")
     parser.add_argument("--reference", action="store_true",
                         help="the algorithm's REFERENCE_DEFAULTS (DQN: PureJaxRL's config, as the speed "
                              "comparisons use) instead of rljax's defaults")
@@ -60,7 +64,9 @@ def main() -> None:
     probe = module.Config(env_id=args.env, **reference)
     total = args.iterations * probe.steps_per_iteration
     overrides = {"learning_starts": 0} if args.algo == "dqn" else {}  # every iteration learns
-    config = module.Config(env_id=args.env, total_timesteps=total, **reference, **overrides)
+    fields = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
+    config = module.Config(env_id=args.env, total_timesteps=total, **reference,
+                           **{**overrides, **fields})
     train = lambda key: module.train(key, config)  # noqa: E731
     keys = jax.random.key(0)
     if args.seeds > 1:

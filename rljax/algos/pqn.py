@@ -46,7 +46,7 @@ from rljax.core.networks import QNetwork
 from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
 from rljax.core.returns import q_lambda_returns
 from rljax.core.rollout import EnvRunner, CompletedEpisodes, Transition, init_runner, mean_completed, rollout
-from rljax.core.training import all_finite, guarded_update, shuffled_minibatch_epochs, sum_is_finite
+from rljax.core.training import all_finite, guarded_update, shuffled_minibatch_epochs, norm_is_finite
 from rljax.envs import make
 
 
@@ -75,6 +75,11 @@ class Config(RolloutCounts):
     layer_norm: bool = static(
         True, "LayerNorm after every hidden layer (and the convolution), before the ReLU", BOOL
     )
+    batch_norm: bool = static(
+        False, "BatchNorm there instead (purejaxql's norm_type batch_norm; needs layer_norm "
+        "False): the minibatch's statistics in the gradient steps, the running averages "
+        "(momentum 0.99) when acting and in the targets", BOOL,
+    )
     anneal_lr: bool = static(
         True, "decay the step size linearly to 0 over the run's gradient steps", BOOL
     )
@@ -95,6 +100,9 @@ class Config(RolloutCounts):
     def __post_init__(self) -> None:
         check_env_id(self)
         check_rollout_counts(self, self.num_minibatches)
+        if self.layer_norm and self.batch_norm:
+            raise ValueError("PQN Config: layer_norm and batch_norm are exclusive (one "
+                             "normalisation per layer); set layer_norm=False to use batch_norm=True")
 
     @property
     def minibatch_size(self) -> int:
@@ -153,12 +161,18 @@ def epsilon_at(config: Config, iteration: jax.Array) -> jax.Array:
     return config.epsilon_start + (config.epsilon_end - config.epsilon_start) * fraction
 
 
-def q_loss(params: Any, minibatch: Batch, network: QNetwork) -> tuple[jax.Array, jax.Array]:
-    """(loss float[], mean Q(s, a) float[]) on a minibatch [b]: 0.5 mean (Q(s, a) - G)^2, the
-    targets G fixed (computed before the updates)."""
-    q_values = network.apply(params, minibatch.obs)
+def q_loss(params: Any, minibatch: Batch, network: QNetwork
+           ) -> tuple[jax.Array, tuple[jax.Array, dict]]:
+    """(loss float[], (mean Q(s, a) float[], new batch statistics)) on a minibatch [b]:
+    0.5 mean (Q(s, a) - G)^2, the targets G fixed (computed before the updates). With
+    `batch_norm` the network normalises by the minibatch's statistics and the running averages
+    it updates are returned (`{}` without)."""
+    if network.batch_norm:
+        q_values, new_stats = network.apply(params, minibatch.obs, train=True, mutable=["batch_stats"])
+    else:
+        q_values, new_stats = network.apply(params, minibatch.obs), {}
     chosen = jnp.take_along_axis(q_values, minibatch.action[:, None], axis=-1)[:, 0]
-    return 0.5 * jnp.mean(jnp.square(chosen - minibatch.target)), jnp.mean(chosen)
+    return 0.5 * jnp.mean(jnp.square(chosen - minibatch.target)), (jnp.mean(chosen), new_stats)
 
 
 class Parts(NamedTuple):
@@ -172,9 +186,9 @@ class Parts(NamedTuple):
 
 def make_network(config: Config, num_actions: int, obs_ndim: int = 1) -> QNetwork:
     """The Q-network: obs [..., *obs_shape] (`obs_ndim` axes; [H, W, C] images through the CNN
-    torso) -> Q [..., num_actions], LayerNorm'd with `layer_norm`."""
+    torso) -> Q [..., num_actions], LayerNorm'd with `layer_norm`, BatchNorm'd with `batch_norm`."""
     return QNetwork(num_actions=num_actions, hidden_sizes=tuple(config.hidden_sizes),
-                    obs_ndim=obs_ndim, layer_norm=config.layer_norm)
+                    obs_ndim=obs_ndim, layer_norm=config.layer_norm, batch_norm=config.batch_norm)
 
 
 def learning_rate_at(config: Config, gradient_steps: jax.Array) -> jax.Array:
@@ -257,12 +271,14 @@ def update(key: jax.Array, learner: Learner, batch: Batch, config: Config, parts
     """
 
     def minibatch_step(learner: Learner, minibatch: Batch):
-        (loss, q_mean), grads = jax.value_and_grad(q_loss, has_aux=True)(
+        (loss, (q_mean, new_stats)), grads = jax.value_and_grad(q_loss, has_aux=True)(
             learner.params, minibatch, parts.network
         )
+        # (batch_norm) the running averages get no gradient, so RAdam leaves them where they
+        # were; they take the values the forward pass computed instead
         updates, opt_state = parts.optimizer.update(grads, learner.opt_state, learner.params)
-        params = optax.apply_updates(learner.params, updates)
-        finite = learner.finite & jnp.isfinite(loss) & sum_is_finite(grads)
+        params = {**optax.apply_updates(learner.params, updates), **new_stats}
+        finite = learner.finite & jnp.isfinite(loss) & norm_is_finite(grads)
         return Learner(params, opt_state, finite), (loss, q_mean)
 
     learner, (losses, q_means) = shuffled_minibatch_epochs(

@@ -13,7 +13,7 @@ A policy's output is what its head (`rljax.core.policies`) reads: logits [..., A
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import flax.linen as nn
 import jax
@@ -51,6 +51,25 @@ def flatten_observations(obs: jax.Array, obs_ndim: int) -> jax.Array:
 IMAGE_NDIM = 3
 
 
+def normalization(layer_norm: bool, batch_norm: bool, train: bool, index: int | None = None):
+    """The normalisation a hidden layer applies: LayerNorm, BatchNorm (batch statistics with
+    `train`, running averages without) or none (the identity). `index` names the layer as flax
+    would (LayerNorm_0, BatchNorm_1, ...), so parameter trees keep their paths; None leaves
+    naming to flax. Parameters are float32, or float64 under x64."""
+    dtype = jnp.result_type(float)
+    if layer_norm and batch_norm:
+        raise ValueError("layer_norm and batch_norm are exclusive: pick one normalisation")
+    if layer_norm:
+        return nn.LayerNorm(param_dtype=dtype, name=None if index is None else f"LayerNorm_{index}")
+    if batch_norm:
+        # running averages in the parameters' dtype (flax's default keeps them float32, which
+        # under x64 would change dtype at the first update)
+        return nn.BatchNorm(use_running_average=not train, param_dtype=dtype,
+                            force_float32_reductions=False,
+                            name=None if index is None else f"BatchNorm_{index}")
+    return lambda x: x
+
+
 class ConvTorso(nn.Module):
     """One convolution over image observations: obs [..., H, W, C] -> float[..., (H-k+1)(W-k+1)F].
 
@@ -63,9 +82,10 @@ class ConvTorso(nn.Module):
     features: int = 16
     kernel: int = 3
     layer_norm: bool = False
+    batch_norm: bool = False
 
     @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
+    def __call__(self, obs: jax.Array, train: bool = False) -> jax.Array:
         dtype = jnp.result_type(float)
         if not jnp.issubdtype(obs.dtype, jnp.floating):
             obs = obs.astype(dtype)
@@ -73,24 +93,26 @@ class ConvTorso(nn.Module):
         x = obs.reshape((-1, *image))
         x = nn.Conv(self.features, (self.kernel, self.kernel), strides=1, padding="VALID",
                     kernel_init=nn.initializers.he_normal(), param_dtype=dtype)(x)
-        if self.layer_norm:
-            x = nn.LayerNorm(param_dtype=dtype)(x)
+        x = normalization(self.layer_norm, self.batch_norm, train)(x)
         x = nn.relu(x)
         return x.reshape((*leading, math.prod(x.shape[1:])))
 
 
-def observation_features(obs: jax.Array, obs_ndim: int, torso: nn.Module | None) -> jax.Array:
-    """obs [..., *obs_shape] -> float[..., F]: through `torso` (a `ConvTorso`, for images), else
-    `flatten_observations`."""
+def observation_features(obs: jax.Array, obs_ndim: int, torso: nn.Module | None,
+                         **torso_kwargs: Any) -> jax.Array:
+    """obs [..., *obs_shape] -> float[..., F]: through `torso` (a `ConvTorso`, for images, called
+    with `torso_kwargs`), else `flatten_observations`."""
     if torso is not None:
-        return torso(obs)
+        return torso(obs, **torso_kwargs)
     return flatten_observations(obs, obs_ndim)
 
 
-def image_torso(obs_ndim: int, layer_norm: bool = False) -> ConvTorso | None:
+def image_torso(obs_ndim: int, layer_norm: bool = False, batch_norm: bool = False) -> ConvTorso | None:
     """A `ConvTorso` for image observations (`obs_ndim` = IMAGE_NDIM), else None (flattened).
     Call it inside a module's `setup` or `nn.compact` body, where it becomes a submodule."""
-    return ConvTorso(layer_norm=layer_norm) if obs_ndim == IMAGE_NDIM else None
+    if obs_ndim != IMAGE_NDIM:
+        return None
+    return ConvTorso(layer_norm=layer_norm, batch_norm=batch_norm)
 
 
 def _policy_output(outputs: jax.Array, log_std: jax.Array | None) -> jax.Array | GaussianParams:
@@ -172,7 +194,11 @@ class MLP(nn.Module):
     With `orthogonal=True` (the PPO convention) hidden kernels are orthogonal with gain
     sqrt(2) and the head's with `head_scale`; biases are zero. Otherwise flax's defaults.
     With `layer_norm` every hidden layer is dense -> LayerNorm (flax's, epsilon 1e-6, learned
-    scale and bias) -> activation (PQN's network, purejaxql's `norm_type: layer_norm`).
+    scale and bias) -> activation (PQN's network, purejaxql's `norm_type: layer_norm`); with
+    `batch_norm`, BatchNorm there instead (flax's, momentum 0.99, epsilon 1e-5; purejaxql's
+    `norm_type: batch_norm`): called with `train=True` it normalises by the batch's statistics
+    and updates its running averages (the `batch_stats` collection, which the caller makes
+    mutable), otherwise by the running averages.
     Parameters are float32, or float64 under `jax_enable_x64` (flax's default would keep them
     float32 there, and optax then mixes float64 hyperparameters with float32 gradients).
     Returns float[..., out_dim].
@@ -184,14 +210,14 @@ class MLP(nn.Module):
     orthogonal: bool = True
     head_scale: float = 1.0
     layer_norm: bool = False
+    batch_norm: bool = False
 
     @nn.compact
-    def __call__(self, x: jax.Array) -> jax.Array:
+    def __call__(self, x: jax.Array, train: bool = False) -> jax.Array:
         act = activation_fn(self.activation)
         for index, size in enumerate(self.hidden_sizes):
             x = self._dense(size, math.sqrt(2.0), index)(x)
-            if self.layer_norm:
-                x = nn.LayerNorm(param_dtype=jnp.result_type(float), name=f"LayerNorm_{index}")(x)
+            x = normalization(self.layer_norm, self.batch_norm, train, index)(x)
             x = act(x)
         return self._dense(self.out_dim, self.head_scale, len(self.hidden_sizes))(x)
 
@@ -281,7 +307,7 @@ class ValueNetwork(nn.Module):
 
 class QNetwork(nn.Module):
     """Action values: obs [..., *obs_shape] -> Q [..., A] (DQN: 120-84 ReLU, flax default init;
-    PQN: `layer_norm` in the torso and every hidden layer)."""
+    PQN: `layer_norm`, or `batch_norm`, in the torso and every hidden layer; `train` as `MLP`'s)."""
 
     num_actions: int
     hidden_sizes: Sequence[int] = (120, 84)
@@ -289,14 +315,17 @@ class QNetwork(nn.Module):
     orthogonal: bool = False
     obs_ndim: int = 1
     layer_norm: bool = False
+    batch_norm: bool = False
 
     @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        features = observation_features(obs, self.obs_ndim, image_torso(self.obs_ndim, self.layer_norm))
+    def __call__(self, obs: jax.Array, train: bool = False) -> jax.Array:
+        torso = image_torso(self.obs_ndim, self.layer_norm, self.batch_norm)
+        features = observation_features(obs, self.obs_ndim, torso,
+                                        **({"train": train} if torso is not None else {}))
         return MLP(
             self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal,
-            layer_norm=self.layer_norm,
-        )(features)
+            layer_norm=self.layer_norm, batch_norm=self.batch_norm,
+        )(features, train)
 
 
 class ContinuousActor(nn.Module):

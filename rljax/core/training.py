@@ -28,15 +28,18 @@ def all_finite(*trees: Any) -> jax.Array:
     return jnp.stack(flags).all()
 
 
-def sum_is_finite(tree: Any) -> jax.Array:
-    """bool[]: the sum of every entry of every floating-point leaf is finite.
+def norm_is_finite(tree: Any) -> jax.Array:
+    """bool[]: the squared global norm (optax's) of the floating-point leaves is finite.
 
-    False whenever an entry is NaN or infinite (and when the sum overflows, which for a
-    gradient is a divergence too); one pass over the data, where a norm takes two (squares,
-    then their sum).
+    False whenever an entry is NaN or infinite (and when the sum of squares overflows, past
+    about 1e19 an entry in float32, which for a gradient is a divergence too). The squared
+    norm, not the entries' sum: it is exactly the expression `optax.clip_by_global_norm`
+    computes (`optax.tree.norm(updates, squared=True)`), so XLA computes it once for both; and the sum of a dense layer's kernel gradient, sum(x) .
+    sum(delta), XLA:CPU rewrites into slow reductions over the activations (PQN's step: 20% of
+    its time; benchmarks/probes/profile_thunks.py shows them).
     """
-    sums = [jnp.sum(leaf) for leaf in _float_leaves(tree)]
-    return jnp.isfinite(sum(sums)) if sums else jnp.array(True)
+    leaves = _float_leaves(tree)
+    return jnp.isfinite(optax.tree.norm(leaves, squared=True)) if leaves else jnp.array(True)
 
 
 def select_tree(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
@@ -129,7 +132,7 @@ def guarded_gradient_step(
     # A finite loss and finite gradients (their sum is finite) with finite params give finite
     # Adam updates, so this check stands for "loss, grads and new params all finite" at less
     # cost than a check of every new leaf.
-    finite = jnp.logical_and(jnp.isfinite(loss), sum_is_finite(grads))
+    finite = jnp.logical_and(jnp.isfinite(loss), norm_is_finite(grads))
     (params, opt_state), diverged = guarded_update(
         diverged, finite, (new_params, new_opt_state), (params, opt_state)
     )
