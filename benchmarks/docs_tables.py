@@ -514,6 +514,36 @@ TIME_TO_SOLVE_ROWS = (("sac", "rljax SAC (tuned)"), ("td3", "rljax TD3 (tuned)")
                       ("sbx", "SBX SAC (zoo)"), ("sb3", "SB3 SAC (zoo)"))
 
 
+SAC_PROGRAMS = {"rljax": "rljax", "rejax": "rejax 0.1.3", "products": "the products alone (the floor)"}
+
+
+@table
+def sac_speed(r: Results) -> Table:
+    data = r("sac_speed.json")
+    rows = []
+    for name, row in data["programs"].items():
+        library, algorithm, seeds_ = name.split("_")
+        rows.append((f"{algorithm.upper()}, {SAC_PROGRAMS[library]}", seeds_,
+                     f"{data['env_steps_per_seed'][seeds_]:,}", f"{row['median_run_s']:.2f}",
+                     f"{row['env_steps_per_s']:,.0f}", f"{row['products_gflop_per_s']:.1f}",
+                     f"{row['compile_s']:.1f}"))
+    return Table(("program", "seeds", "env steps per seed", "median run, s", "env steps/s (all seeds)",
+                  "its products, GFLOP/s", "compile, s"), rows, ("sac_speed.json",))
+
+
+@table
+def sac_speedup(r: Results) -> Table:
+    data = r("sac_speed.json")
+    rows = []
+    for name, entry in data["comparisons"].items():
+        algorithm, seeds_ = name.split("_")
+        rows.append((f"{algorithm.upper()}, {seeds_} seed{'s' if seeds_ != '1' else ''}",
+                     f"{x(entry['rljax_speed_over_rejax'])} (fastest rounds {x(entry['rljax_speed_over_rejax_fastest'])})",
+                     x(entry["rljax_over_floor"]), x(entry["rejax_over_floor"])))
+    return Table(("", "rljax's speed over rejax's", "rljax's run time over the floor's",
+                  "rejax's run time over the floor's"), rows, ("sac_speed.json",))
+
+
 @table
 def sac_time_to_solve(r: Results) -> Table:
     data = r("sac_time_to_solve.json")
