@@ -44,8 +44,11 @@ def test_a_non_finite_update_keeps_the_previous_iterations_state_for_good(name):
     config = tiny_config(name, **({"initial_q": 0.5} if name == "q_learning" else {}))
     run = jax.jit(module.run, static_argnums=2)
     initial = module.init(jax.random.key(0), config)
-    # enough iterations for learning to have started (DQN's learning_starts) and moved the state
-    before, _ = run(initial, config, config.num_iterations - 1)
+    # enough iterations for learning to have started (DQN's learning_starts) and moved the state,
+    # one at a time: the one-iteration program below is then the only one compiled
+    before = initial
+    for _ in range(config.num_iterations - 1):
+        before, _ = run(before, config, 1)
     assert not bool(before.diverged)
     changed = jax.tree.leaves(jax.tree.map(
         lambda a, b: bool(np.any(np.asarray(a) != np.asarray(b))),
