@@ -53,9 +53,8 @@ PRESETS: dict[str, dict[str, Preset]] = {
             dict(total_timesteps=98_304, num_envs=16, num_steps=32, num_minibatches=8,
                  hidden_sizes=(64, 64), learning_rate=5e-3, q_lambda=0.9, epsilon_end=0.01,
                  epsilon_decay_fraction=0.3),
-            "purejaxql's pqn_cartpole.yaml in 98k steps: 16 x 32-step rollouts, 8 minibatches, a "
-            "64-64 network, lr 5e-3, lambda 0.9, epsilon 1 -> 0.01 over the first 30% (sweeps on "
-            "other seeds, results/probes/pqn_sweep_*.json)",
+            "purejaxql's pqn_cartpole.yaml in 98k steps: 8 minibatches, a 64-64 network, lr 5e-3, "
+            "lambda 0.9, epsilon to 0.01 (sweeps: results/probes/pqn_sweep_*.json)",
         ),
     },
     "Acrobot-v1": {
@@ -135,9 +134,8 @@ PRESETS: dict[str, dict[str, Preset]] = {
                  learn_temperature=False, temperature=0.2, train_frequency=32, gradient_steps=32,
                  gamma=0.9999, tau=0.01, learning_starts=0, actor_hidden=(64, 64),
                  critic_hidden=(64, 64), action_noise="pink"),
-            f"{ZOO}/sac.yml MountainCarContinuous-v0 with pink noise in place of gSDE and "
-            "temperature 0.2 for its 0.1 (the best worst seed of 0.1, 0.2, 0.3 on 8 other seeds, "
-            "results/probes/sac_sweep_mcc_temperature.json)",
+            f"{ZOO}/sac.yml MountainCarContinuous-v0 with pink noise for gSDE, temperature 0.2 "
+            "for 0.1 (results/probes/sac_sweep_mcc_temperature.json)",
         ),
         "td3": Preset(
             dict(total_timesteps=300_000, learning_rate=1e-3, buffer_size=300_000,
