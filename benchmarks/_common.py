@@ -62,6 +62,13 @@ def provenance(purejaxrl: str | None = None) -> dict[str, Any]:
 finish = records.finish
 
 
+def config_fields(items: Sequence[str]) -> dict[str, Any]:
+    """`field=value` strings (a probe's `--set`) as {field: value}, each value a Python literal."""
+    import ast
+
+    return {field: ast.literal_eval(value) for field, value in (item.split("=", 1) for item in items)}
+
+
 def usable_cores() -> int:
     """How many cores this process may run on (its affinity where the OS has one: `taskset`)."""
     if hasattr(os, "sched_getaffinity"):  # Linux

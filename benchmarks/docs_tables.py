@@ -1059,9 +1059,8 @@ def pqn_preset_sweeps(r: Results) -> Table:
 @table
 def pqn_time_to_solve(r: Results) -> Table:
     data = r("pqn_speed.json")["solve"]
-    labels = {"pqn": "PQN", "dqn": "DQN", "ppo": "PPO"}
     rows = []
-    for name, label in labels.items():
+    for name in ("pqn", "dqn", "ppo"):
         for attempt in data[name]["attempts"]:
             rows.append((f"`{name}.tuned`" + ("" if attempt["budget_multiple"] == 1
                                               else f" at {attempt['budget_multiple']}x its budget"),
@@ -1076,9 +1075,9 @@ def pqn_time_to_solve(r: Results) -> Table:
 @table
 def pqn_solve_ratio(r: Results) -> Table:
     data = r("pqn_speed.json")["solve"]
-    rows = [(labels, f"{data[a]['time_to_solve_s']:.1f}", f"{data[b]['time_to_solve_s']:.1f}",
+    rows = [(label, f"{data[a]['time_to_solve_s']:.1f}", f"{data[b]['time_to_solve_s']:.1f}",
              x(data[b]["time_to_solve_s"] / data[a]["time_to_solve_s"], 1))
-            for labels, a, b in (("PQN against DQN", "pqn", "dqn"), ("PQN against PPO", "pqn", "ppo"))
+            for label, a, b in (("PQN against DQN", "pqn", "dqn"), ("PQN against PPO", "pqn", "ppo"))
             if data[a]["solved"] and data[b]["solved"]]
     return Table(("", "PQN's time to solve, s", "the other's, s", "PQN faster by"), rows,
                  ("pqn_speed.json",), blocks=(data["provenance"],))

@@ -17,12 +17,11 @@ results/probes/<algo>_sweep_<name>.json with every point's per-seed greedy means
 from __future__ import annotations
 
 import argparse
-import ast
 
 import jax
 import numpy as np
 
-from benchmarks._common import PROBE_RESULTS_DIR, finish, provenance, write_json
+from benchmarks._common import PROBE_RESULTS_DIR, config_fields, finish, provenance, write_json
 from rljax.algos import registry
 from rljax.core.config import to_dict
 from rljax.runtime import sweep
@@ -41,7 +40,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--eval-episodes", type=int, default=20)
     args = parser.parse_args()
-    fields = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
+    fields = config_fields(args.set)
     grid = {k: [float(x) for x in v.split(",")] for k, v in (item.split("=", 1) for item in args.grid)}
     module = registry.get(args.algo)
     config = module.tuned(args.env, **fields) if args.preset else module.Config(env_id=args.env, **fields)

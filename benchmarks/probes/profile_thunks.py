@@ -18,13 +18,13 @@ compare programs with each other, not with wall-clock rates. Prints only; writes
 from __future__ import annotations
 
 import argparse
-import ast
 import collections
 import tempfile
 from pathlib import Path
 
 import jax
 
+from benchmarks import _common
 from rljax.algos import dqn, ppo, pqn, reinforce
 
 ALGOS = {"ppo": ppo, "dqn": dqn, "reinforce": reinforce, "pqn": pqn}
@@ -64,7 +64,7 @@ def main() -> None:
     probe = module.Config(env_id=args.env, **reference)
     total = args.iterations * probe.steps_per_iteration
     overrides = {"learning_starts": 0} if args.algo == "dqn" else {}  # every iteration learns
-    fields = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
+    fields = _common.config_fields(args.set)
     config = module.Config(env_id=args.env, total_timesteps=total, **reference,
                            **{**overrides, **fields})
     train = lambda key: module.train(key, config)  # noqa: E731

@@ -40,6 +40,7 @@ from rljax.core.config import (
     POSITIVE,
     POSITIVE_INT,
     UNIT_INTERVAL,
+    IterationCounts,
     config_dataclass,
     leaf,
     python_number,
@@ -55,7 +56,7 @@ LOSSES = ("mse", "huber")
 
 
 @config_dataclass
-class Config:
+class Config(IterationCounts):
     """DQN hyperparameters; defaults are CleanRL's / PureJaxRL's CartPole setting, except a
     smaller step (1e-4, theirs 2.5e-4) on twice their batch (256, theirs 128): with theirs, 4
     of 32 seeds ended under 400 on CartPole (results/robustness.json of 2026-12-18); chosen on
@@ -131,11 +132,6 @@ class Config:
     def vector_steps_per_iteration(self) -> int:
         """Vectorised steps of the N envs per iteration."""
         return self.train_frequency // self.num_envs
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // train_frequency."""
-        return self.total_timesteps // self.train_frequency
 
     @property
     def num_gradient_steps(self) -> int:

@@ -64,6 +64,7 @@ from rljax.core.config import (
     NON_NEGATIVE,
     POSITIVE,
     POSITIVE_INT,
+    IterationCounts,
     config_dataclass,
     leaf,
     static,
@@ -76,7 +77,7 @@ from rljax.core.training import all_finite, guarded_update
 
 
 @config_dataclass
-class Config:
+class Config(IterationCounts):
     """REINFORCE hyperparameters: `static` fields fix the program, `leaf` fields are vmappable."""
 
     ALGORITHM = "REINFORCE"
@@ -142,11 +143,6 @@ class Config:
     def steps_per_iteration(self) -> int:
         """Env-step slots per update, all envs (real steps are fewer when episodes end early)."""
         return self.num_envs * self.max_steps_in_episode
-
-    @property
-    def num_iterations(self) -> int:
-        """Updates in a full run: one complete episode per env each."""
-        return self.total_timesteps // self.steps_per_iteration
 
 
 EARLIER_DEFAULTS = presets.REINFORCE_EARLIER_DEFAULTS

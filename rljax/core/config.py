@@ -240,7 +240,18 @@ def stack(configs: list[Any]) -> Any:
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *configs)
 
 
-class RolloutCounts:
+class IterationCounts:
+    """The run length of a Config whose run is whole iterations of `steps_per_iteration` env
+    steps (every algorithm's; each defines `steps_per_iteration`): a base class beside the
+    fields."""
+
+    @property
+    def num_iterations(self) -> int:
+        """Iterations in a full run: total_timesteps // steps_per_iteration."""
+        return self.total_timesteps // self.steps_per_iteration
+
+
+class RolloutCounts(IterationCounts):
     """The counts of a Config whose iteration is `num_steps` vectorised steps of its `num_envs`
     environments (PPO, PQN, Q-learning): a base class beside the fields, with
     `check_rollout_counts` in the Config's `__post_init__`."""
@@ -249,11 +260,6 @@ class RolloutCounts:
     def steps_per_iteration(self) -> int:
         """Environment steps per iteration, all envs: num_envs * num_steps."""
         return self.num_envs * self.num_steps
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // steps_per_iteration."""
-        return self.total_timesteps // self.steps_per_iteration
 
 
 def check_rollout_counts(config: Any, num_minibatches: int | None = None) -> None:

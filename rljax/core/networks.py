@@ -101,7 +101,7 @@ class ConvTorso(nn.Module):
 def observation_features(obs: jax.Array, obs_ndim: int, torso: nn.Module | None,
                          **torso_kwargs: Any) -> jax.Array:
     """obs [..., *obs_shape] -> float[..., F]: through `torso` (a `ConvTorso`, for images, called
-    with `torso_kwargs`), else `flatten_observations`."""
+    with `torso_kwargs`), else `flatten_observations` (`torso_kwargs` unused)."""
     if torso is not None:
         return torso(obs, **torso_kwargs)
     return flatten_observations(obs, obs_ndim)
@@ -320,8 +320,7 @@ class QNetwork(nn.Module):
     @nn.compact
     def __call__(self, obs: jax.Array, train: bool = False) -> jax.Array:
         torso = image_torso(self.obs_ndim, self.layer_norm, self.batch_norm)
-        features = observation_features(obs, self.obs_ndim, torso,
-                                        **({"train": train} if torso is not None else {}))
+        features = observation_features(obs, self.obs_ndim, torso, train=train)
         return MLP(
             self.hidden_sizes, self.num_actions, self.activation, orthogonal=self.orthogonal,
             layer_norm=self.layer_norm, batch_norm=self.batch_norm,

@@ -34,7 +34,9 @@ import numpy as np
 import optax
 
 from rljax.core import replay
-from rljax.core.config import HIDDEN_SIZES, POSITIVE, POSITIVE_INT, HALF_OPEN_UNIT, UNIT_INTERVAL, leaf, static
+from rljax.core.config import (
+    HIDDEN_SIZES, HALF_OPEN_UNIT, POSITIVE, POSITIVE_INT, UNIT_INTERVAL, IterationCounts, leaf, static,
+)
 from rljax.core.networks import ContinuousActor, QCritic, init_critics
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
 from rljax.core.policies import to_box
@@ -47,7 +49,7 @@ PINK_BETA = 1.0  # the spectrum 1 / f^beta of pink noise (Eberhard et al., ICLR 
 
 
 @dataclasses.dataclass(frozen=True)
-class Config:
+class Config(IterationCounts):
     """The fields SAC's and TD3's Configs share (each algorithm's `Config` subclasses this and
     adds its own); defaults are SB3's, with rl-baselines3-zoo's Pendulum-v1 budget."""
 
@@ -106,11 +108,6 @@ class Config:
     def vector_steps_per_round(self) -> int:
         """Vector steps of the N envs per round."""
         return self.train_frequency // self.num_envs
-
-    @property
-    def num_iterations(self) -> int:
-        """Iterations in a full run: total_timesteps // steps_per_iteration."""
-        return self.total_timesteps // self.steps_per_iteration
 
 
 def check_replay_counts(config: Any) -> None:
