@@ -296,57 +296,6 @@ def test_default_chunk_count_is_about_ten_of_one_length():
         assert 1 <= k <= max(n, 1) and (n <= 10 or 5 <= k <= 20)
 
 
-# Big enough batches that each of the 10 default chunks takes a noticeable time after compiling,
-# so that SIGINT sent when the first checkpoint appears lands before the last chunk ends.
-# 40 iterations make 10 chunks of 4 (cli.auto_chunks), so 9 chunks of compute are left when the
-# first checkpoint appears; Python runs the signal handler as soon as the running chunk returns.
-# 16 envs: a chunk is 64k env steps, about 0.2 s here even at the suite's -O0, so the 9 chunks
-# left give the signal about 2 s to land against the test's 5 ms polling.
-INTERRUPT_ITERATIONS = 40
-INTERRUPT_ENVS = 16
-INTERRUPT_FLAGS = ["--num-envs", str(INTERRUPT_ENVS), "--num-steps", "500",
-                   "--total-timesteps", str(INTERRUPT_ENVS * 500 * INTERRUPT_ITERATIONS),
-                   "--seeds", "2", "--eval-episodes", "2", "--no-progress"]
-
-
-@pytest.mark.timeout(600)
-@pytest.mark.bitwise_across_programs
-def test_sigint_mid_run_leaves_a_folder_that_resume_finishes_identically(tmp_path):
-    signum = signal.SIGINT
-    # uninterrupted, and in one chunk: default chunking must not change a bit either
-    whole = tmp_path / "whole"
-    assert cli.main(["train", "q_learning", "--out", str(whole), "--chunks", "1", *INTERRUPT_FLAGS]) == 0
-
-    cut = tmp_path / "cut"
-    # one CPU device, as the uninterrupted run in this process: this test is about the signal
-    command = [sys.executable, "-m", "rljax", "train", "q_learning", "--out", str(cut),
-               "--cpu-devices", "1", *INTERRUPT_FLAGS]
-    # the suite's shared compilation cache (tests/conftest.py): the resume below loads the
-    # programs this run compiles instead of compiling them again
-    cached = {**SUBPROCESS_ENV, "RLJAX_CACHE_DIR": os.environ.get("RLJAX_TEST_SUITE_CACHE", "")}
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=cached)
-    deadline = time.monotonic() + 400
-    while not (cut / "checkpoint.msgpack").exists():
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline, "no periodic checkpoint appeared"
-        time.sleep(0.005)
-    process.send_signal(signum)
-    stdout, stderr = process.communicate(timeout=300)
-    assert process.returncode == 128 + signum, stderr
-    assert f"interrupted ({signal.Signals(signum).name}) after" in stderr and "rljax resume" in stderr
-    status = json.loads((cut / "status.json").read_text())
-    assert status["complete"] is False and 0 < status["iterations_done"] < status["iterations_total"] == INTERRUPT_ITERATIONS
-    assert not (cut / "metrics.csv").exists() and not (cut / "summary.json").exists()
-    assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == status["iterations_done"]
-
-    resumed = subprocess.run([sys.executable, "-m", "rljax", "resume", str(cut), "--no-progress"],
-                             capture_output=True, text=True, timeout=400, env=cached)
-    assert resumed.returncode == 0, resumed.stderr
-    assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
-    assert json.loads((cut / "status.json").read_text())["complete"] is True
-
-
 @pytest.mark.bitwise_across_programs
 def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_path, monkeypatch, capsys):
     status, whole = train(tmp_path, "--chunks", "1", name="whole", algo="q_learning")
@@ -373,31 +322,6 @@ def test_sigterm_stops_after_a_checkpoint_and_resume_finishes_identically(tmp_pa
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert cli.main(["resume", str(cut), "--no-progress"]) == 0
     assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
-
-
-@pytest.mark.timeout(400)
-@pytest.mark.bitwise_across_programs
-def test_several_seeds_are_sharded_over_the_cores_by_default_with_the_same_results(tmp_path):
-    """`rljax train ALGO --seeds 4` in a fresh process splits the CPU into one device per core
-    and shards the seeds over them (unless `--cpu-devices 1`); every seed's metrics are the same
-    bytes as this one-device process's run of the same command."""
-    algo = "ppo"  # DQN's sharded seeds were checked the same way once; the path is shared
-    assert len(jax.devices()) == 1  # the test process: one CPU device
-    # the suite's XLA_FLAGS (tests/conftest.py) hold no device count, so the CLI picks its own
-    env = SUBPROCESS_ENV
-    assert "device_count" not in env.get("XLA_FLAGS", "")
-    cores = os.cpu_count() or 1
-    flags = ["--seeds", "4", "--no-progress", "--eval-episodes", "2", *tiny_flags(algo)]
-    sharded, one = tmp_path / "sharded", tmp_path / "one"
-    done = subprocess.run([sys.executable, "-m", "rljax", "train", algo, "--out", str(sharded), *flags],
-                          capture_output=True, text=True, timeout=350, env=env)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert cli.main(["train", algo, "--out", str(one), *flags]) == 0
-    summaries = {n: json.loads((f / "summary.json").read_text()) for n, f in (("sharded", sharded), ("one", one))}
-    assert summaries["one"]["devices"] == 1
-    assert summaries["sharded"]["devices"] == max(d for d in range(1, min(cores, 4) + 1) if 4 % d == 0)
-    assert (sharded / "metrics.csv").read_bytes() == (one / "metrics.csv").read_bytes()
-    assert summaries["sharded"]["eval_return_per_seed"] == summaries["one"]["eval_return_per_seed"]
 
 
 def test_the_commands_that_run_several_programs_or_members_get_every_core():

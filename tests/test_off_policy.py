@@ -12,7 +12,7 @@ import pytest
 
 import probe_envs  # noqa: F401  (registers Probe-ContinuousTarget-v0)
 from rljax.algos import sac, td3
-from tiny import raw
+from tiny import raw, run_optimized
 
 MODULES = {"sac": sac, "td3": td3}
 NAMES = tuple(MODULES)
@@ -46,7 +46,7 @@ def test_the_one_step_probe_is_solved_by_the_greedy_action(name):
     if name == "sac":  # a small fixed temperature: the entropy bonus pulls the mode off the optimum
         fields.update(learn_temperature=False, temperature=1e-3)
     config = module.Config(**fields)
-    state, metrics = jax.jit(module.train)(jax.random.key(0), config)
+    state, metrics = run_optimized(module.train, jax.random.key(0), config)
     assert not bool(metrics["diverged"][-1])
     action = module.act(config, state, jnp.zeros((1, 1)), jax.random.key(1))
     assert abs(float(action[0, 0]) - 0.7) < 1e-2, float(action[0, 0])

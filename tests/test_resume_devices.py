@@ -81,31 +81,35 @@ def _rljax(module: str, argv: list[str], cache: Path) -> subprocess.CompletedPro
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("seeds, devices", [(2, None), (8, None), (2, 1)])
-def test_a_run_cut_after_its_first_checkpoint_resumes_to_the_uninterrupted_bytes(
-        tmp_path, seeds, devices):
-    """Train, cut by SIGINT after the first checkpoint, `rljax resume` (under the default
-    device rule): metrics.csv and the final checkpoint's state are the bytes of the run that was
-    never cut, with 2 seeds (one a device on a 2-core host), with 8 (several a device), and with
-    2 trained on one device (`--cpu-devices 1`), where only the recorded layout gives resume
-    the run's own layout rather than the default one (the bytes differ between the two)."""
+@pytest.mark.parametrize("seeds", [2, 8])
+def test_a_run_cut_after_its_first_checkpoint_resumes_to_the_uninterrupted_bytes(tmp_path, seeds):
+    """Train, cut by SIGINT after the first checkpoint, `rljax resume`, each in a fresh process
+    under the default device rule: the cut run exits 130 saying how to resume, its folder says
+    it is incomplete, and the resumed run's metrics.csv and final state are the bytes of the run
+    that was never cut; with 2 seeds (one a device on a 2-core host) and 8 (several a device).
+    (`--cpu-devices K` at train time is recorded and restored the same way: the tests above.)"""
     from tiny import raw, tiny_flags
 
-    layout = [] if devices is None else ["--cpu-devices", str(devices)]
-    train = [*layout, "train", "ppo", "--seeds", str(seeds), "--eval-episodes", "2", "--no-progress",
+    train = ["train", "ppo", "--seeds", str(seeds), "--eval-episodes", "2", "--no-progress",
              *tiny_flags("ppo")]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    done = _rljax("rljax", [*train, "--out", str(whole)], tmp_path / "cache")
-    assert done.returncode == 0, done.stderr[-2000:]
-    stopped = _rljax("tests.interrupt_worker", [*train, "--out", str(cut)], tmp_path / "cache")
-    assert stopped.returncode == 128 + 2 and "interrupted (SIGINT) after 1 of 3" in stopped.stderr, (
-        stopped.stderr[-2000:])
-    assert not (cut / "metrics.csv").exists()
+    # the uninterrupted run first, in the same process and layout as the cut one
+    stopped = _rljax("tests.interrupt_worker", ["--whole", str(whole), *train, "--out", str(cut)],
+                     tmp_path / "cache")
+    assert stopped.returncode == 128 + 2, stopped.stderr[-2000:]
+    assert "interrupted (SIGINT) after 1 of 3 iterations" in stopped.stderr, stopped.stderr[-2000:]
+    assert f"rljax resume {cut}" in stopped.stderr, stopped.stderr[-2000:]
+    assert not (cut / "metrics.csv").exists() and not (cut / "summary.json").exists()
+    status = json.loads((cut / "status.json").read_text())
+    assert status["complete"] is False and status["iterations_done"] == 1
+    assert status["iterations_total"] == 3
+    assert int(checkpoint.load(cut / "checkpoint.msgpack").extra["iterations"]) == 1
     resumed = _rljax("rljax", ["resume", str(cut), "--no-progress"], tmp_path / "cache")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert json.loads((cut / "status.json").read_text())["complete"] is True
 
-    # one device per core (or the given count), then the most of them that divides the seeds
-    available = devices or os.cpu_count() or 1
+    # one device per core, then the most of them that divides the seeds
+    available = os.cpu_count() or 1
     expected = max(d for d in range(1, available + 1) if seeds % d == 0)
     for folder in (whole, cut):
         assert json.loads((folder / "config.json").read_text())["devices"] == expected

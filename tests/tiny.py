@@ -72,3 +72,18 @@ def assert_trees_differ(a, b):
     assert len(leaves_a) == len(leaves_b), f"the trees differ in structure: {len(leaves_a)} vs {len(leaves_b)} leaves"
     if all(np.array_equal(x, y) for x, y in zip(leaves_a, leaves_b)):
         raise AssertionError(f"the trees are equal in every leaf: {', '.join(chex_paths) or '(none)'}")
+
+
+# The suite compiles at LLVM -O0 (tests/conftest.py), where compiling is quick and running slow.
+# A test whose own run is most of its time (thousands of sequential gradient steps) compiles at
+# -O2 instead: about 2 s more compile for a run several times shorter (the SAC probe: 6.7 s ->
+# 1.2 s of run for 2 s more compile, on the 2-core EPYC).
+RUN_HEAVY_OPTIONS = {"xla_backend_optimization_level": 2}
+
+
+def run_optimized(function, *args):
+    """`jax.jit(function)(*args)`, compiled at LLVM -O2 whatever the suite's level: for tests
+    whose run, not compile, takes most of their time."""
+    import jax
+
+    return jax.jit(function).lower(*args).compile(RUN_HEAVY_OPTIONS)(*args)
