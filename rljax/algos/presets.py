@@ -108,9 +108,10 @@ PRESETS: dict[str, dict[str, Preset]] = {
             "rljax's REINFORCE defaults with the zoo's PPO discount for Pendulum-v1",
         ),
         "sac": Preset(
-            dict(total_timesteps=10_000, learning_rate=1e-3, buffer_size=10_000,
+            dict(total_timesteps=20_000, learning_rate=1e-3, buffer_size=20_000,
                  actor_hidden=(64, 64), critic_hidden=(64, 64)),
-            f"{ZOO}/sac.yml Pendulum-v1 (lr 1e-3) with 64-64 networks at half its 20k steps",
+            f"{ZOO}/sac.yml Pendulum-v1 (20k steps, lr 1e-3) with 64-64 networks; at 10k, 2 of 32 "
+            "seeds ended below -250",
         ),
         "td3": Preset(
             dict(total_timesteps=20_000, learning_rate=1e-3, buffer_size=20_000, gamma=0.98,
