@@ -116,3 +116,100 @@ def test_norm_is_finite_flags_a_nan_an_inf_or_an_overflowing_sum_of_squares_and_
     for bad in (jnp.nan, jnp.inf, -jnp.inf, 3e19):  # 3e19 squared overflows float32
         assert not bool(norm_is_finite({**finite, "b": jnp.array([bad])})), bad
     assert bool(norm_is_finite({"count": jnp.array(7, jnp.int32)}))
+
+
+@pytest.mark.parametrize("num_iterations, target_chunks, expected", [
+    (12, 3, [4] * 3),         # 4 divides 12: one program
+    (10, 3, [2] * 5),         # ideal 3; divisors 1, 2, 5 within [1, 6]: 2 is the closest
+    (30, 7, [3] * 10),        # ideal 4; 3 and 5 tie, the smaller wins
+    (2, 5, [1, 1]),           # fewer iterations than chunks: one iteration a chunk
+    (97, 10, [10] * 9 + [7]),  # a prime: no divisor in [4, 18], so equal chunks and a rest
+    (1, 1, [1]),
+])
+def test_chunk_sizes_pick_the_divisor_nearest_the_ideal_size_or_equal_chunks_and_a_rest(
+        num_iterations, target_chunks, expected):
+    assert training.chunk_sizes(num_iterations, target_chunks) == expected
+
+
+@pytest.mark.parametrize("num_iterations, target_chunks", [(0, 3), (5, 0), (-1, 2)])
+def test_chunk_sizes_refuse_a_count_below_one(num_iterations, target_chunks):
+    with pytest.raises(ValueError, match="must be >= 1"):
+        training.chunk_sizes(num_iterations, target_chunks)
+
+
+def test_guarded_gradient_step_hands_the_parameters_to_the_optimizer():
+    """Decoupled weight decay reads the parameters: with a zero loss, one step of
+    add_decayed_weights(0.5) then sgd(1.0) moves w to w - 0.5 w."""
+    import optax
+
+    params = {"w": jnp.array([2.0, -4.0])}
+    optimizer = optax.chain(optax.add_decayed_weights(0.5), optax.sgd(1.0))
+
+    def loss_fn(p):
+        return jnp.sum(p["w"] * 0.0), None
+
+    new, _, diverged, loss, _ = training.guarded_gradient_step(
+        loss_fn, optimizer, params, optimizer.init(params), jnp.array(False))
+    chex.assert_trees_all_close(new, {"w": jnp.array([1.0, -2.0])})
+    assert not bool(diverged) and float(loss) == 0.0
+
+
+def test_linear_decay_is_float_even_for_an_integer_value():
+    """float[] as documented: an integer learning rate (a user's `1`) decays, or stays, as a float."""
+    for anneal in (False, True):
+        assert training.linear_decay(3, jnp.array(0), 10, anneal=anneal).dtype == jnp.result_type(float)
+    assert float(training.linear_decay(2.0, jnp.array(5), 10)) == 1.0
+    assert float(training.linear_decay(2.0, jnp.array(5), 10, anneal=False)) == 2.0
+
+
+def test_a_step_with_a_finite_loss_and_an_infinite_gradient_is_discarded():
+    """loss sqrt(w) at w = 0: the loss is 0, its gradient +inf. The step must not be taken and
+    the run is flagged as diverged, from the gradients alone."""
+    import optax
+
+    params = {"w": jnp.array([0.0, 1.0])}
+    optimizer = optax.adam(0.1)
+
+    def loss_fn(p):
+        return jnp.sum(jnp.sqrt(p["w"])), None
+
+    opt_state = optimizer.init(params)
+    new, new_opt_state, diverged, loss, _ = training.guarded_gradient_step(
+        loss_fn, optimizer, params, opt_state, jnp.array(False))
+    assert np.isfinite(float(loss)) and bool(diverged)
+    chex.assert_trees_all_equal(new, params)
+    chex.assert_trees_all_equal(new_opt_state, opt_state)
+
+
+def _adam_by_hand(grads, lr, clip=None, decay_steps=None, b1=0.9, b2=0.999, eps=1e-8):
+    """Adam's updates in float64 numpy, after a global-norm clip to `clip`, with the rate
+    lr x max(0, 1 - k / decay_steps) after k updates."""
+    m = v = np.zeros_like(np.asarray(grads[0], np.float64))
+    updates = []
+    for t, g in enumerate(grads, 1):
+        g = np.asarray(g, np.float64)
+        if clip is not None:
+            g = g * min(1.0, clip / np.linalg.norm(g))
+        m, v = b1 * m + (1 - b1) * g, b2 * v + (1 - b2) * g * g
+        rate = lr if decay_steps is None else lr * max(0.0, 1 - (t - 1) / decay_steps)
+        updates.append(-rate * (m / (1 - b1 ** t)) / (np.sqrt(v / (1 - b2 ** t)) + eps))
+    return updates
+
+
+@pytest.mark.parametrize("max_grad_norm, decay_steps", [(None, None), (0.5, None), (2.0, 4), (0.0, None)])
+def test_adam_clips_the_global_norm_only_when_asked_then_takes_adams_steps(max_grad_norm, decay_steps):
+    """Gradients of norm 5, 0.5 and 1: Adam alone is blind to one common scale, not to a clip
+    that shrinks only some steps, so each setting gives its own updates."""
+    grads = [np.array([3.0, 4.0]), np.array([0.3, -0.4]), np.array([0.0, 1.0])]
+    kwargs = {} if max_grad_norm is None else {"max_grad_norm": max_grad_norm}
+    optimizer = training.adam(0.1, decay_steps=decay_steps, **kwargs)
+    params = jnp.zeros(2)
+    state = optimizer.init(params)
+    clip = max_grad_norm if max_grad_norm else None  # the default and 0 do not clip
+    expected = _adam_by_hand(grads, 0.1, clip, decay_steps)
+    for g, want in zip(grads, expected):
+        update, state = optimizer.update(jnp.asarray(g, jnp.float32), state, params)
+        np.testing.assert_allclose(np.asarray(update), want, rtol=1e-5, atol=1e-7)
+    if clip is not None:  # the clip changed the updates: the test can tell it from none
+        unclipped = _adam_by_hand(grads, 0.1, None, decay_steps)
+        assert not np.allclose(expected[-1], unclipped[-1], rtol=1e-3)

@@ -129,9 +129,9 @@ def guarded_gradient_step(
     (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, *args)
     updates, new_opt_state = optimizer.update(grads, opt_state, params)
     new_params = optax.apply_updates(params, updates)
-    # A finite loss and finite gradients (their sum is finite) with finite params give finite
-    # Adam updates, so this check stands for "loss, grads and new params all finite" at less
-    # cost than a check of every new leaf.
+    # A finite loss and finite gradients (their squared norm is finite) with finite params give
+    # finite Adam updates, so this check stands for "loss, grads and new params all finite" at
+    # less cost than a check of every new leaf.
     finite = jnp.logical_and(jnp.isfinite(loss), norm_is_finite(grads))
     (params, opt_state), diverged = guarded_update(
         diverged, finite, (new_params, new_opt_state), (params, opt_state)
