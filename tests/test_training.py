@@ -213,3 +213,34 @@ def test_adam_clips_the_global_norm_only_when_asked_then_takes_adams_steps(max_g
     if clip is not None:  # the clip changed the updates: the test can tell it from none
         unclipped = _adam_by_hand(grads, 0.1, None, decay_steps)
         assert not np.allclose(expected[-1], unclipped[-1], rtol=1e-3)
+
+
+def test_all_finite_reads_every_float_leaf_of_every_tree_and_is_true_without_any():
+    finite = {"w": jnp.array([1.0, -2.0]), "count": jnp.array(3, jnp.int32)}
+    assert bool(training.all_finite(finite, {"b": jnp.zeros(2)}))
+    for bad in (jnp.nan, jnp.inf):
+        assert not bool(training.all_finite(finite, {"b": jnp.array([0.0, bad])})), bad
+    assert bool(training.all_finite({"count": jnp.array(3, jnp.int32)}))  # no float leaf at all
+    assert bool(training.all_finite())
+
+
+@pytest.mark.parametrize("num_iterations, expected", [
+    (7, list(range(7))),                                   # at most 100: every iteration
+    (250, list(range(2, 250, 3)) + [249]),                  # every ceil(250 / 100) = 3rd, and the last
+])
+def test_progress_sees_every_kth_iteration_and_the_last(num_iterations, expected):
+    assert training.PROGRESS_UPDATES == 100
+    seen = []
+
+    def iteration(state):
+        return state + 1, {"index": state, "vector": jnp.zeros(2)}  # only scalars are reported
+
+    def progress(metrics):
+        assert set(metrics) == {"index"}
+        seen.append(int(metrics["index"]))
+
+    run = jax.jit(lambda s: training.scan_iterations(iteration, s, num_iterations, progress))
+    state, metrics = run(jnp.array(0))
+    jax.effects_barrier()
+    assert int(state) == num_iterations and metrics["index"].shape == (num_iterations,)
+    assert sorted(seen) == expected

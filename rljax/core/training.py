@@ -34,9 +34,10 @@ def norm_is_finite(tree: Any) -> jax.Array:
     False whenever an entry is NaN or infinite (and when the sum of squares overflows, past
     about 1e19 an entry in float32, which for a gradient is a divergence too). The squared
     norm, not the entries' sum: it is exactly the expression `optax.clip_by_global_norm`
-    computes (`optax.tree.norm(updates, squared=True)`), so XLA computes it once for both; and the sum of a dense layer's kernel gradient, sum(x) .
-    sum(delta), XLA:CPU rewrites into slow reductions over the activations (PQN's step: 20% of
-    its time; benchmarks/probes/profile_thunks.py shows them).
+    computes (`optax.tree.norm(updates, squared=True)`), so XLA computes it once for both;
+    and XLA:CPU rewrites the sum of a dense layer's kernel gradient, sum(x) . sum(delta), into
+    slow reductions over the activations (PQN's step: 20% of its time;
+    benchmarks/probes/profile_thunks.py shows them).
     """
     leaves = _float_leaves(tree)
     return jnp.isfinite(optax.tree.norm(leaves, squared=True)) if leaves else jnp.array(True)
