@@ -125,6 +125,9 @@ def test_norm_is_finite_flags_a_nan_an_inf_or_an_overflowing_sum_of_squares_and_
     (2, 5, [1, 1]),           # fewer iterations than chunks: one iteration a chunk
     (97, 10, [10] * 9 + [7]),  # a prime: no divisor in [4, 18], so equal chunks and a rest
     (1, 1, [1]),
+    (111, 12, [10] * 11 + [1]),  # ideal 9, window [4, 18]; 3 (= 111 / 37) lies below it
+    (77, 19, [7] * 11),          # ideal 4, window [2, 8]; 7 = 2 x 4 - 1, inside the top edge
+    (143, 26, [6] * 23 + [5]),   # ideal 5, window [2, 10]; 11 = 2 x 5 + 1, just above it
 ])
 def test_chunk_sizes_pick_the_divisor_nearest_the_ideal_size_or_equal_chunks_and_a_rest(
         num_iterations, target_chunks, expected):
