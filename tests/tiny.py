@@ -78,12 +78,12 @@ def assert_trees_differ(a, b):
 # A test whose own run is most of its time (thousands of sequential gradient steps) compiles at
 # -O2 instead: about 2 s more compile for a run several times shorter (the SAC probe: 6.7 s ->
 # 1.2 s of run for 2 s more compile, on the 2-core EPYC).
-RUN_HEAVY_OPTIONS = {"xla_backend_optimization_level": 2}
-
-
 def run_optimized(function, *args):
-    """`jax.jit(function)(*args)`, compiled at LLVM -O2 whatever the suite's level: for tests
-    whose run, not compile, takes most of their time."""
+    """`jax.jit(function)(*args)`, compiled at rljax's own LLVM level (`cache.OPTIMIZATION_LEVEL`)
+    whatever the suite's: for tests whose run, not compile, takes most of their time."""
     import jax
 
-    return jax.jit(function).lower(*args).compile(RUN_HEAVY_OPTIONS)(*args)
+    from rljax.runtime import cache
+
+    options = {"xla_backend_optimization_level": cache.OPTIMIZATION_LEVEL}
+    return jax.jit(function).lower(*args).compile(options)(*args)
