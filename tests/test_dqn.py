@@ -497,7 +497,8 @@ def _probe_config(**fields) -> dqn.Config:
     )
 
 
-@pytest.mark.parametrize("gradient_steps", [1, 3])
+# 2: the fewest steps that take the scan over steps (1 has a program of its own)
+@pytest.mark.parametrize("gradient_steps", [1, 2])
 def test_gradient_steps_are_that_many_adam_updates_against_one_fixed_target(gradient_steps):
     """Online Q = (2, 1), target Q = (0, 3): y = 1 + 0.5 * 3 = 2.5 at every step, since the
     target network stays fixed through the iteration's steps. Only Q(., 0)'s output bias has a

@@ -5,6 +5,7 @@ than the defaults (issue 34)."""
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -82,3 +83,42 @@ def test_epsilon_zero_acts_greedily_and_epsilon_one_uniformly():
     np.testing.assert_array_equal(actions, greedy)
     actions, greedy = stored(1.0)
     assert 16 <= np.sum(actions != greedy) <= 48  # Binomial(64, 1/2): 32 +- 4 sd
+
+
+def test_iterate_without_noise_draws_the_iterations_numbers_from_the_run_key_as_run_does():
+    """`iterate(state, config, parts)` with no noise draws its own from `state.rng`: the same
+    iteration as `run(state, config, 1)`, which draws them ahead (same next key, same actions and
+    stored transitions, the same gradient step)."""
+    config = small(learning_starts=0)
+    parts = dqn.make_parts(config)
+    state, _ = jax.jit(dqn.run, static_argnums=2)(dqn.init(jax.random.key(0), config), config, 2)
+    alone, alone_metrics = jax.jit(lambda s: dqn.iterate(s, config, parts))(state)
+    ran, ran_metrics = jax.jit(dqn.run, static_argnums=2)(state, config, 1)
+    chex.assert_trees_all_equal(jax.random.key_data(alone.rng), jax.random.key_data(ran.rng))
+    chex.assert_trees_all_equal(alone.buffer, ran.buffer)
+    chex.assert_trees_all_equal(alone.runner.obs, ran.runner.obs)
+    chex.assert_trees_all_close(alone.params, ran.params, rtol=1e-6, atol=1e-7)
+    assert int(alone.gradient_steps) == int(state.gradient_steps) + 1
+    moved = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), alone.params, state.params)
+    assert any(jax.tree.leaves(moved)), "the iteration took no gradient step"
+    np.testing.assert_allclose(alone_metrics["q_loss"], ran_metrics["q_loss"][0], rtol=1e-6)
+
+
+def test_each_vector_step_of_an_iteration_acts_with_epsilon_at_its_own_env_step():
+    """2 envs, 4 vector steps an iteration, epsilon 1 -> 0 over 8 env steps: vector step k of the
+    first iteration acts with epsilon 1 - 2k / 8 = 1, 0.75, 0.5, 0.25. With explore draws 0.8,
+    0.8, 0.4, 0.4 it explores at steps 0 and 2 only. The Q-network is set to prefer action 0
+    everywhere and the random action is 1, so the stored actions show which steps explored."""
+    config = small(num_envs=2, train_frequency=8, buffer_size=8, total_timesteps=16,
+                   learning_starts=16, target_update_interval=8, epsilon_start=1.0,
+                   epsilon_end=0.0, epsilon_decay_steps=8)
+    parts = dqn.make_parts(config)
+    state = dqn.init(jax.random.key(0), config)
+    params = jax.tree.map(jnp.zeros_like, state.params)
+    params["params"]["MLP_0"]["Dense_1"]["bias"] = jnp.array([1.0, 0.0])
+    state = state.replace(params=params, target_params=params)
+    noise = jax.tree.map(lambda x: x[0], dqn.draw_noise(state, 1, config, parts))
+    noise = noise._replace(explore=jnp.repeat(jnp.array([[0.8], [0.8], [0.4], [0.4]]), 2, axis=1),
+                           random_action=jnp.ones((4, 2), jnp.int32))
+    state, _ = jax.jit(lambda s, n: dqn.iterate(s, config, parts, n))(state, noise)
+    np.testing.assert_array_equal(state.buffer.storage.action, [1, 1, 0, 0, 1, 1, 0, 0])

@@ -28,6 +28,7 @@ def test_num_envs_num_steps_and_total_timesteps_size_the_rollout_and_the_run():
     assert metrics["env_steps"].shape == (2,)
     np.testing.assert_array_equal(metrics["env_steps"], [15, 30])
     np.testing.assert_array_equal(metrics["episodes_completed"], [15, 15])
+    assert metrics["episodes_completed"].dtype == jnp.int32  # a count, written as one
     assert state.runner.obs.shape == (3, 1)
     parts = ppo.make_parts(config)
     _, transitions, _, advantages, _ = ppo.collect(state.rng, state.params, state.runner, config, parts)
@@ -150,3 +151,19 @@ def test_collect_uses_the_configs_gamma_and_gae_lambda(gamma, gae_lambda):
     default = numpy_gae(transitions.reward, values, next_values, transitions.terminated,
                         transitions.truncated, 0.99, 0.95)
     assert not np.allclose(expected, default, rtol=1e-3)  # the defaults would give other numbers
+
+
+def test_the_state_carries_beta_and_the_last_episodes_statistics_into_the_next_iteration():
+    """kl_penalty with a KL target far above any KL: beta halves at every iteration, from the
+    beta the state carries: 0.8 -> 0.4, 0.2, 0.1. Probe-TimeLimit (3-step episodes of reward 1)
+    in rounds of 2 steps: episodes end in iterations 2 and 3, none in 1 and 4, which report the
+    last statistics the state holds (0 before any episode ended)."""
+    config = small(objective="kl_penalty", kl_target=1e3, kl_beta_init=0.8, total_timesteps=24)
+    _, metrics = jax.jit(ppo.train, static_argnums=1)(jax.random.key(0), config)
+    np.testing.assert_allclose(metrics["kl_beta"], [0.4, 0.2, 0.1], rtol=1e-6)
+    config = small(env_id="Probe-TimeLimit-v0", num_envs=1, num_steps=2, total_timesteps=8,
+                   num_minibatches=1)
+    _, metrics = jax.jit(ppo.train, static_argnums=1)(jax.random.key(0), config)
+    np.testing.assert_array_equal(metrics["episodes_completed"], [0, 1, 1, 0])
+    np.testing.assert_allclose(metrics["episode_return"], [0.0, 3.0, 3.0, 3.0])
+    np.testing.assert_allclose(metrics["episode_length"], [0.0, 3.0, 3.0, 3.0])

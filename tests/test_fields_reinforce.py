@@ -88,3 +88,73 @@ def test_activation_is_the_nonlinearity_of_both_networks(activation):
                                rtol=1e-4, atol=1e-6)
     other = NUMPY_ACTIVATIONS["relu" if activation == "tanh" else "tanh"]
     assert not np.allclose(value, numpy_mlp(params["value"]["params"]["MLP_0"], obs, other)[:, 0], rtol=1e-3)
+
+
+def test_each_update_advances_the_iteration_by_one_and_env_steps_by_its_real_steps():
+    """Probe-TimeLimit cuts every episode at 3 steps of reward 1: each update of 2 envs plays
+    6 real steps, its episodes return 3 and last 3 steps (at init the state's last return and
+    length are 0)."""
+    config = small(total_timesteps=12)
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    step = jax.jit(lambda s: reinforce.iterate(s, config, parts))
+    np.testing.assert_allclose([state.last_return, state.last_length], [0.0, 0.0])
+    for k in (1, 2):
+        state, metrics = step(state)
+        assert int(state.iteration) == k
+        assert int(state.env_steps) == int(metrics["env_steps"]) == 6 * k
+        np.testing.assert_allclose([metrics["episode_return"], metrics["episode_length"]], [3.0, 3.0])
+        # the contract's episode statistics in the state are this update's
+        np.testing.assert_allclose([state.last_return, state.last_length], [3.0, 3.0])
+
+
+def test_episodes_keep_the_observation_after_the_cut_and_the_action_sampled_before_the_clip():
+    """Probe-TimeLimit (obs t / 3, cut at t = 3): every episode reaches the limit and its final
+    observation is the one after the third step, 3 / 3 = 1 (not 2 / 3, the one before it).
+    Probe-ContinuousTarget (reward -(a - 0.7)^2 of the action it receives, no clip of its own):
+    the env receives the sampled action clipped to [-1, 1], the batch keeps it unclipped."""
+    config = small(num_envs=4, total_timesteps=12)
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    batch = reinforce.collect_episodes(jax.random.key(1), config, state.params["policy"],
+                                       parts.env, parts.env_params)
+    assert bool(jnp.all(batch.reached_limit))
+    np.testing.assert_allclose(batch.final_obs, np.ones((4, 1)))
+
+    config = small(env_id="Probe-ContinuousTarget-v0", num_envs=64, total_timesteps=192)
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    batch = reinforce.collect_episodes(jax.random.key(1), config, state.params["policy"],
+                                       parts.env, parts.env_params)
+    action, reward = np.asarray(batch.action[0, :, 0]), np.asarray(batch.reward[0])
+    assert np.any(np.abs(action) > 1)  # the initial std (1) samples outside the bounds
+    np.testing.assert_allclose(reward, -(np.clip(action, -1, 1) - 0.7) ** 2, rtol=1e-6)
+
+
+def test_masked_standardise_uses_the_real_entries_alone_even_when_there_is_one():
+    """Mean and std over the masked entries, by hand: x = (1, 2, 4, 100) with the last masked out
+    has mean 7/3 and variance 14/9; a single real entry has mean itself and std 0."""
+    x, mask = jnp.array([1.0, 2.0, 4.0, 100.0]), jnp.array([True, True, True, False])
+    mean, std = 7 / 3, np.sqrt(14 / 9)
+    np.testing.assert_allclose(reinforce.masked_standardise(x, mask), (np.array(x) - mean) / (std + 1e-8),
+                               rtol=1e-6)
+    one = reinforce.masked_standardise(jnp.array([3.0, 5.0]), jnp.array([True, False]))
+    np.testing.assert_allclose(one, [0.0, 2.0 / 1e-8], rtol=1e-6)
+
+
+def test_a_batch_of_one_real_step_averages_the_value_loss_and_entropy_over_that_one_step():
+    """Probe-ConstantReward (one step, reward 1) with one env: the update holds one real step, so
+    the value loss is (V(0) - 1)^2 and the entropy that of pi(.|0), each over a count of 1."""
+    config = small(env_id="Probe-ConstantReward-v0", num_envs=1, total_timesteps=3,
+                   baseline="value")
+    parts = reinforce.make_parts(config)
+    params = reinforce.init(jax.random.key(0), config).params
+    batch = reinforce.collect_episodes(jax.random.key(1), config, params["policy"], parts.env,
+                                       parts.env_params)
+    assert int(batch.mask.sum()) == 1
+    grads = reinforce.loss_gradients(params, batch, config, parts.env, parts.env_params)
+    value = float(parts.value.apply(params["value"], jnp.zeros((1,)))[()])
+    logits = np.asarray(parts.policy.apply(params["policy"], jnp.zeros((1,))), np.float64)
+    probs = np.exp(logits - logits.max()) / np.exp(logits - logits.max()).sum()
+    np.testing.assert_allclose(grads.value_loss, (value - 1.0) ** 2, rtol=1e-5)
+    np.testing.assert_allclose(grads.entropy, -np.sum(probs * np.log(probs)), rtol=1e-5)

@@ -232,3 +232,35 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     length = int(batch.episode_length[0])
     expected = 0.5 * (1 - 0.9 ** np.arange(length, 0, -1)) / (1 - 0.9)  # sum of 0.5 * 0.9^k to the end
     chex.assert_trees_all_close(batch.returns[:length, 0], expected, rtol=1e-5)
+
+
+def test_reinforces_update_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
+    """Pendulum-v1 (every episode cut at 200 steps) with a value baseline that bootstraps the
+    cut: the update's losses are `loss_gradients` on its episodes played by the policy on
+    standardised observations, with the observations and the final observation standardised
+    here in numpy by the statistics the update started with (not those it ends with)."""
+    config = reinforce.Config(env_id="Pendulum-v1", num_envs=2, total_timesteps=2 * 200 * 2,
+                              policy_hidden=(8,), value_hidden=(8,), baseline="value",
+                              bootstrap_truncation=True, normalize_observations=True)
+    parts = reinforce.make_parts(config)
+    state = reinforce.init(jax.random.key(0), config)
+    stats = normalize.RunningMeanStd(jnp.array([0.5, -0.3, 1.0]), jnp.array([0.2, 0.6, 3.0]),
+                                     jnp.array(50.0))
+    state = state.replace(normalizer=state.normalizer._replace(obs=stats))
+    _, metrics = jax.jit(lambda s: reinforce.iterate(s, config, parts))(state)
+
+    _, episodes_key = jax.random.split(state.rng)
+    batch = reinforce.collect_episodes(episodes_key, config, state.params["policy"], parts.env,
+                                       parts.env_params, state.normalizer)
+    assert bool(jnp.all(batch.reached_limit))
+    mean, std = np.asarray(stats.mean), np.sqrt(np.asarray(stats.var) + 1e-8)
+    standardise = lambda x: jnp.asarray(np.clip((np.asarray(x) - mean) / std, -10, 10))  # noqa: E731
+    by_hand = reinforce.loss_gradients(
+        state.params, batch._replace(obs=standardise(batch.obs), final_obs=standardise(batch.final_obs)),
+        config, parts.env, parts.env_params)
+    np.testing.assert_allclose(metrics["policy_loss"], by_hand.policy_loss, rtol=1e-5)
+    np.testing.assert_allclose(metrics["value_loss"], by_hand.value_loss, rtol=1e-5)
+    # the check can tell: unstandardised final observations give another value loss
+    raw_final = reinforce.loss_gradients(state.params, batch._replace(obs=standardise(batch.obs)),
+                                         config, parts.env, parts.env_params)
+    assert abs(float(raw_final.value_loss) / float(by_hand.value_loss) - 1) > 1e-4

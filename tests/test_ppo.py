@@ -393,6 +393,25 @@ def test_policy_loss_of_each_objective_matches_its_formula():
         np.testing.assert_allclose(aux["clip_fraction"], 1.0)
 
 
+def test_clip_fraction_counts_only_ratios_strictly_outside_the_clip_band():
+    """A one-sample minibatch whose ratio r (about 1.5) is computed here as ppo_loss computes it:
+    with clip_eps = |r - 1| exactly, r sits on the band's edge and is not counted; one float32
+    step below that, it is."""
+    parts = ppo.make_parts(SMALL)
+    params = parts.network.init(jax.random.key(0), jnp.zeros((4,)))
+    obs, action = jnp.array([[0.01, 0.0, 0.02, 0.0]]), jnp.array([0])
+    logits, values = parts.network.apply(params, obs)
+    new_log_prob = Categorical(logits.shape[-1]).log_prob(logits, action)
+    old_log_prob = new_log_prob - jnp.log(jnp.array([1.5]))
+    ratio = jnp.exp(new_log_prob - old_log_prob)
+    edge = np.float32(np.abs(np.asarray(ratio)[0] - np.float32(1.0)))
+    batch = ppo.Batch(obs, action, old_log_prob, values, logits, jnp.ones(1), values)
+    for clip_eps, expected in [(edge, 0.0), (np.nextafter(edge, np.float32(0)), 1.0)]:
+        config = dataclasses.replace(SMALL, clip_eps=float(clip_eps))
+        _, aux = ppo.ppo_loss(params, batch, jnp.float32(0.5), config, parts.network)
+        assert float(aux["clip_fraction"]) == expected, (clip_eps, float(ratio[0]))
+
+
 def test_evaluate_is_vmappable_over_trained_states(seed_sweep):
     keys, (states, _) = seed_sweep
     returns = jax.jit(jax.vmap(lambda k, s: ppo.evaluate(k, SMALL, s, 4)))(keys, states)

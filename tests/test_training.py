@@ -227,23 +227,33 @@ def test_all_finite_reads_every_float_leaf_of_every_tree_and_is_true_without_any
     assert bool(training.all_finite())
 
 
+@pytest.mark.parametrize("drawn", [False, True], ids=["inputs-none", "inputs-drawn"])
 @pytest.mark.parametrize("num_iterations, expected", [
     (7, list(range(7))),                                   # at most 100: every iteration
     (250, list(range(2, 250, 3)) + [249]),                  # every ceil(250 / 100) = 3rd, and the last
 ])
-def test_progress_sees_every_kth_iteration_and_the_last(num_iterations, expected):
+def test_progress_sees_every_kth_iteration_and_the_last(num_iterations, expected, drawn):
+    """With `draw` too: inputs drawn for blocks of 4 iterations ahead reach each iteration as
+    drawn one at a time (here the iteration's own index), and the progress is the same."""
     assert training.PROGRESS_UPDATES == 100
     seen = []
 
-    def iteration(state):
-        return state + 1, {"index": state, "vector": jnp.zeros(2)}  # only scalars are reported
+    def iteration(state, inputs=None):
+        metrics = {"index": state, "vector": jnp.zeros(2)}  # only scalars are reported
+        if inputs is not None:
+            metrics["input"] = inputs
+        return state + 1, metrics
 
     def progress(metrics):
-        assert set(metrics) == {"index"}
+        assert set(metrics) == ({"index", "input"} if drawn else {"index"})
         seen.append(int(metrics["index"]))
 
-    run = jax.jit(lambda s: training.scan_iterations(iteration, s, num_iterations, progress))
+    draw = (lambda state, count: state + jnp.arange(count)) if drawn else None
+    run = jax.jit(lambda s: training.scan_iterations(iteration, s, num_iterations, progress,
+                                                     draw, block_size=4))
     state, metrics = run(jnp.array(0))
     jax.effects_barrier()
     assert int(state) == num_iterations and metrics["index"].shape == (num_iterations,)
     assert sorted(seen) == expected
+    if drawn:
+        np.testing.assert_array_equal(metrics["input"], np.arange(num_iterations))

@@ -311,7 +311,9 @@ def collect(
     """
     network, head = parts.network, parts.head
 
-    dtype = runner.obs.dtype if jnp.issubdtype(runner.obs.dtype, jnp.floating) else jnp.result_type(float)
+    # the logits' dtype (the networks', default float), in which `head.sample` draws its noise;
+    # observations may be narrower (MinAtar's float32 under x64) or not floats at all
+    dtype = jnp.result_type(float)
 
     def policy_noise(step_key):  # drawn for all steps before the rollout's scan
         return head.noise(step_key, (config.num_envs,), dtype)
