@@ -94,6 +94,21 @@ def test_an_update_that_overflows_the_parameters_alone_is_discarded(name):
     chex.assert_trees_all_equal(raw(learned(after)), raw(learned(before)))
 
 
+def first_gradients(state, config):
+    """PPO's gradients of the first iteration's first (only) minibatch step, at `state`."""
+    parts = ppo.make_parts(config)
+
+    def gradients(state):
+        _, rollout_key, _ = jax.random.split(state.rng, 3)  # the split `ppo.iterate` makes
+        _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params,
+                                                             state.runner, config, parts)
+        batch = ppo.flatten_batch(transitions, advantages, targets)
+        return jax.grad(lambda p: ppo.ppo_loss(p, batch, state.kl_beta, config, parts.network,
+                                               parts.head)[0])(state.params)
+
+    return jax.jit(gradients)(state)
+
+
 def test_a_ppo_step_whose_loss_overflows_while_its_gradients_stay_finite_is_discarded():
     """Probe-ConstantReward's one-step episodes scaled to rewards of 2e19: the squared value error
     (4e38) overflows float32 (3.4e38), while vf_coef 1e-12 keeps its gradient near 4e7 and the
@@ -105,13 +120,7 @@ def test_a_ppo_step_whose_loss_overflows_while_its_gradients_stay_finite_is_disc
     state = ppo.init(jax.random.key(0), config)
     after, metrics = jax.jit(ppo.run, static_argnums=2)(state, config, 1)
     assert np.isinf(metrics["value_loss"][0])
-    parts = ppo.make_parts(config)
-    _, rollout_key, _ = jax.random.split(state.rng, 3)
-    _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params, state.runner,
-                                                         config, parts)
-    batch = ppo.flatten_batch(transitions, advantages, targets)
-    grads = jax.grad(lambda p: ppo.ppo_loss(p, batch, state.kl_beta, config, parts.network,
-                                            parts.head)[0])(state.params)
+    grads = first_gradients(state, config)
     chex.assert_tree_all_finite(grads)
     assert bool(after.diverged)
     chex.assert_trees_all_equal(raw(learned(after)), raw(learned(state)))
@@ -128,13 +137,7 @@ def test_a_ppo_step_whose_gradient_norm_overflows_while_its_loss_stays_finite_is
     state = ppo.init(jax.random.key(0), config)
     after, metrics = jax.jit(ppo.run, static_argnums=2)(state, config, 1)
     assert np.isfinite(metrics["value_loss"][0])
-    parts = ppo.make_parts(config)
-    _, rollout_key, _ = jax.random.split(state.rng, 3)
-    _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params, state.runner,
-                                                         config, parts)
-    batch = ppo.flatten_batch(transitions, advantages, targets)
-    grads = jax.grad(lambda p: ppo.ppo_loss(p, batch, state.kl_beta, config, parts.network,
-                                            parts.head)[0])(state.params)
+    grads = first_gradients(state, config)
     chex.assert_tree_all_finite(grads)
     assert np.isinf(optax.tree.norm(grads))
     assert bool(after.diverged)

@@ -237,8 +237,9 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
 def test_reinforces_update_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
     """Pendulum-v1 (every episode cut at 200 steps) with a value baseline that bootstraps the
     cut: the update's losses are `loss_gradients` on its episodes played by the policy on
-    standardised observations, with the observations and the final observation standardised
-    here in numpy by the statistics the update started with (not those it ends with)."""
+    standardised observations (continuous actions: any other input moves them), with the
+    observations and the final observation standardised here in numpy by the statistics the
+    update started with (not those it ends with)."""
     config = reinforce.Config(env_id="Pendulum-v1", num_envs=2, total_timesteps=2 * 200 * 2,
                               policy_hidden=(8,), value_hidden=(8,), baseline="value",
                               bootstrap_truncation=True, normalize_observations=True)
@@ -250,17 +251,15 @@ def test_reinforces_update_acts_and_learns_on_observations_standardised_by_the_s
     _, metrics = jax.jit(lambda s: reinforce.iterate(s, config, parts))(state)
 
     _, episodes_key = jax.random.split(state.rng)
-    batch = reinforce.collect_episodes(episodes_key, config, state.params["policy"], parts.env,
-                                       parts.env_params, state.normalizer)
+    batch = jax.jit(lambda k: reinforce.collect_episodes(
+        k, config, state.params["policy"], parts.env, parts.env_params, state.normalizer))(episodes_key)
     assert bool(jnp.all(batch.reached_limit))
     mean, std = np.asarray(stats.mean), np.sqrt(np.asarray(stats.var) + 1e-8)
     standardise = lambda x: jnp.asarray(np.clip((np.asarray(x) - mean) / std, -10, 10))  # noqa: E731
-    by_hand = reinforce.loss_gradients(
-        state.params, batch._replace(obs=standardise(batch.obs), final_obs=standardise(batch.final_obs)),
-        config, parts.env, parts.env_params)
+    losses = jax.jit(lambda b: reinforce.loss_gradients(state.params, b, config, parts.env, parts.env_params))
+    by_hand = losses(batch._replace(obs=standardise(batch.obs), final_obs=standardise(batch.final_obs)))
     np.testing.assert_allclose(metrics["policy_loss"], by_hand.policy_loss, rtol=1e-5)
     np.testing.assert_allclose(metrics["value_loss"], by_hand.value_loss, rtol=1e-5)
     # the check can tell: unstandardised final observations give another value loss
-    raw_final = reinforce.loss_gradients(state.params, batch._replace(obs=standardise(batch.obs)),
-                                         config, parts.env, parts.env_params)
+    raw_final = losses(batch._replace(obs=standardise(batch.obs)))
     assert abs(float(raw_final.value_loss) / float(by_hand.value_loss) - 1) > 1e-4
