@@ -42,7 +42,9 @@ from rljax.core.networks import ActorCritic
 from rljax.core.policies import Categorical, Gaussian, head_for
 from rljax.core.returns import gae, standardize
 from rljax.core.rollout import EnvRunner, Transition, init_runner, mean_completed, rollout
-from rljax.core.training import all_finite, guarded_update, linear_decay, shuffled_minibatch_epochs
+from rljax.core.training import (
+    all_finite, guarded_update, linear_decay, norm_is_finite, shuffled_minibatch_epochs,
+)
 
 
 OBJECTIVES = ("clip", "kl_penalty", "none")
@@ -385,8 +387,7 @@ def update(
         )
         updates, opt_state = parts.optimizer.update(grads, learner.opt_state, learner.params)
         params = optax.apply_updates(learner.params, jax.tree.map(lambda u: -lr * u, updates))
-        # one scalar test covers every gradient entry: a NaN or inf makes the norm non-finite
-        finite = learner.finite & jnp.isfinite(loss) & jnp.isfinite(optax.tree.norm(grads))
+        finite = learner.finite & jnp.isfinite(loss) & norm_is_finite(grads)
         return Learner(params, opt_state, finite), aux
 
     learner, aux = shuffled_minibatch_epochs(
