@@ -48,7 +48,11 @@ def rljax_names(tree: ast.Module) -> dict[str, str]:
 def resolve(spec: str):
     if ":" in spec:
         module, name = spec.split(":")
-        return getattr(importlib.import_module(module), name)
+        parent = importlib.import_module(module)
+        if not hasattr(parent, name) and hasattr(parent, "__path__"):
+            # `from rljax.tools import tracking` imports the submodule, as Python's import does
+            importlib.import_module(f"{module}.{name}")
+        return getattr(parent, name)
     return importlib.import_module(spec)
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
-from rljax.algos import ppo, reinforce
-from rljax.core import normalize
+from rljax.algos import ppo, reinforce, sac, td3
+from rljax.core import normalize, off_policy, replay
 from rljax.runtime import checkpoint
 
 PRIOR = 1e-4  # SB3's pseudo-count of a prior observation with mean 0 and variance 1
@@ -176,7 +176,7 @@ def test_normalize_observations_feeds_the_networks_standardised_observations_in_
 
 
 def test_both_fields_are_off_by_default_and_leave_no_state():
-    for module in (ppo, reinforce):
+    for module in (ppo, reinforce, sac, td3):
         config = module.Config()
         assert not config.normalize_observations and not config.normalize_rewards
         state = jax.eval_shape(module.init, jax.random.key(0), config)
@@ -263,3 +263,117 @@ def test_reinforces_update_acts_and_learns_on_observations_standardised_by_the_s
     # the check can tell: unstandardised final observations give another value loss
     raw_final = losses(batch._replace(obs=standardise(batch.obs)))
     assert abs(float(raw_final.value_loss) / float(by_hand.value_loss) - 1) > 1e-4
+
+
+# --- SAC and TD3: raw observations and rewards in the buffer, normalised when sampled ---------
+
+PENDULUM_LIMIT = 200  # Pendulum-v1's time limit: both envs' episodes end at vector step 199
+
+
+def small_off_policy(module, **fields):
+    base = dict(env_id="Pendulum-v1", num_envs=2, train_frequency=2, total_timesteps=2 * 250,
+                learning_starts=2 * 250, batch_size=8, buffer_size=2 * 250, actor_hidden=(8,),
+                critic_hidden=(8,), gamma=0.9, normalize_observations=True, normalize_rewards=True)
+    return module.Config(**{**base, **fields})
+
+
+@pytest.mark.parametrize("module", [sac, td3], ids=["sac", "td3"])
+def test_off_policy_statistics_are_those_of_every_observation_and_return_in_the_buffer(module):
+    """250 vector steps of 2 envs (TD3: 2 vector steps an iteration), the buffer holding them
+    all in step-major order: the observation statistics are numpy's moments of its 500
+    observations, the return statistics those of the running discounted returns, reset where
+    the 200-step episodes end; the running return left is that of the last 50 steps."""
+    config = small_off_policy(module)
+    state, _ = jax.jit(module.train, static_argnums=1)(jax.random.key(0), config)
+    assert int(state.buffer.size) == 500
+    obs = np.asarray(state.buffer.storage.obs)
+    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(obs), rtol=1e-4)
+    rewards = np.asarray(state.buffer.storage.reward).reshape(250, 2)
+    dones = np.zeros((250, 2), bool)
+    dones[PENDULUM_LIMIT - 1] = True
+    returns = numpy_running_returns(rewards, dones, 0.9)
+    chex.assert_trees_all_close(
+        tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4
+    )
+    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1], rtol=1e-5)
+
+
+@pytest.mark.bitwise_across_programs
+def test_off_policy_statistics_continue_across_a_chunk_boundary_and_a_checkpoint_resume(tmp_path):
+    """TD3, learning from step 100: 60 + 60 iterations with a save and load between give the
+    buffer, the statistics and the parameters of 120 in one go, bit for bit."""
+    config = small_off_policy(td3, learning_starts=100, total_timesteps=480, buffer_size=480)
+    run = jax.jit(td3.run, static_argnums=(1, 2))
+    state = td3.init(jax.random.key(1), config)
+    whole, _ = run(state, config, 120)
+    first, _ = run(state, config, 60)
+    path = checkpoint.save(tmp_path / "run.ckpt", "td3", config, first)
+    loaded = checkpoint.load(path, config).state
+    chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
+    resumed, _ = run(loaded, config, 60)
+    chex.assert_trees_all_equal(resumed.buffer, whole.buffer)
+    chex.assert_trees_all_equal(resumed.normalizer, whole.normalizer)
+    chex.assert_trees_all_equal(resumed.params, whole.params)
+    assert float(whole.normalizer.obs.count) == pytest.approx(480 + PRIOR)
+
+
+def test_off_policy_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
+    """One SAC iteration through `off_policy.iterate` with a policy and an update that report
+    what they see: the policy acts on numpy-standardised observations, the gradient step's
+    batch is the sampled one with both observations standardised and the rewards divided by
+    sqrt(4 + 1e-8), all by the statistics the iteration started with; at its end those hold
+    the two new observations (raw moments, by hand)."""
+    config = small_off_policy(sac, learning_starts=0, total_timesteps=2, buffer_size=8)
+    parts = sac.make_parts(config)
+    state = sac.init(jax.random.key(0), config)
+    mean0, var0 = np.array([0.5, -0.3, 1.0]), np.array([0.2, 0.6, 3.0])
+    stats = normalize.RunningMeanStd(jnp.asarray(mean0, jnp.float32), jnp.asarray(var0, jnp.float32),
+                                     jnp.asarray(10.0))
+    returns = state.normalizer.returns
+    state = state.replace(normalizer=normalize.Normalizer(
+        stats, returns._replace(stats=returns.stats._replace(var=jnp.asarray(4.0)))))
+    noise = jax.tree.map(lambda x: x[0], sac.draw_noise(state, 1, config, parts))
+
+    def policy(params, obs, step_noise):
+        return jnp.tanh(obs[:, :1])
+
+    def update(learner, batch, normals, update_actor):
+        return learner, {"obs": jnp.sum(batch.obs), "next_obs": jnp.sum(batch.next_obs),
+                         "reward": jnp.sum(batch.reward)}
+
+    new_state, metrics = jax.jit(lambda s: off_policy.iterate(
+        s, config, parts, noise, policy, update, ("obs", "next_obs", "reward")))(state)
+    standardise = lambda x: np.clip((np.asarray(x, np.float64) - mean0) / np.sqrt(var0 + 1e-8), -10, 10)  # noqa: E731
+    raw = np.asarray(new_state.buffer.storage.obs[:2], np.float64)
+    chex.assert_trees_all_close(new_state.buffer.storage.action[:2], np.tanh(standardise(raw)[:, :1]),
+                                rtol=1e-5)
+    batch = replay.sample_from_bits(new_state.buffer, noise.sample_bits[0, 0])
+    expected = {"obs": standardise(batch.obs).sum(), "next_obs": standardise(batch.next_obs).sum(),
+                "reward": (np.asarray(batch.reward, np.float64) / np.sqrt(4.0 + 1e-8)).sum()}
+    chex.assert_trees_all_close({k: metrics[k] for k in expected}, expected, rtol=1e-5)
+    mean = (10.0 * mean0 + raw.sum(0)) / 12.0
+    var = (10.0 * (var0 + mean0**2) + np.square(raw).sum(0)) / 12.0 - mean**2
+    chex.assert_trees_all_close(tuple(new_state.normalizer.obs), (mean, var, 12.0), rtol=1e-4)
+
+
+@pytest.mark.parametrize("module", [sac, td3], ids=["sac", "td3"])
+def test_off_policy_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them(module):
+    """act = act without normalisation on numpy-standardised observations; statistics moved far
+    from the data change the greedy actions and the evaluation; evaluating leaves them alone."""
+    config = small_off_policy(module, normalize_rewards=False)
+    state, _ = jax.jit(module.train, static_argnums=1)(jax.random.key(2), config)
+    stats = state.normalizer.obs
+    obs = jax.random.normal(jax.random.key(3), (64, 3))
+    expected_input = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    plain = small_off_policy(module, normalize_observations=False, normalize_rewards=False)
+    plain_state = state.replace(normalizer=normalize.OFF)
+    key = jax.random.key(4)
+    on_standardised = module.act(plain, plain_state, jnp.asarray(expected_input, obs.dtype), key)
+    assert not np.allclose(module.act(plain, plain_state, obs, key), on_standardised)  # it can tell
+    chex.assert_trees_all_close(module.act(config, state, obs, key), on_standardised, rtol=1e-6)
+    shifted = state.replace(normalizer=normalize.Normalizer(stats._replace(mean=stats.mean + 5.0), None))
+    before = jax.tree.map(np.asarray, state.normalizer)
+    evaluate = jax.jit(module.evaluate, static_argnums=(1, 3))
+    returns, shifted_returns = evaluate(jax.random.key(5), config, state, 2), evaluate(jax.random.key(5), config, shifted, 2)
+    assert not np.allclose(np.asarray(returns), np.asarray(shifted_returns))
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, state.normalizer), before)

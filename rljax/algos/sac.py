@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
-from rljax.core import algorithm, off_policy, replay
+from rljax.core import algorithm, normalize, off_policy, replay
 from rljax.core.config import BOOL, FINITE, POSITIVE, config_dataclass, leaf, static
 from rljax.core.networks import QCritic, apply_critics
 from rljax.core.policies import squashed_gaussian_mode, squashed_gaussian_sample, to_box
@@ -195,10 +195,11 @@ def train(rng: jax.Array, config: Config,
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array,
         greedy: bool = True) -> jax.Array:
-    """Env actions float[N, d] for observations [N, ...]: the rescaled tanh(mean) (greedy), or a
-    rescaled squashed Gaussian sample."""
+    """Env actions float[N, d] for observations [N, ...] (standardised by the state's frozen
+    statistics with `normalize_observations`): the rescaled tanh(mean) (greedy), or a rescaled
+    squashed Gaussian sample."""
     parts = make_parts(config)
-    dist = parts.actor.apply(state.params["actor"], obs)
+    dist = parts.actor.apply(state.params["actor"], normalize.observations(state.normalizer, obs))
     if greedy:
         action = squashed_gaussian_mode(dist)
     else:

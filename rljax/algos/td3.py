@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
-from rljax.core import algorithm, off_policy, replay
+from rljax.core import algorithm, normalize, off_policy, replay
 from rljax.core.config import NON_NEGATIVE, POSITIVE, POSITIVE_INT, config_dataclass, leaf, static
 from rljax.core.networks import QCritic, apply_critics
 from rljax.core.policies import to_box
@@ -189,10 +189,11 @@ def train(rng: jax.Array, config: Config,
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array,
         greedy: bool = True) -> jax.Array:
-    """Env actions float[N, d] for observations [N, ...]: the actor's, rescaled (greedy), or with
-    white exploration noise of `exploration_noise` added and clipped first."""
+    """Env actions float[N, d] for observations [N, ...] (standardised by the state's frozen
+    statistics with `normalize_observations`): the actor's, rescaled (greedy), or with white
+    exploration noise of `exploration_noise` added and clipped first."""
     parts = make_parts(config)
-    action = parts.actor.apply(state.params["actor"], obs)
+    action = parts.actor.apply(state.params["actor"], normalize.observations(state.normalizer, obs))
     if not greedy:
         noise = jax.random.normal(key, action.shape, action.dtype)
         action = jnp.clip(action + config.exploration_noise * noise, -1.0, 1.0)

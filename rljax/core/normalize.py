@@ -14,7 +14,7 @@ its end. (SB3 merges every step before normalising that step; Brax's PPO merges 
 before its updates. Frozen statistics keep the rollout's log-probabilities those of the policy
 being updated.) `act` and `evaluate` read them and never change them.
 
-How an algorithm adopts it (PPO and REINFORCE do; a few lines each):
+How an algorithm adopts it (PPO, REINFORCE, SAC and TD3 do; a few lines each):
 
 1. Config: `normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)` and
    `normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)`.
@@ -27,7 +27,8 @@ How an algorithm adopts it (PPO and REINFORCE do; a few lines each):
 4. Rewards for learning (not for metrics): `normalize.rewards(state.normalizer, rewards)`.
 5. At the end of the iteration: `normalize.update(state.normalizer, obs [T, N, ...], rewards
    [T, N], done [T, N], gamma)`. An off-policy algorithm stores raw observations and rewards
-   in its replay buffer and applies 3 and 4 at sampling time, with 5 fed each step's batch.
+   in its replay buffer and applies 3 and 4 at sampling time, with 5 fed each iteration's
+   steps (`rljax.core.off_policy`, for SAC and TD3).
 """
 
 from __future__ import annotations

@@ -3,7 +3,10 @@ buffer (uniform random actions for the first `learning_starts` env steps, then t
 white, pink or Ornstein-Uhlenbeck exploration noise), actions in [-1, 1] rescaled to the Box
 bounds, and `gradient_steps` updates after every `train_frequency` env steps. The algorithm
 supplies the acting rule and one gradient step (`Update`); everything random is drawn ahead in
-blocks (`draw_noise`), as DQN's is.
+blocks (`draw_noise`), as DQN's is. With `normalize_observations` / `normalize_rewards`
+(`rljax.core.normalize`) the buffer keeps the env's observations and rewards; the policy acts
+on, and each sampled batch is normalised by, the statistics of the iteration's start, and the
+iteration's steps are merged in at its end.
 
 Counting follows SB3's off-policy algorithms, every count in env steps summed over all N envs:
 - one *round* is `train_frequency / num_envs` vector steps whose transitions go into the buffer,
@@ -33,9 +36,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from rljax.core import replay
+from rljax.core import normalize, replay
 from rljax.core.config import (
-    HIDDEN_SIZES, HALF_OPEN_UNIT, POSITIVE, POSITIVE_INT, UNIT_INTERVAL, IterationCounts, leaf, static,
+    BOOL, HIDDEN_SIZES, HALF_OPEN_UNIT, POSITIVE, POSITIVE_INT, UNIT_INTERVAL, IterationCounts, leaf, static,
 )
 from rljax.core.networks import ContinuousActor, QCritic, init_critics
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
@@ -88,6 +91,8 @@ class Config(IterationCounts):
         1000, "length of each pink noise sequence, in vector steps (one episode of most envs)",
         POSITIVE_INT,
     )
+    normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)
+    normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)
 
     @property
     def policy_period(self) -> int:
@@ -162,6 +167,9 @@ class TrainState:
     diverged: jax.Array  # bool[]: a non-finite loss/grad/param was seen; updates stopped
     last_return: jax.Array  # float[]: mean return of the last iteration in which episodes ended
     last_length: jax.Array  # float[]: likewise, length
+    # running obs/return statistics (None where off); the buffer holds the raw observations and
+    # rewards, normalised when sampled with the statistics of the sampling iteration's start
+    normalizer: normalize.Normalizer
 
 
 class Parts(NamedTuple):
@@ -198,7 +206,8 @@ def init(state_cls: type, rng: jax.Array, config: Any, parts: Parts, bookkeeping
     (SAC's log_alpha); `target_actor` keeps a target copy of the actor (TD3)."""
     actor_key, critic_key, env_key, noise_key, rng = jax.random.split(rng, 5)
     dtype = jnp.result_type(float)
-    obs = jnp.zeros(parts.env.observation_space(parts.env_params).shape, dtype)
+    obs_shape = parts.env.observation_space(parts.env_params).shape
+    obs = jnp.zeros(obs_shape, dtype)
     action = jnp.zeros((parts.action_dim,), dtype)
     params = {"actor": parts.actor.init(actor_key, obs),
               "critic": init_critics(parts.critic, critic_key, obs, action), **(extra_params or {})}
@@ -216,6 +225,8 @@ def init(state_cls: type, rng: jax.Array, config: Any, parts: Parts, bookkeeping
         noise_key=noise_key,
         rng=rng,
         gradient_steps=jnp.zeros((), jnp.int32),
+        normalizer=normalize.init(config.normalize_observations, config.normalize_rewards,
+                                  obs_shape, config.num_envs),
         **bookkeeping,
     )
 
@@ -346,22 +357,27 @@ def iterate(state: TrainState, config: Any, parts: Parts, noise: IterationNoise,
     learner = Learner(state.params, state.target_params, state.opt_state, state.diverged)
     runner, buffer, exploration = state.runner, state.buffer, state.exploration
     zeros = {name: jnp.zeros((), dtype) for name in metric_names}
-    metrics, completed_rounds = zeros, []
+    metrics, completed_rounds, experiences = zeros, [], []
     period = config.policy_period
+    normalizer = state.normalizer  # frozen for the iteration (rljax.core.normalize)
+
+    def explore_normalised(params, obs, step_noise):
+        return explore(params, normalize.observations(normalizer, obs), step_noise)
     for round_index in range(config.rounds):
         steps_before = (state.iteration * config.rounds + round_index) * config.train_frequency
         runner, exploration, experience, completed = collect(
-            runner, exploration, learner.params, config, parts, explore,
+            runner, exploration, learner.params, config, parts, explore_normalised,
             jax.tree.map(lambda x: x[round_index], noise._replace(rng=None)), steps_before)
         buffer = replay.add(buffer, experience)
         completed_rounds.append(completed)
+        experiences.append(experience)
         # which of this round's gradient steps also update the actor: static (module doc)
         actor_steps = [(round_index * config.gradient_steps + j + 1) % period == 0
                        for j in range(config.gradient_steps)]
 
         def learn(learner, bits=noise.sample_bits[round_index], normals=noise.normals[round_index],
                   actor_steps=actor_steps, buffer=buffer):
-            return run_gradient_steps(learner, buffer, bits, normals, actor_steps, update)
+            return run_gradient_steps(learner, buffer, bits, normals, actor_steps, update, normalizer)
 
         def skip(learner):
             return learner, zeros
@@ -372,6 +388,9 @@ def iterate(state: TrainState, config: Any, parts: Parts, noise: IterationNoise,
         started_rounds = started.astype(jnp.int32) if round_index == 0 else started_rounds + started
     completed = jax.tree.map(lambda *xs: jnp.concatenate(xs), *completed_rounds)
     episode_return, episode_length = mean_completed(completed, state.last_return, state.last_length)
+    stream = jax.tree.map(  # the iteration's transitions, [R * V, N, ...]
+        lambda *xs: jnp.concatenate(xs).reshape((-1, config.num_envs, *xs[0].shape[1:])), *experiences)
+    normalizer = normalize.update(normalizer, stream.obs, stream.reward, completed.done, config.gamma)
     env_steps = (state.iteration + 1) * config.steps_per_iteration
     new_state = state.replace(
         params=learner.params, target_params=learner.target_params, opt_state=learner.opt_state,
@@ -379,6 +398,7 @@ def iterate(state: TrainState, config: Any, parts: Parts, noise: IterationNoise,
         iteration=state.iteration + 1,
         gradient_steps=state.gradient_steps + started_rounds * config.gradient_steps,
         diverged=learner.diverged, last_return=episode_return, last_length=episode_length,
+        normalizer=normalizer,
     )
     return new_state, {"env_steps": env_steps, "episode_return": episode_return,
                        "episode_length": episode_length, **metrics, "diverged": learner.diverged}
@@ -415,15 +435,24 @@ def collect(runner: EnvRunner, exploration: jax.Array, params: dict, config: Any
     return runner, exploration, experience, completed
 
 
+def normalize_batch(normalizer: normalize.Normalizer, batch: replay.Experience) -> replay.Experience:
+    """`batch` as the networks learn from it: both observations standardised and the rewards
+    scaled by the frozen `normalizer` (each the identity where off)."""
+    return batch._replace(obs=normalize.observations(normalizer, batch.obs),
+                          next_obs=normalize.observations(normalizer, batch.next_obs),
+                          reward=normalize.rewards(normalizer, batch.reward))
+
+
 def run_gradient_steps(learner: Learner, buffer: replay.ReplayBuffer, bits: jax.Array,
-                   normals: jax.Array, actor_steps: list[bool], update: Update
-                   ) -> tuple[Learner, dict]:
-    """G gradient steps on fresh batches (bits [G, B], normals [G, k, B, d]); the metrics of the
-    last. Where the actor steps are mixed, the flag is a constant of the scan, so the `cond`
-    on it stays a branch under vmap."""
+                       normals: jax.Array, actor_steps: list[bool], update: Update,
+                       normalizer: normalize.Normalizer = normalize.OFF) -> tuple[Learner, dict]:
+    """G gradient steps on fresh batches (bits [G, B], normals [G, k, B, d]), normalised by
+    `normalizer`; the metrics of the last. Where the actor steps are mixed, the flag is a
+    constant of the scan, so the `cond` on it stays a branch under vmap."""
     def step(learner, inputs, update_actor):
         step_bits, step_normals = inputs
-        return update(learner, replay.sample_from_bits(buffer, step_bits), step_normals, update_actor)
+        batch = normalize_batch(normalizer, replay.sample_from_bits(buffer, step_bits))
+        return update(learner, batch, step_normals, update_actor)
 
     if len(actor_steps) == 1:
         return step(learner, (bits[0], normals[0]), actor_steps[0])
