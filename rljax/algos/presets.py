@@ -132,11 +132,11 @@ PRESETS: dict[str, dict[str, Preset]] = {
         ),
         "sac": Preset(
             dict(total_timesteps=50_000, learning_rate=3e-4, buffer_size=50_000, batch_size=512,
-                 learn_temperature=False, temperature=0.2, train_frequency=32, gradient_steps=32,
+                 learn_temperature=False, temperature=0.1, train_frequency=32, gradient_steps=32,
                  gamma=0.9999, tau=0.01, learning_starts=0, actor_hidden=(64, 64),
                  critic_hidden=(64, 64), action_noise="pink"),
-            f"{ZOO}/sac.yml MountainCarContinuous-v0 with pink noise for gSDE, temperature 0.2 "
-            "for 0.1 (results/probes/sac_sweep_mcc_temperature.json)",
+            f"{ZOO}/sac.yml MountainCarContinuous-v0 with pink noise for gSDE (the goal reached on "
+            "23 of 24 probe seeds; 22 at temperature 0.2)",
         ),
         "td3": Preset(
             dict(total_timesteps=300_000, learning_rate=1e-3, buffer_size=300_000,
