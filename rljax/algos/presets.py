@@ -140,9 +140,10 @@ PRESETS: dict[str, dict[str, Preset]] = {
         ),
         "td3": Preset(
             dict(total_timesteps=300_000, learning_rate=1e-3, buffer_size=300_000,
-                 action_noise="ou", exploration_noise=0.913),
-            f"{ZOO}/td3.yml MountainCarContinuous-v0: OU noise of sigma 0.5 (stationary std "
-            "0.913), SB3's TD3 defaults",
+                 action_noise="ou", exploration_noise=0.913, actor_hidden=(64, 64),
+                 critic_hidden=(64, 64), normalize_observations=True),
+            f"{ZOO}/td3.yml MountainCarContinuous-v0 (OU noise, std 0.913), 64-64 networks, "
+            "normalised observations (probe: 93.6; 46.0 without)",
         ),
     },
     "Breakout-MinAtar": {"pqn": Preset(dict(PQN_MINATAR), PQN_MINATAR_SOURCE)},
