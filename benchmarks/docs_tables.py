@@ -1448,7 +1448,7 @@ def normalized_presets(r: Results) -> Table:
         if normalization_flags(cell.get("config", {})) == "none":
             continue
         algo, env_id = name.split("/")
-        rows.append((PRESET_ROWS[algo], env_id, normalization_flags(cell["config"]),
+        rows.append(({**PRESET_ROWS, **OFF_POLICY_ROWS}[algo], env_id, normalization_flags(cell["config"]),
                      steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
                      target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"])))
     return Table(("preset", "env", "normalised", "budget", "mean (8 seeds)", "lowest seed", "target", "met"),
