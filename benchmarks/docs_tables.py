@@ -1117,6 +1117,7 @@ ROBUSTNESS_ROWS = {"ppo": "PPO", "reinforce": "REINFORCE", "reinforce_baseline":
                    "pqn_tuned": "PQN (CartPole preset)"}
 PRESET_ROWS = {"ppo": "PPO", "dqn": "DQN", "reinforce": "REINFORCE + baseline"}
 OFF_POLICY_ROWS = {"sac": "SAC", "td3": "TD3"}  # presets without a CartPole cell (time_to_solve)
+ALL_PRESET_ROWS = {**PRESET_ROWS, **OFF_POLICY_ROWS}
 
 
 def target(cell: dict) -> str:
@@ -1144,7 +1145,7 @@ def presets(r: Results) -> Table:
     rows = []
     for name, cell in r("presets.json")["cells"].items():
         algo, env_id = name.split("/")
-        rows.append(({**PRESET_ROWS, **OFF_POLICY_ROWS}[algo], env_id, steps(cell["env_steps_budget"]),
+        rows.append((ALL_PRESET_ROWS[algo], env_id, steps(cell["env_steps_budget"]),
                      f"{cell['mean']:.1f}",
                      ci(cell["iqm"], cell["iqm_ci95"]), f"{cell['min']:.1f}", target(cell),
                      yes_no(cell["meets_target"]), run_label(cell["provenance"])))
@@ -1448,7 +1449,7 @@ def normalized_presets(r: Results) -> Table:
         if normalization_flags(cell.get("config", {})) == "none":
             continue
         algo, env_id = name.split("/")
-        rows.append(({**PRESET_ROWS, **OFF_POLICY_ROWS}[algo], env_id, normalization_flags(cell["config"]),
+        rows.append((ALL_PRESET_ROWS[algo], env_id, normalization_flags(cell["config"]),
                      steps(cell["env_steps_budget"]), f"{cell['mean']:.1f}", f"{cell['min']:.1f}",
                      target(cell), yes_no(cell["meets_target"]), run_label(cell["provenance"])))
     return Table(("preset", "env", "normalised", "budget", "mean (8 seeds)", "lowest seed", "target", "met"),

@@ -28,6 +28,11 @@ def stream_moments(stream: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return mean, var, n + PRIOR
 
 
+def numpy_standardise(x, mean, var) -> np.ndarray:
+    """SB3's clip((x - mean) / sqrt(var + 1e-8), -10, 10), in numpy."""
+    return np.clip((np.asarray(x) - np.asarray(mean)) / np.sqrt(np.asarray(var) + 1e-8), -10, 10)
+
+
 def numpy_running_returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> np.ndarray:
     """VecNormalize's per-env discounted return at every step [T, N], a loop over steps."""
     ret = np.zeros(rewards.shape[1])
@@ -100,17 +105,24 @@ def test_ppo_statistics_are_those_of_every_observation_and_return_it_acted_on():
     chex.assert_trees_all_close(state.normalizer.returns.returns, final, rtol=1e-5)
 
 
+def resumed_and_whole(module, name: str, config, iterations: int, tmp_path):
+    """(state after iterations/2 + iterations/2 with a checkpoint save and load between, state
+    after all of them in one run), from key 1; the loaded statistics equal the saved ones."""
+    run = jax.jit(module.run, static_argnums=(1, 2))
+    state = module.init(jax.random.key(1), config)
+    whole, _ = run(state, config, iterations)
+    first, _ = run(state, config, iterations // 2)
+    path = checkpoint.save(tmp_path / "run.ckpt", name, config, first)
+    loaded = checkpoint.load(path, config).state
+    chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
+    resumed, _ = run(loaded, config, iterations // 2)
+    return resumed, whole
+
+
 def test_the_statistics_continue_across_a_chunk_boundary_and_a_checkpoint_resume(tmp_path):
     """2 + 2 iterations, with a save and load between, give bitwise the state of 4 in one go."""
     config = small_ppo()
-    run = jax.jit(ppo.run, static_argnums=(1, 2))
-    state = ppo.init(jax.random.key(1), config)
-    whole, _ = run(state, config, 4)
-    first, _ = run(state, config, 2)
-    path = checkpoint.save(tmp_path / "run.ckpt", "ppo", config, first)
-    loaded = checkpoint.load(path, config).state
-    chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
-    resumed, _ = run(loaded, config, 2)
+    resumed, whole = resumed_and_whole(ppo, "ppo", config, 4, tmp_path)
     chex.assert_trees_all_equal(resumed.normalizer, whole.normalizer)
     chex.assert_trees_all_equal(resumed.params, whole.params)
     assert float(whole.normalizer.obs.count) == pytest.approx(4 * 16 * 3 + PRIOR)
@@ -124,7 +136,7 @@ def test_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them(
     state, _ = jax.jit(ppo.train, static_argnums=1)(jax.random.key(2), config)
     stats = state.normalizer.obs
     obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
-    expected_input = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    expected_input = numpy_standardise(obs, stats.mean, stats.var)
     plain_config = small_ppo(normalize_observations=False, normalize_rewards=False)
     plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)
@@ -170,7 +182,7 @@ def test_normalize_observations_feeds_the_networks_standardised_observations_in_
     stats = normalize.RunningMeanStd(jnp.array([0.1, -0.2, 0.03, 0.4]), jnp.array([0.01, 0.5, 2.0, 0.04]), jnp.array(10.0))
     normalizer = normalize.Normalizer(stats, None)
     _, transitions, _, _, _ = ppo.collect(state.rng, state.params, state.runner, config, parts, normalizer)
-    standardised = np.clip((np.asarray(transitions.obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    standardised = numpy_standardise(transitions.obs, stats.mean, stats.var)
     values = parts.network.apply(state.params, jnp.asarray(standardised, jnp.float32), method=ppo.ActorCritic.value)
     chex.assert_trees_all_close(transitions.extras["value"], values, rtol=1e-5, atol=1e-6)
 
@@ -220,7 +232,7 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     normalizer = normalize.Normalizer(stats, ret._replace(stats=ret.stats._replace(var=jnp.asarray(4.0))))
     state = state.replace(normalizer=normalizer)
     obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
-    standardised = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    standardised = numpy_standardise(obs, stats.mean, stats.var)
     plain = small_reinforce(normalize_observations=False, normalize_rewards=False)
     plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)
@@ -254,8 +266,7 @@ def test_reinforces_update_acts_and_learns_on_observations_standardised_by_the_s
     batch = jax.jit(lambda k: reinforce.collect_episodes(
         k, config, state.params["policy"], parts.env, parts.env_params, state.normalizer))(episodes_key)
     assert bool(jnp.all(batch.reached_limit))
-    mean, std = np.asarray(stats.mean), np.sqrt(np.asarray(stats.var) + 1e-8)
-    standardise = lambda x: jnp.asarray(np.clip((np.asarray(x) - mean) / std, -10, 10))  # noqa: E731
+    standardise = lambda x: jnp.asarray(numpy_standardise(x, stats.mean, stats.var))  # noqa: E731
     losses = jax.jit(lambda b: reinforce.loss_gradients(state.params, b, config, parts.env, parts.env_params))
     by_hand = losses(batch._replace(obs=standardise(batch.obs), final_obs=standardise(batch.final_obs)))
     np.testing.assert_allclose(metrics["policy_loss"], by_hand.policy_loss, rtol=1e-5)
@@ -303,14 +314,7 @@ def test_off_policy_statistics_continue_across_a_chunk_boundary_and_a_checkpoint
     """TD3, learning from step 100: 60 + 60 iterations with a save and load between give the
     buffer, the statistics and the parameters of 120 in one go, bit for bit."""
     config = small_off_policy(td3, learning_starts=100, total_timesteps=480, buffer_size=480)
-    run = jax.jit(td3.run, static_argnums=(1, 2))
-    state = td3.init(jax.random.key(1), config)
-    whole, _ = run(state, config, 120)
-    first, _ = run(state, config, 60)
-    path = checkpoint.save(tmp_path / "run.ckpt", "td3", config, first)
-    loaded = checkpoint.load(path, config).state
-    chex.assert_trees_all_equal(loaded.normalizer, first.normalizer)
-    resumed, _ = run(loaded, config, 60)
+    resumed, whole = resumed_and_whole(td3, "td3", config, 120, tmp_path)
     chex.assert_trees_all_equal(resumed.buffer, whole.buffer)
     chex.assert_trees_all_equal(resumed.normalizer, whole.normalizer)
     chex.assert_trees_all_equal(resumed.params, whole.params)
@@ -343,7 +347,7 @@ def test_off_policy_acts_and_learns_on_observations_standardised_by_the_statisti
 
     new_state, metrics = jax.jit(lambda s: off_policy.iterate(
         s, config, parts, noise, policy, update, ("obs", "next_obs", "reward")))(state)
-    standardise = lambda x: np.clip((np.asarray(x, np.float64) - mean0) / np.sqrt(var0 + 1e-8), -10, 10)  # noqa: E731
+    standardise = lambda x: numpy_standardise(np.asarray(x, np.float64), mean0, var0)  # noqa: E731
     raw = np.asarray(new_state.buffer.storage.obs[:2], np.float64)
     chex.assert_trees_all_close(new_state.buffer.storage.action[:2], np.tanh(standardise(raw)[:, :1]),
                                 rtol=1e-5)
@@ -364,7 +368,7 @@ def test_off_policy_act_standardises_by_the_frozen_statistics_and_evaluate_depen
     state, _ = jax.jit(module.train, static_argnums=1)(jax.random.key(2), config)
     stats = state.normalizer.obs
     obs = jax.random.normal(jax.random.key(3), (64, 3))
-    expected_input = np.clip((np.asarray(obs) - np.asarray(stats.mean)) / np.sqrt(np.asarray(stats.var) + 1e-8), -10, 10)
+    expected_input = numpy_standardise(obs, stats.mean, stats.var)
     plain = small_off_policy(module, normalize_observations=False, normalize_rewards=False)
     plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)

@@ -445,7 +445,7 @@ def normalize_batch(normalizer: normalize.Normalizer, batch: replay.Experience) 
 
 def run_gradient_steps(learner: Learner, buffer: replay.ReplayBuffer, bits: jax.Array,
                        normals: jax.Array, actor_steps: list[bool], update: Update,
-                       normalizer: normalize.Normalizer = normalize.OFF) -> tuple[Learner, dict]:
+                       normalizer: normalize.Normalizer) -> tuple[Learner, dict]:
     """G gradient steps on fresh batches (bits [G, B], normals [G, k, B, d]), normalised by
     `normalizer`; the metrics of the last. Where the actor steps are mixed, the flag is a
     constant of the scan, so the `cond` on it stays a branch under vmap."""
