@@ -1,8 +1,11 @@
 """Running normalisation (rljax.core.normalize, issue 37): the statistics against numpy over the
-same stream, through an algorithm's iterations, across a chunk boundary and a checkpoint resume;
-acting and evaluation with the frozen statistics; the Config fields that switch it on."""
+same stream, through an algorithm's iterations (PPO, REINFORCE, SAC, TD3, DQN, PQN), across a
+chunk boundary and a checkpoint resume; acting and evaluation with the frozen statistics; the
+Config fields that switch it on."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import chex
 import jax
@@ -11,8 +14,9 @@ import numpy as np
 import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
-from rljax.algos import ppo, reinforce, sac, td3
+from rljax.algos import dqn, ppo, pqn, reinforce, sac, td3
 from rljax.core import normalize, off_policy, replay
+from rljax.core.returns import q_lambda_returns
 from rljax.runtime import checkpoint
 
 PRIOR = 1e-4  # SB3's pseudo-count of a prior observation with mean 0 and variance 1
@@ -188,7 +192,7 @@ def test_normalize_observations_feeds_the_networks_standardised_observations_in_
 
 
 def test_both_fields_are_off_by_default_and_leave_no_state():
-    for module in (ppo, reinforce, sac, td3):
+    for module in (ppo, reinforce, sac, td3, dqn, pqn):
         config = module.Config()
         assert not config.normalize_observations and not config.normalize_rewards
         state = jax.eval_shape(module.init, jax.random.key(0), config)
@@ -381,3 +385,189 @@ def test_off_policy_act_standardises_by_the_frozen_statistics_and_evaluate_depen
     returns, shifted_returns = evaluate(jax.random.key(5), config, state, 2), evaluate(jax.random.key(5), config, shifted, 2)
     assert not np.allclose(np.asarray(returns), np.asarray(shifted_returns))
     chex.assert_trees_all_equal(jax.tree.map(np.asarray, state.normalizer), before)
+
+
+# --- DQN (raw in the buffer, as SAC's and TD3's) and PQN (on its rollout, as PPO's) ------------
+
+STATS = normalize.RunningMeanStd(jnp.array([0.1, -0.2, 0.03, 0.4]), jnp.array([0.01, 0.5, 2.0, 0.04]),
+                                 jnp.array(10.0))  # CartPole-sized statistics far from the prior
+
+
+def small_dqn(**fields) -> dqn.Config:
+    base = dict(env_id="CartPole-v1", num_envs=2, train_frequency=2, total_timesteps=400,
+                learning_starts=400, buffer_size=400, batch_size=8, target_update_interval=2,
+                hidden_sizes=(8,), gamma=0.9, normalize_observations=True, normalize_rewards=True)
+    return dqn.Config(**{**base, **fields})
+
+
+def test_dqn_statistics_are_those_of_every_observation_and_return_in_the_buffer():
+    """200 vector steps of 2 CartPole envs, all of them in the buffer (step-major): the
+    observation statistics are numpy's moments of its 400 observations, the return statistics
+    those of the running discounted returns, reset where the episodes end (no time-limit cut in
+    200 steps, so an end is a termination)."""
+    config = small_dqn()
+    state, _ = jax.jit(dqn.train, static_argnums=1)(jax.random.key(0), config)
+    assert int(state.buffer.size) == 400
+    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(state.buffer.storage.obs), rtol=1e-4)
+    rewards = np.asarray(state.buffer.storage.reward).reshape(200, 2)
+    dones = np.asarray(state.buffer.storage.terminated).reshape(200, 2)
+    assert dones.any()
+    returns = numpy_running_returns(rewards, dones, 0.9)
+    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4)
+    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1] * ~dones[-1], rtol=1e-5)
+
+
+def test_dqn_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
+    """One greedy DQN iteration from a buffer of 8 steps, with set statistics: the actions are
+    the argmax of Q at numpy-standardised observations; the loss and mean Q are those of the
+    sampled batch with both observations standardised and the rewards divided by
+    sqrt(4 + 1e-8), by hand in numpy from the networks' outputs."""
+    config = small_dqn(learning_starts=0, total_timesteps=10, buffer_size=10, epsilon_start=0.0,
+                       epsilon_end=0.0, target_update_interval=100)
+    parts = dqn.make_parts(config)
+    state = dqn.init(jax.random.key(0), config)
+    state = state.replace(target_params=jax.tree.map(lambda x: x * 1.5, state.params))  # target != online
+    step = jax.jit(lambda s: dqn.iterate(s, config, parts))
+    for _ in range(4):
+        state, _ = step(state)  # 8 steps in the buffer
+    returns = state.normalizer.returns
+    state = state.replace(normalizer=normalize.Normalizer(
+        STATS, returns._replace(stats=returns.stats._replace(var=jnp.asarray(4.0)))))
+    noise = jax.tree.map(lambda x: x[0], dqn.draw_noise(state, 1, config, parts))
+    new_state, metrics = jax.jit(lambda s: dqn.iterate(s, config, parts, noise))(state)
+
+    standardise = lambda x: jnp.asarray(numpy_standardise(x, STATS.mean, STATS.var), jnp.float32)  # noqa: E731
+    q = lambda params, x: np.asarray(parts.network.apply(params, standardise(x)), np.float64)  # noqa: E731
+    stored = jax.tree.map(lambda x: x[8:10], new_state.buffer.storage)
+    chex.assert_trees_all_equal(stored.action, np.argmax(q(state.params, stored.obs), axis=-1).astype(np.int32))
+    batch = replay.sample_from_bits(new_state.buffer, noise.sample_bits[0])
+    chosen = np.take_along_axis(q(state.params, batch.obs), np.asarray(batch.action)[:, None], axis=-1)[:, 0]
+    reward = np.asarray(batch.reward, np.float64) / np.sqrt(4.0 + 1e-8)
+    target = reward + 0.9 * (1 - np.asarray(batch.terminated)) * q(state.target_params, batch.next_obs).max(-1)
+    chex.assert_trees_all_close((metrics["q_loss"], metrics["q_mean"]),
+                                (np.mean(np.square(chosen - target)), chosen.mean()), rtol=1e-4)
+
+
+@pytest.mark.parametrize("module", [dqn, pqn], ids=["dqn", "pqn"])
+def test_q_learning_running_returns_restart_at_a_time_limit_cut(module):
+    """Probe-TimeLimit (reward 1, never terminates, cut after 3 steps), 8 steps of one env,
+    gamma 0.9: the running returns are 1, 1.9, 2.71 (cut: restart), 1, 1.9, 2.71, 1, 1.9, by
+    hand, and the statistics are their moments."""
+    if module is dqn:
+        config = dqn.Config(env_id="Probe-TimeLimit-v0", num_envs=1, train_frequency=1, total_timesteps=8,
+                            learning_starts=8, buffer_size=8, batch_size=2, target_update_interval=1,
+                            hidden_sizes=(4,), gamma=0.9, normalize_rewards=True)
+    else:
+        config = pqn.Config(env_id="Probe-TimeLimit-v0", num_envs=1, num_steps=4, num_minibatches=1,
+                            update_epochs=1, total_timesteps=8, hidden_sizes=(4,), gamma=0.9,
+                            normalize_rewards=True)
+    state, _ = jax.jit(module.train, static_argnums=1)(jax.random.key(0), config)
+    returns = np.array([1.0, 1.9, 2.71, 1.0, 1.9, 2.71, 1.0, 1.9])
+    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(returns), rtol=1e-5)
+    chex.assert_trees_all_close(state.normalizer.returns.returns, np.array([1.9]), rtol=1e-6)
+
+
+def small_pqn(**fields) -> pqn.Config:
+    base = dict(env_id="CartPole-v1", num_envs=3, num_steps=16, num_minibatches=2, update_epochs=1,
+                total_timesteps=3 * 16 * 3, hidden_sizes=(8,), gamma=0.9,
+                normalize_observations=True, normalize_rewards=True)
+    return pqn.Config(**{**base, **fields})
+
+
+def test_pqn_statistics_are_those_of_every_observation_and_return_it_acted_on():
+    """Three iterations, the stream rebuilt with iterate's own keys and epsilon: numpy's moments
+    of the 3 x 16 x 3 observations and of the running discounted returns across iterations."""
+    config = small_pqn()
+    parts = pqn.make_parts(config)
+    state = pqn.init(jax.random.key(0), config)
+    step = jax.jit(lambda s: pqn.iterate(s, config, parts))
+    observations, rewards, dones = [], [], []
+    for _ in range(3):
+        _, rollout_key, _ = jax.random.split(state.rng, 3)
+        _, transitions, _, _ = pqn.collect(rollout_key, state.params, state.runner,
+                                           pqn.epsilon_at(config, state.iteration), config, parts,
+                                           state.normalizer)
+        observations.append(np.asarray(transitions.obs))
+        rewards.append(np.asarray(transitions.reward))
+        dones.append(np.asarray(transitions.terminated | transitions.truncated))
+        state, _ = step(state)
+    chex.assert_trees_all_close(tuple(state.normalizer.obs),
+                                stream_moments(np.concatenate(observations).reshape(-1, 4)), rtol=1e-4)
+    dones = np.concatenate(dones)
+    assert dones.any()
+    returns = numpy_running_returns(np.concatenate(rewards), dones, 0.9)
+    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4)
+    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1] * ~dones[-1], rtol=1e-5)
+
+
+def test_pqn_targets_scale_the_rewards_by_the_return_std_then_by_reward_scale():
+    """Probe-ConstantReward (reward 1, an end at every step): each target is the reward
+    normalised, clipped, then times reward_scale 0.1: 0.1 / sqrt(4 + 1e-8) = 0.05 at return
+    variance 4, and 0.1 min(1 / 0.01, 10) = 1 at variance 1e-4 (the clip comes first)."""
+    config = pqn.Config(env_id="Probe-ConstantReward-v0", num_envs=2, num_steps=4, num_minibatches=1,
+                        update_epochs=1, total_timesteps=8, hidden_sizes=(4,), normalize_rewards=True)
+    parts = pqn.make_parts(config)
+    state = pqn.init(jax.random.key(0), config)
+    for var, target in ((4.0, 0.05), (1e-4, 1.0)):
+        returns = state.normalizer.returns
+        normalizer = normalize.Normalizer(None, returns._replace(stats=returns.stats._replace(var=jnp.asarray(var))))
+        _, transitions, _, targets = pqn.collect(state.rng, state.params, state.runner, 0.5, config, parts, normalizer)
+        chex.assert_trees_all_close(targets, np.full((4, 2), target), rtol=1e-5)
+        chex.assert_trees_all_equal(transitions.reward, np.ones((4, 2), np.float32))
+
+
+def test_pqn_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
+    """Greedy PQN (epsilon 0), set statistics: the rollout's actions are the argmax of Q at
+    numpy-standardised observations, and the iteration's parameters are `update` on the
+    rollout's targets with the observations standardised in numpy (raw ones give others)."""
+    config = small_pqn(normalize_rewards=False, epsilon_start=0.0, epsilon_end=0.0)
+    parts = pqn.make_parts(config)
+    state = pqn.init(jax.random.key(0), config)
+    state = state.replace(normalizer=normalize.Normalizer(STATS, None))
+    new_state, _ = jax.jit(lambda s: pqn.iterate(s, config, parts))(state)
+    _, rollout_key, update_key = jax.random.split(state.rng, 3)
+    _, transitions, _, targets = pqn.collect(rollout_key, state.params, state.runner, 0.0, config,
+                                             parts, state.normalizer)
+    standardised = jnp.asarray(numpy_standardise(transitions.obs, STATS.mean, STATS.var), jnp.float32)
+    q_values = parts.network.apply(state.params, standardised)
+    chex.assert_trees_all_equal(transitions.action, jnp.argmax(q_values, axis=-1).astype(jnp.int32))
+    # the targets bootstrap from max Q at the standardised next observations
+    next_standardised = jnp.asarray(numpy_standardise(transitions.next_obs, STATS.mean, STATS.var), jnp.float32)
+    next_max_q = jnp.max(parts.network.apply(state.params, next_standardised), axis=-1)
+    expected = q_lambda_returns(transitions.reward * 0.1, transitions.terminated, transitions.truncated,
+                                next_max_q, 0.9, config.q_lambda)
+    chex.assert_trees_all_close(targets, expected, rtol=1e-5)
+
+    def updated(obs):
+        batch = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]),
+                             pqn.Batch(obs, transitions.action, targets))
+        learner = pqn.Learner(state.params, state.opt_state, jnp.ones((), bool))
+        return jax.jit(lambda b: pqn.update(update_key, learner, b, config, parts)[0].params)(batch)
+
+    chex.assert_trees_all_close(new_state.params, updated(standardised), rtol=1e-5, atol=1e-7)
+    raw = updated(transitions.obs)
+    assert not all(np.allclose(a, b) for a, b in zip(jax.tree.leaves(raw), jax.tree.leaves(new_state.params)))
+
+
+@pytest.mark.parametrize("module", [dqn, pqn], ids=["dqn", "pqn"])
+def test_q_learning_act_standardises_by_the_frozen_statistics_and_evaluate_depends_on_them(module):
+    """act = act without normalisation on numpy-standardised observations; statistics moved far
+    from the data change the greedy actions and the evaluation; evaluating leaves them alone."""
+    config = small_dqn(normalize_rewards=False) if module is dqn else small_pqn(normalize_rewards=False)
+    state = module.init(jax.random.key(2), config)
+    state = state.replace(normalizer=normalize.Normalizer(STATS, None))
+    obs = jax.random.normal(jax.random.key(3), (64, 4)) * 0.3
+    plain = dataclasses.replace(config, normalize_observations=False)
+    plain_state = state.replace(normalizer=normalize.OFF)
+    key = jax.random.key(4)
+    on_standardised = module.act(plain, plain_state, jnp.asarray(numpy_standardise(obs, STATS.mean, STATS.var), obs.dtype), key)
+    assert not np.array_equal(module.act(plain, plain_state, obs, key), on_standardised)  # it can tell
+    chex.assert_trees_all_equal(module.act(config, state, obs, key), on_standardised)
+    # statistics far to either side clip every input to +-10: (untrained) constant actions
+    low, high = (state.replace(normalizer=normalize.Normalizer(STATS._replace(mean=STATS.mean + shift), None))
+                 for shift in (5.0, -5.0))
+    assert not np.array_equal(module.act(config, low, obs, key), module.act(config, high, obs, key))
+    before = jax.tree.map(np.asarray, low.normalizer)
+    evaluate = jax.jit(module.evaluate, static_argnums=(1, 3))
+    assert not np.array_equal(evaluate(jax.random.key(5), config, low, 4), evaluate(jax.random.key(5), config, high, 4))
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, low.normalizer), before)

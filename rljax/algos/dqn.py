@@ -17,6 +17,11 @@ steps summed over all N environments (what `metrics["env_steps"]` reports).
   target <- tau * online + (1 - tau) * target.
 - epsilon at env step t (steps taken before the vectorised step that acts) is
   epsilon_start + (epsilon_end - epsilon_start) * min(t / epsilon_decay_steps, 1).
+
+With `normalize_observations` / `normalize_rewards` (`rljax.core.normalize`, off by default) the
+buffer keeps the env's observations and rewards, as SAC's and TD3's does: the policy acts on, and
+every sampled batch is normalised by, the statistics of the iteration's start; the iteration's
+steps are merged in at its end.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import jax.numpy as jnp
 import optax
 
 from rljax.envs import make
-from rljax.core import replay
+from rljax.core import normalize, replay
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
 from rljax.core import algorithm
@@ -47,7 +52,7 @@ from rljax.core.config import (
     static,
 )
 from rljax.core.networks import QNetwork
-from rljax.core.off_policy import check_replay_counts
+from rljax.core.off_policy import check_replay_counts, normalize_batch
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
 from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
 from rljax.core.training import adam, guarded_gradient_step, target_update
@@ -113,6 +118,8 @@ class Config(IterationCounts):
     epsilon_decay_steps: int = leaf(
         250_000, "env steps over which epsilon goes linearly from start to end", POSITIVE
     )
+    normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)
+    normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)
 
     def __post_init__(self) -> None:
         check_env_id(self)
@@ -160,6 +167,7 @@ class TrainState:
     diverged: jax.Array  # bool[]: a non-finite loss/grad/param was seen; updates stopped
     last_return: jax.Array  # float[]: mean return of the last iteration in which episodes ended
     last_length: jax.Array  # float[]: likewise, length
+    normalizer: normalize.Normalizer  # running obs/return statistics (None where off)
 
 
 def make_network(config: Config, num_actions: int, obs_ndim: int = 1) -> QNetwork:
@@ -280,6 +288,8 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         buffer=replay.init(example, config.buffer_size),
         rng=rng,
         gradient_steps=jnp.zeros((), jnp.int32),
+        normalizer=normalize.init(config.normalize_observations, config.normalize_rewards,
+                                  obs_shape, config.num_envs),
         **algorithm.bookkeeping(),
     )
 
@@ -332,11 +342,12 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
         noise = jax.tree.map(lambda x: x[0], draw_noise(state, 1, config, parts))
     env, env_params, network = parts.env, parts.env_params, parts.network
     steps_before = state.iteration * config.steps_per_iteration
+    normalizer = state.normalizer  # frozen for the iteration (rljax.core.normalize)
 
     def env_step(runner: EnvRunner, inputs):
         explore, random_action, step_keys, resets, index = inputs
         epsilon = epsilon_at(config, steps_before + index * config.num_envs)
-        q_values = network.apply(state.params, runner.obs)
+        q_values = network.apply(state.params, normalize.observations(normalizer, runner.obs))
         action = epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
         runner, transition, completed = step_envs_drawn(
             step_keys, resets, runner, action, env, env_params
@@ -351,6 +362,8 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
         (noise.explore, noise.random_action, noise.env_keys, noise.resets,
          jnp.arange(num_vector_steps)),
     )
+    normalizer = normalize.update(normalizer, experience.obs, experience.reward, completed.done,
+                                  config.gamma)
     # [K, N, ...] -> [K * N, ...], step-major: the order the steps happened in.
     experience = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), experience)
     buffer = replay.add(state.buffer, experience)
@@ -363,6 +376,7 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
     def one_gradient_step(carry, batch_bits):
         params, opt_state, diverged = carry
         batch = replay.sample_from_bits(buffer, batch_bits, config.n_step, config.num_envs, config.gamma)
+        batch = normalize_batch(state.normalizer, batch)  # raw in the buffer, frozen statistics
         params, opt_state, diverged, loss, q_mean = guarded_gradient_step(
             td_loss, optimizer, params, opt_state, diverged, state.target_params, batch, network, config
         )
@@ -391,6 +405,7 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
         buffer=buffer, rng=noise.rng, iteration=state.iteration + 1,
         gradient_steps=state.gradient_steps + learn.astype(jnp.int32) * config.gradient_steps,
         diverged=diverged, last_return=episode_return, last_length=episode_length,
+        normalizer=normalizer,
     )
     metrics = {
         "env_steps": env_steps,
@@ -427,8 +442,10 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
         epsilon: float | jax.Array | None = None) -> jax.Array:
     """Actions int32[N] for observations [N, ...]: argmax Q, or epsilon-greedy.
 
-    Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`).
+    Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`). The Q-network
+    sees `obs` standardised by the state's frozen statistics (`normalize_observations`).
     """
+    obs = normalize.observations(state.normalizer, obs)
     q_values = make_parts(config).network.apply(state.params, obs)
     if greedy:
         return jnp.argmax(q_values, axis=-1).astype(jnp.int32)

@@ -13,7 +13,10 @@ defaults: epsilon is one value per iteration, linear in the iteration count from
 to epsilon_end over the first `epsilon_decay_fraction` of the run's iterations; the targets use
 the max Q of the network that acted (the parameters before the iteration's updates); the loss
 is 0.5 E[(Q(s, a) - G)^2]; the step size decays linearly to 0 over the run's gradient steps;
-gradients are clipped to a global norm before RAdam. One departure: purejaxql's gymnax envs
+gradients are clipped to a global norm before RAdam. With `normalize_observations` /
+`normalize_rewards` (`rljax.core.normalize`, off by default) the Q-network sees observations,
+and the targets rewards, normalised by the statistics of the iteration's start, as PPO's do; the
+iteration's rollout is merged in at its end. One departure: purejaxql's gymnax envs
 report a truncation as a termination, so its targets do not bootstrap there; these do.
 """
 
@@ -28,7 +31,7 @@ import optax
 
 from rljax.algos import presets
 from rljax.algos.registry import check_env_id
-from rljax.core import algorithm
+from rljax.core import algorithm, normalize
 from rljax.core.config import (
     BOOL,
     HALF_OPEN_UNIT,
@@ -96,6 +99,8 @@ class Config(RolloutCounts):
         0.2, "fraction of the run's iterations over which epsilon goes linearly from start to "
         "end, in (0, 1]", HALF_OPEN_UNIT,
     )
+    normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)
+    normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)
 
     def __post_init__(self) -> None:
         check_env_id(self)
@@ -127,6 +132,7 @@ class TrainState:
     opt_state: Any  # gradient clip + RAdam state (its count drives the step-size decay)
     runner: EnvRunner  # env states, current observations [N, ...], episode trackers
     rng: jax.Array  # key for the iterations still to come
+    normalizer: normalize.Normalizer  # running obs/return statistics (None where off)
 
 
 class Batch(NamedTuple):
@@ -228,17 +234,22 @@ def init(rng: jax.Array, config: Config) -> TrainState:
         opt_state=parts.optimizer.init(params),
         runner=init_runner(env_key, parts.env, parts.env_params, config.num_envs),
         rng=rng,
+        normalizer=normalize.init(config.normalize_observations, config.normalize_rewards,
+                                  obs_shape, config.num_envs),
     )
 
 
 def collect(
-    key: jax.Array, params: Any, runner: EnvRunner, epsilon: jax.Array, config: Config, parts: Parts
+    key: jax.Array, params: Any, runner: EnvRunner, epsilon: jax.Array, config: Config, parts: Parts,
+    normalizer: normalize.Normalizer = normalize.OFF,
 ) -> tuple[EnvRunner, Transition, CompletedEpisodes, jax.Array]:
     """Roll out epsilon-greedy actions and compute the Q(lambda) targets.
 
     Returns (runner, transitions [T, N], completed episodes [T, N], targets float[T, N]).
     max Q at every step's next observation is one batched pass over all T·N final observations
     with the parameters that acted, so a truncated step bootstraps from max Q(final observation).
+    The Q-network sees observations normalised by `normalizer`, and the targets its scaled
+    rewards (times `reward_scale`); the transitions keep the env's observations and rewards.
     """
     network = parts.network
     num_actions = parts.env.action_space(parts.env_params).n
@@ -248,15 +259,18 @@ def collect(
 
     def policy(params, obs, noise):
         explore, random_action = noise
-        action = epsilon_greedy_from_noise(network.apply(params, obs), epsilon, explore, random_action)
+        q_values = network.apply(params, normalize.observations(normalizer, obs))
+        action = epsilon_greedy_from_noise(q_values, epsilon, explore, random_action)
         return action, None
 
     runner, transitions, completed = rollout(
         key, runner, policy, params, parts.env, parts.env_params, config.num_steps,
         policy_noise=policy_noise,
     )
-    next_max_q = jnp.max(network.apply(params, transitions.next_obs), axis=-1)
-    rewards = transitions.reward * jnp.asarray(config.reward_scale, transitions.reward.dtype)
+    next_obs = normalize.observations(normalizer, transitions.next_obs)
+    next_max_q = jnp.max(network.apply(params, next_obs), axis=-1)
+    rewards = normalize.rewards(normalizer, transitions.reward)
+    rewards = rewards * jnp.asarray(config.reward_scale, rewards.dtype)
     targets = q_lambda_returns(rewards, transitions.terminated, transitions.truncated, next_max_q,
                                config.gamma, config.q_lambda)
     return runner, transitions, completed, targets
@@ -292,11 +306,12 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     and this iteration's scalar metrics."""
     rng, rollout_key, update_key = jax.random.split(state.rng, 3)
     epsilon = epsilon_at(config, state.iteration)
+    normalizer = state.normalizer  # frozen for the iteration (rljax.core.normalize)
     runner, transitions, completed, targets = collect(
-        rollout_key, state.params, state.runner, epsilon, config, parts
+        rollout_key, state.params, state.runner, epsilon, config, parts, normalizer
     )
-    batch = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]),
-                         Batch(transitions.obs, transitions.action, targets))
+    batch = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), Batch(
+        normalize.observations(normalizer, transitions.obs), transitions.action, targets))
     learner, loss, q_mean = update(
         update_key, Learner(state.params, state.opt_state, jnp.ones((), bool)), batch, config, parts
     )
@@ -307,6 +322,8 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
         state.diverged, finite, (learner.params, learner.opt_state), (state.params, state.opt_state)
     )
     episode_return, episode_length = mean_completed(completed, state.last_return, state.last_length)
+    normalizer = normalize.update(normalizer, transitions.obs, transitions.reward,
+                                  transitions.terminated | transitions.truncated, config.gamma)
     iteration = state.iteration + 1
     dtype = jnp.result_type(float)
     steps_before = state.iteration * config.update_epochs * config.num_minibatches
@@ -323,6 +340,7 @@ def iterate(state: TrainState, config: Config, parts: Parts) -> tuple[TrainState
     new_state = state.replace(
         params=params, opt_state=opt_state, runner=runner, rng=rng, iteration=iteration,
         diverged=diverged, last_return=episode_return, last_length=episode_length,
+        normalizer=normalizer,
     )
     return new_state, metrics
 
@@ -344,7 +362,9 @@ def train(
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True,
         epsilon: float | jax.Array | None = None) -> jax.Array:
     """Actions int32[N] for observations [N, ...]: argmax Q, or epsilon-greedy with `epsilon`
-    (default `config.epsilon_end`)."""
+    (default `config.epsilon_end`). The Q-network sees `obs` standardised by the state's frozen
+    statistics (`normalize_observations`)."""
+    obs = normalize.observations(state.normalizer, obs)
     q_values = make_parts(config).network.apply(state.params, obs)
     if greedy:
         return jnp.argmax(q_values, axis=-1).astype(jnp.int32)

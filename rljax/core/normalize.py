@@ -14,7 +14,7 @@ its end. (SB3 merges every step before normalising that step; Brax's PPO merges 
 before its updates. Frozen statistics keep the rollout's log-probabilities those of the policy
 being updated.) `act` and `evaluate` read them and never change them.
 
-How an algorithm adopts it (PPO, REINFORCE, SAC and TD3 do; a few lines each):
+How an algorithm adopts it (PPO, REINFORCE, SAC, TD3, DQN and PQN do; a few lines each):
 
 1. Config: `normalize_observations: bool = static(False, normalize.OBSERVATIONS_DOC, BOOL)` and
    `normalize_rewards: bool = static(False, normalize.REWARDS_DOC, BOOL)`.
@@ -28,7 +28,7 @@ How an algorithm adopts it (PPO, REINFORCE, SAC and TD3 do; a few lines each):
 5. At the end of the iteration: `normalize.update(state.normalizer, obs [T, N, ...], rewards
    [T, N], done [T, N], gamma)`. An off-policy algorithm stores raw observations and rewards
    in its replay buffer and applies 3 and 4 at sampling time, with 5 fed each iteration's
-   steps (`rljax.core.off_policy`, for SAC and TD3).
+   steps (`rljax.core.off_policy.normalize_batch`: SAC, TD3 and DQN).
 """
 
 from __future__ import annotations

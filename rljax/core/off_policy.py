@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, TypeVar
 
 import flax.struct
 import jax
@@ -435,9 +435,13 @@ def collect(runner: EnvRunner, exploration: jax.Array, params: dict, config: Any
     return runner, exploration, experience, completed
 
 
-def normalize_batch(normalizer: normalize.Normalizer, batch: replay.Experience) -> replay.Experience:
-    """`batch` as the networks learn from it: both observations standardised and the rewards
-    scaled by the frozen `normalizer` (each the identity where off)."""
+Batch = TypeVar("Batch", replay.Experience, replay.NStepExperience)
+
+
+def normalize_batch(normalizer: normalize.Normalizer, batch: Batch) -> Batch:
+    """`batch` (an `Experience`, or DQN's `NStepExperience`) as the networks learn from it: both
+    observations standardised and the rewards scaled by the frozen `normalizer` (each the
+    identity where off). An n-step reward, sum_k gamma^k r_k, is scaled (and clipped) as one."""
     return batch._replace(obs=normalize.observations(normalizer, batch.obs),
                           next_obs=normalize.observations(normalizer, batch.next_obs),
                           reward=normalize.rewards(normalizer, batch.reward))
