@@ -48,6 +48,36 @@ def numpy_running_returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) 
     return np.stack(out)
 
 
+def assert_statistics_of_stream(normalizer, obs, rewards, dones, gamma: float = 0.9) -> None:
+    """`normalizer`'s statistics are numpy's over the stream: the moments of every observation
+    `obs` [n, ...], those of the running discounted returns of `rewards` and `dones` [T, N]
+    (reset where an episode ends), and the running return each env is left with."""
+    rewards, dones = np.asarray(rewards), np.asarray(dones)
+    chex.assert_trees_all_close(tuple(normalizer.obs), stream_moments(obs), rtol=1e-4)
+    returns = numpy_running_returns(rewards, dones, gamma)
+    chex.assert_trees_all_close(tuple(normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4)
+    chex.assert_trees_all_close(normalizer.returns.returns, returns[-1] * ~dones[-1], rtol=1e-5)
+
+
+def on_policy_stream(module, config, collect, iterations: int = 3):
+    """(state after `iterations` iterations, and the stream they acted on: observations
+    [iterations * T * N, obs_dim], rewards and dones [iterations * T, N]), the stream rebuilt
+    by `collect(state, rollout_key, parts)` -> transitions with iterate's own rollout key."""
+    parts = module.make_parts(config)
+    state = module.init(jax.random.key(0), config)
+    step = jax.jit(lambda s: module.iterate(s, config, parts))
+    observations, rewards, dones = [], [], []
+    for _ in range(iterations):
+        _, rollout_key, _ = jax.random.split(state.rng, 3)
+        transitions = collect(state, rollout_key, parts)
+        observations.append(np.asarray(transitions.obs))
+        rewards.append(np.asarray(transitions.reward))
+        dones.append(np.asarray(transitions.terminated | transitions.truncated))
+        state, _ = step(state)
+    observations = np.concatenate(observations)
+    return state, observations.reshape(-1, observations.shape[-1]), np.concatenate(rewards), np.concatenate(dones)
+
+
 def test_merged_batches_are_the_mean_and_variance_of_the_whole_stream():
     rng = np.random.default_rng(0)
     batches = [rng.normal(3.0, 2.0, size=(7, 3, 2)) for _ in range(4)]
@@ -85,28 +115,10 @@ def test_ppo_statistics_are_those_of_every_observation_and_return_it_acted_on():
     are numpy's moments of all 3 x 16 x 3 observations, the return statistics those of the
     running discounted returns, which carry across iterations and reset at episode ends."""
     config = small_ppo()
-    parts = ppo.make_parts(config)
-    state = ppo.init(jax.random.key(0), config)
-    step = jax.jit(lambda s: ppo.iterate(s, config, parts))
-    observations, rewards, dones = [], [], []
-    for _ in range(3):
-        _, rollout_key, _ = jax.random.split(state.rng, 3)
-        _, transitions, _, _, _ = ppo.collect(
-            rollout_key, state.params, state.runner, config, parts, state.normalizer
-        )
-        observations.append(np.asarray(transitions.obs))
-        rewards.append(np.asarray(transitions.reward))
-        dones.append(np.asarray(transitions.terminated | transitions.truncated))
-        state, _ = step(state)
-    obs = np.concatenate(observations).reshape(-1, 4)
-    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(obs), rtol=1e-4)
-    returns = numpy_running_returns(np.concatenate(rewards), np.concatenate(dones), 0.9)
-    assert np.concatenate(dones).any()  # the resets were exercised
-    chex.assert_trees_all_close(
-        tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4
-    )
-    final = returns[-1] * ~np.concatenate(dones)[-1]
-    chex.assert_trees_all_close(state.normalizer.returns.returns, final, rtol=1e-5)
+    state, obs, rewards, dones = on_policy_stream(ppo, config, lambda state, key, parts: ppo.collect(
+        key, state.params, state.runner, config, parts, state.normalizer)[1])
+    assert obs.shape == (3 * 16 * 3, 4) and dones.any()  # the resets were exercised
+    assert_statistics_of_stream(state.normalizer, obs, rewards, dones)
 
 
 def resumed_and_whole(module, name: str, config, iterations: int, tmp_path):
@@ -301,16 +313,10 @@ def test_off_policy_statistics_are_those_of_every_observation_and_return_in_the_
     config = small_off_policy(module)
     state, _ = jax.jit(module.train, static_argnums=1)(jax.random.key(0), config)
     assert int(state.buffer.size) == 500
-    obs = np.asarray(state.buffer.storage.obs)
-    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(obs), rtol=1e-4)
-    rewards = np.asarray(state.buffer.storage.reward).reshape(250, 2)
     dones = np.zeros((250, 2), bool)
     dones[PENDULUM_LIMIT - 1] = True
-    returns = numpy_running_returns(rewards, dones, 0.9)
-    chex.assert_trees_all_close(
-        tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4
-    )
-    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1], rtol=1e-5)
+    assert_statistics_of_stream(state.normalizer, state.buffer.storage.obs,
+                                state.buffer.storage.reward.reshape(250, 2), dones)
 
 
 @pytest.mark.bitwise_across_programs
@@ -408,13 +414,10 @@ def test_dqn_statistics_are_those_of_every_observation_and_return_in_the_buffer(
     config = small_dqn()
     state, _ = jax.jit(dqn.train, static_argnums=1)(jax.random.key(0), config)
     assert int(state.buffer.size) == 400
-    chex.assert_trees_all_close(tuple(state.normalizer.obs), stream_moments(state.buffer.storage.obs), rtol=1e-4)
-    rewards = np.asarray(state.buffer.storage.reward).reshape(200, 2)
     dones = np.asarray(state.buffer.storage.terminated).reshape(200, 2)
     assert dones.any()
-    returns = numpy_running_returns(rewards, dones, 0.9)
-    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4)
-    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1] * ~dones[-1], rtol=1e-5)
+    assert_statistics_of_stream(state.normalizer, state.buffer.storage.obs,
+                                state.buffer.storage.reward.reshape(200, 2), dones)
 
 
 def test_dqn_acts_and_learns_on_observations_standardised_by_the_statistics_before_it():
@@ -478,26 +481,11 @@ def test_pqn_statistics_are_those_of_every_observation_and_return_it_acted_on():
     """Three iterations, the stream rebuilt with iterate's own keys and epsilon: numpy's moments
     of the 3 x 16 x 3 observations and of the running discounted returns across iterations."""
     config = small_pqn()
-    parts = pqn.make_parts(config)
-    state = pqn.init(jax.random.key(0), config)
-    step = jax.jit(lambda s: pqn.iterate(s, config, parts))
-    observations, rewards, dones = [], [], []
-    for _ in range(3):
-        _, rollout_key, _ = jax.random.split(state.rng, 3)
-        _, transitions, _, _ = pqn.collect(rollout_key, state.params, state.runner,
-                                           pqn.epsilon_at(config, state.iteration), config, parts,
-                                           state.normalizer)
-        observations.append(np.asarray(transitions.obs))
-        rewards.append(np.asarray(transitions.reward))
-        dones.append(np.asarray(transitions.terminated | transitions.truncated))
-        state, _ = step(state)
-    chex.assert_trees_all_close(tuple(state.normalizer.obs),
-                                stream_moments(np.concatenate(observations).reshape(-1, 4)), rtol=1e-4)
-    dones = np.concatenate(dones)
-    assert dones.any()
-    returns = numpy_running_returns(np.concatenate(rewards), dones, 0.9)
-    chex.assert_trees_all_close(tuple(state.normalizer.returns.stats), stream_moments(returns.reshape(-1)), rtol=1e-4)
-    chex.assert_trees_all_close(state.normalizer.returns.returns, returns[-1] * ~dones[-1], rtol=1e-5)
+    state, obs, rewards, dones = on_policy_stream(pqn, config, lambda state, key, parts: pqn.collect(
+        key, state.params, state.runner, pqn.epsilon_at(config, state.iteration), config, parts,
+        state.normalizer)[1])
+    assert obs.shape == (3 * 16 * 3, 4) and dones.any()
+    assert_statistics_of_stream(state.normalizer, obs, rewards, dones)
 
 
 def test_pqn_targets_scale_the_rewards_by_the_return_std_then_by_reward_scale():

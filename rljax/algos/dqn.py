@@ -362,8 +362,8 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
         (noise.explore, noise.random_action, noise.env_keys, noise.resets,
          jnp.arange(num_vector_steps)),
     )
-    normalizer = normalize.update(normalizer, experience.obs, experience.reward, completed.done,
-                                  config.gamma)
+    next_normalizer = normalize.update(normalizer, experience.obs, experience.reward,
+                                       completed.done, config.gamma)
     # [K, N, ...] -> [K * N, ...], step-major: the order the steps happened in.
     experience = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), experience)
     buffer = replay.add(state.buffer, experience)
@@ -376,7 +376,7 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
     def one_gradient_step(carry, batch_bits):
         params, opt_state, diverged = carry
         batch = replay.sample_from_bits(buffer, batch_bits, config.n_step, config.num_envs, config.gamma)
-        batch = normalize_batch(state.normalizer, batch)  # raw in the buffer, frozen statistics
+        batch = normalize_batch(normalizer, batch)  # raw in the buffer, frozen statistics
         params, opt_state, diverged, loss, q_mean = guarded_gradient_step(
             td_loss, optimizer, params, opt_state, diverged, state.target_params, batch, network, config
         )
@@ -405,7 +405,7 @@ def iterate(state: TrainState, config: Config, parts: Parts, noise: IterationNoi
         buffer=buffer, rng=noise.rng, iteration=state.iteration + 1,
         gradient_steps=state.gradient_steps + learn.astype(jnp.int32) * config.gradient_steps,
         diverged=diverged, last_return=episode_return, last_length=episode_length,
-        normalizer=normalizer,
+        normalizer=next_normalizer,
     )
     metrics = {
         "env_steps": env_steps,
