@@ -16,9 +16,15 @@
   none, sharded = one device, resumed = uninterrupted) is marked `bitwise_across_programs`: the
   suite runs them all in one child pytest process under the fusion emitters and reports them
   here test by test.
+- After each test, everything alive is moved out of the garbage collector's reach
+  (`gc.freeze`): a test process keeps jax's caches of every program it built, and Python's full
+  collections, which walk every live object, took 5.4 of 133 s in one process running
+  tests/test_ppo.py and tests/test_normalize.py; frozen, 0.5 s (benchmarks.probes.suite_profile
+  records the collector's time per process).
 - `RLJAX_TEST_XLA_OPT=default pytest` runs the whole suite in-process with XLA's default flags.
 """
 
+import gc
 import importlib.util
 import json
 import os
@@ -76,6 +82,12 @@ def pytest_configure(config):
         "bitwise_across_programs: asserts that two differently built programs give the same bits; "
         "runs under XLA's fusion emitters (in a child process when the suite uses the legacy ones)",
     )
+
+
+def pytest_runtest_teardown(item, nextitem):
+    # What the test left alive (mostly jax's caches) is no longer walked by each full collection;
+    # garbage it leaves in cycles stays (the suite's processes are short-lived).
+    gc.freeze()
 
 
 def pytest_unconfigure(config):

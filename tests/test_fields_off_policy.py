@@ -62,10 +62,12 @@ def first_update(name, **fields):
     """(learner before, learner after one gradient step with the actor) on the two transitions."""
     module = MODULES[name]
     config = tiny(name, batch_size=2, **fields)
-    state = module.init(jax.random.key(0), config)
+    parts = module.make_parts(config)
+    state = jax.jit(module.init, static_argnums=1)(jax.random.key(0), config)
     learner = off_policy.Learner(state.params, state.target_params, state.opt_state, jnp.array(False))
     normals = jnp.full((2 if name == "sac" else 1, 2, 1), 0.3)
-    after, _ = module.update(learner, two_transitions(), normals, True, config, module.make_parts(config))
+    after, _ = jax.jit(lambda learner, batch: module.update(learner, batch, normals, True, config, parts))(
+        learner, two_transitions())
     return learner, after
 
 

@@ -60,14 +60,20 @@ def test_one_update_moves_each_parameter_by_minus_lr_times_adams_first_step():
     same key (the minibatch is a permutation of it, and the loss is a mean, so its order is moot)."""
     lr, eps = 2e-3, 1e-3
     config = small(learning_rate=lr, adam_eps=eps, anneal_lr=False, max_grad_norm=1e6)
-    state = ppo.init(jax.random.key(0), config)
     parts = ppo.make_parts(config)
-    new_state, _ = jax.jit(lambda s: ppo.iterate(s, config, parts))(state)
-    _, rollout_key, _ = jax.random.split(state.rng, 3)
-    _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params, state.runner, config, parts)
-    batch = ppo.flatten_batch(transitions, advantages, targets)
-    grads = jax.grad(lambda p: ppo.ppo_loss(p, batch, state.kl_beta, config, parts.network, parts.head)[0])(
-        state.params)
+
+    @jax.jit
+    def update_and_gradient():
+        state = ppo.init(jax.random.key(0), config)
+        new_state, _ = ppo.iterate(state, config, parts)
+        _, rollout_key, _ = jax.random.split(state.rng, 3)
+        _, transitions, _, advantages, targets = ppo.collect(rollout_key, state.params, state.runner, config, parts)
+        batch = ppo.flatten_batch(transitions, advantages, targets)
+        grads = jax.grad(lambda p: ppo.ppo_loss(p, batch, state.kl_beta, config, parts.network, parts.head)[0])(
+            state.params)
+        return state, new_state, grads
+
+    state, new_state, grads = update_and_gradient()
     for old, new, g in zip(jax.tree.leaves(state.params), jax.tree.leaves(new_state.params),
                            jax.tree.leaves(grads)):
         g = np.asarray(g, np.float64)

@@ -191,15 +191,18 @@ def test_collect_uses_the_configs_gamma_q_lambda_and_reward_scale():
 def test_epsilon_zero_acts_greedily_and_epsilon_one_uniformly():
     """With epsilon_start = epsilon_end = 0 every action of the first rollout is the argmax of
     the initial Q-network at its observation; at 1 about half of them are not (2 actions)."""
-    def first_rollout(epsilon):
-        config = small(num_envs=4, num_steps=16, total_timesteps=64, epsilon_start=epsilon,
-                       epsilon_end=epsilon)
+    @jax.jit  # the epsilons are leaves of the config: one program for both
+    def actions_and_greedy(config):
         parts = pqn.make_parts(config)
         state = pqn.init(jax.random.key(0), config)
         _, tr, _, _ = pqn.collect(jax.random.key(1), state.params, state.runner,
                                   pqn.epsilon_at(config, 0), config, parts)
-        greedy = np.asarray(jnp.argmax(parts.network.apply(state.params, tr.obs), axis=-1))
-        return np.asarray(tr.action), greedy
+        return tr.action, jnp.argmax(parts.network.apply(state.params, tr.obs), axis=-1)
+
+    def first_rollout(epsilon):
+        config = small(num_envs=4, num_steps=16, total_timesteps=64, epsilon_start=epsilon,
+                       epsilon_end=epsilon)
+        return tuple(np.asarray(x) for x in actions_and_greedy(config))
 
     actions, greedy = first_rollout(0.0)
     np.testing.assert_array_equal(actions, greedy)

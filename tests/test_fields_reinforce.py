@@ -26,13 +26,17 @@ def small(**fields) -> reinforce.Config:
 def first_update(config):
     """(params before, params after one update, the update's gradients on the same episodes)."""
     parts = reinforce.make_parts(config)
-    state = reinforce.init(jax.random.key(0), config)
-    new_state, _ = reinforce.iterate(state, config, parts)
-    _, episodes_key = jax.random.split(state.rng)
-    batch = reinforce.collect_episodes(episodes_key, config, state.params["policy"], parts.env,
-                                       parts.env_params)
-    grads = reinforce.loss_gradients(state.params, batch, config, parts.env, parts.env_params)
-    return state.params, new_state.params, grads
+
+    def update():  # one program: run op by op, it would compile a program per operation
+        state = reinforce.init(jax.random.key(0), config)
+        new_state, _ = reinforce.iterate(state, config, parts)
+        _, episodes_key = jax.random.split(state.rng)
+        batch = reinforce.collect_episodes(episodes_key, config, state.params["policy"], parts.env,
+                                           parts.env_params)
+        grads = reinforce.loss_gradients(state.params, batch, config, parts.env, parts.env_params)
+        return state.params, new_state.params, grads
+
+    return jax.jit(update)()
 
 
 # float32 parameters of order 1 round a step to within about one ulp (1.2e-7 to 2.4e-7)
@@ -148,11 +152,16 @@ def test_a_batch_of_one_real_step_averages_the_value_loss_and_entropy_over_that_
     config = small(env_id="Probe-ConstantReward-v0", num_envs=1, total_timesteps=3,
                    baseline="value")
     parts = reinforce.make_parts(config)
-    params = reinforce.init(jax.random.key(0), config).params
-    batch = reinforce.collect_episodes(jax.random.key(1), config, params["policy"], parts.env,
-                                       parts.env_params)
+
+    @jax.jit
+    def one_update():
+        params = reinforce.init(jax.random.key(0), config).params
+        batch = reinforce.collect_episodes(jax.random.key(1), config, params["policy"], parts.env,
+                                           parts.env_params)
+        return params, batch, reinforce.loss_gradients(params, batch, config, parts.env, parts.env_params)
+
+    params, batch, grads = one_update()
     assert int(batch.mask.sum()) == 1
-    grads = reinforce.loss_gradients(params, batch, config, parts.env, parts.env_params)
     value = float(parts.value.apply(params["value"], jnp.zeros((1,)))[()])
     logits = np.asarray(parts.policy.apply(params["policy"], jnp.zeros((1,))), np.float64)
     probs = np.exp(logits - logits.max()) / np.exp(logits - logits.max()).sum()

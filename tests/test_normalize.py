@@ -242,7 +242,7 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     are of rewards / sqrt(var_return + 1e-8) (CartPole's reward 1 at variance 4: 0.5 a step)."""
     config = small_reinforce()
     parts = reinforce.make_parts(config)
-    state = reinforce.init(jax.random.key(0), config)
+    state = jax.jit(reinforce.init)(jax.random.key(0), config)
     stats = normalize.RunningMeanStd(jnp.array([0.1, -0.2, 0.03, 0.4]), jnp.array([0.01, 0.5, 2.0, 0.04]), jnp.array(10.0))
     ret = state.normalizer.returns
     normalizer = normalize.Normalizer(stats, ret._replace(stats=ret.stats._replace(var=jnp.asarray(4.0))))
@@ -252,11 +252,13 @@ def test_reinforce_acts_and_learns_on_standardised_observations_and_scaled_rewar
     plain = small_reinforce(normalize_observations=False, normalize_rewards=False)
     plain_state = state.replace(normalizer=normalize.OFF)
     key = jax.random.key(4)
-    greedy_on_standardised = reinforce.act(plain, plain_state, jnp.asarray(standardised, jnp.float32), key)
+    act = jax.jit(reinforce.act)  # each call one program (op by op: one per operation)
+    greedy_on_standardised = act(plain, plain_state, jnp.asarray(standardised, jnp.float32), key)
     # the check can tell: the greedy actions on the raw observations are other ones
-    assert not np.array_equal(reinforce.act(plain, plain_state, obs, key), greedy_on_standardised)
-    chex.assert_trees_all_equal(reinforce.act(config, state, obs, key), greedy_on_standardised)
-    batch = reinforce.collect_episodes(jax.random.key(5), config, state.params["policy"], parts.env, parts.env_params, normalizer)
+    assert not np.array_equal(act(plain, plain_state, obs, key), greedy_on_standardised)
+    chex.assert_trees_all_equal(act(config, state, obs, key), greedy_on_standardised)
+    batch = jax.jit(lambda normalizer: reinforce.collect_episodes(
+        jax.random.key(5), config, state.params["policy"], parts.env, parts.env_params, normalizer))(normalizer)
     length = int(batch.episode_length[0])
     expected = 0.5 * (1 - 0.9 ** np.arange(length, 0, -1)) / (1 - 0.9)  # sum of 0.5 * 0.9^k to the end
     chex.assert_trees_all_close(batch.returns[:length, 0], expected, rtol=1e-5)
@@ -428,7 +430,7 @@ def test_dqn_acts_and_learns_on_observations_standardised_by_the_statistics_befo
     config = small_dqn(learning_starts=0, total_timesteps=10, buffer_size=10, epsilon_start=0.0,
                        epsilon_end=0.0, target_update_interval=100)
     parts = dqn.make_parts(config)
-    state = dqn.init(jax.random.key(0), config)
+    state = jax.jit(dqn.init)(jax.random.key(0), config)
     state = state.replace(target_params=jax.tree.map(lambda x: x * 1.5, state.params))  # target != online
     step = jax.jit(lambda s: dqn.iterate(s, config, parts))
     for _ in range(4):
@@ -436,7 +438,7 @@ def test_dqn_acts_and_learns_on_observations_standardised_by_the_statistics_befo
     returns = state.normalizer.returns
     state = state.replace(normalizer=normalize.Normalizer(
         STATS, returns._replace(stats=returns.stats._replace(var=jnp.asarray(4.0)))))
-    noise = jax.tree.map(lambda x: x[0], dqn.draw_noise(state, 1, config, parts))
+    noise = jax.jit(lambda s: jax.tree.map(lambda x: x[0], dqn.draw_noise(s, 1, config, parts)))(state)
     new_state, metrics = jax.jit(lambda s: dqn.iterate(s, config, parts, noise))(state)
 
     standardise = lambda x: jnp.asarray(numpy_standardise(x, STATS.mean, STATS.var), jnp.float32)  # noqa: E731

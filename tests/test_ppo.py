@@ -131,10 +131,14 @@ def test_reward_scale_scales_the_rewards_gae_sees_and_nothing_else():
         env_id="Probe-ConstantReward-v0", num_envs=2, num_steps=4, num_minibatches=1,
         total_timesteps=8, reward_scale=0.1,
     )
-    state = ppo.init(jax.random.key(0), config)
     parts = ppo.make_parts(config)
-    _, transitions, _, advantages, targets = ppo.collect(state.rng, state.params, state.runner,
-                                                         config, parts)
+
+    @jax.jit
+    def first_rollout():
+        state = ppo.init(jax.random.key(0), config)
+        return ppo.collect(state.rng, state.params, state.runner, config, parts)
+
+    _, transitions, _, advantages, targets = first_rollout()
     np.testing.assert_allclose(targets, 0.1, rtol=1e-6)
     np.testing.assert_allclose(advantages, 0.1 - np.asarray(transitions.extras["value"]), rtol=1e-5,
                                atol=1e-7)

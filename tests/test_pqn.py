@@ -100,17 +100,18 @@ def test_the_cnn_torso_reads_a_minatar_observation():
     the hidden layers -> 3 actions; leading axes are free."""
     obs = jnp.zeros((5, 2, 10, 10, 4))
     network = QNetwork(num_actions=3, hidden_sizes=(128,), obs_ndim=3, layer_norm=True)
-    params = network.init(jax.random.key(0), obs[0, 0])
+    # shapes only: jax.eval_shape traces the networks without compiling them
+    params = jax.eval_shape(network.init, jax.random.key(0), obs[0, 0])
     shapes = jax.tree.map(jnp.shape, params["params"])
     assert shapes["ConvTorso_0"]["Conv_0"] == {"kernel": (3, 3, 4, 16), "bias": (16,)}
     assert shapes["ConvTorso_0"]["LayerNorm_0"] == {"scale": (16,), "bias": (16,)}
     assert shapes["MLP_0"]["Dense_0"]["kernel"] == (8 * 8 * 16, 128)
     assert shapes["MLP_0"]["Dense_1"]["kernel"] == (128, 3)
-    chex.assert_shape(network.apply(params, obs), (5, 2, 3))
+    chex.assert_shape(jax.eval_shape(network.apply, params, obs), (5, 2, 3))
     actor_critic = ActorCritic(num_actions=3, obs_ndim=3)
-    params = actor_critic.init(jax.random.key(0), obs[0, 0])
+    params = jax.eval_shape(actor_critic.init, jax.random.key(0), obs[0, 0])
     assert set(params["params"]) == {"actor", "critic", "actor_conv", "critic_conv"}
-    logits, value = actor_critic.apply(params, obs)
+    logits, value = jax.eval_shape(actor_critic.apply, params, obs)
     chex.assert_shape((logits, value), ((5, 2, 3), (5, 2)))
 
 

@@ -272,9 +272,15 @@ def test_baseline_is_fit_to_returns_completed_from_v_only_at_a_time_limit_cut(bo
     config = tiny("probe/Countdown-v0", num_envs=64, gamma=gamma, baseline="value",
                   normalize_returns=False, bootstrap_truncation=bootstrap)
     env, env_params = rljax.make(config.env_id)
-    state = reinforce.init(jax.random.key(0), config)
-    batch = reinforce.collect_episodes(jax.random.key(4), config, state.params["policy"], env,
-                                       env_params)
+
+    @jax.jit
+    def first_episodes():
+        state = reinforce.init(jax.random.key(0), config)
+        batch = reinforce.collect_episodes(jax.random.key(4), config, state.params["policy"], env,
+                                           env_params)
+        return state, batch, reinforce.loss_gradients(state.params, batch, config, env, env_params)
+
+    state, batch, grads = first_episodes()
     lengths = np.asarray(batch.episode_length)
     reached = np.asarray(batch.reached_limit)
     assert reached.any() and (~reached & (lengths == 5)).any()  # both kinds of length-5 episode
@@ -288,7 +294,6 @@ def test_baseline_is_fit_to_returns_completed_from_v_only_at_a_time_limit_cut(bo
         expected = expected + np.where(reached[None, :], gamma ** (5 - t) * v, 0.0)
     mask = np.asarray(batch.mask)
     expected_loss = np.sum(np.where(mask, (v - expected) ** 2, 0.0)) / mask.sum()
-    grads = reinforce.loss_gradients(state.params, batch, config, env, env_params)
     assert float(grads.value_loss) == pytest.approx(expected_loss, rel=1e-5)
 
 

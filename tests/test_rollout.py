@@ -176,12 +176,13 @@ def test_draw_resets_then_step_with_reset_is_step():
     keys = jax.random.split(jax.random.key(0), (3, 4))
     _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(jax.random.key(1), 4), params)
     state = state.replace(time=jnp.full((4,), 499))  # every env truncates: the reset is used
-    step_keys, resets = env.draw_resets(keys, params)
+    step_keys, resets = jax.jit(env.draw_resets)(keys, params)
     chex.assert_shape(resets[0], (3, 4, 4))
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None, None)))
+    step_with_reset = jax.jit(jax.vmap(env.step_with_reset, in_axes=(0, 0, None, None, 0)))
     for t in range(3):
-        expected = jax.vmap(env.step, in_axes=(0, 0, None, None))(keys[t], state, 1, params)
-        got = jax.vmap(env.step_with_reset, in_axes=(0, 0, None, None, 0))(
-            step_keys[t], state, 1, params, jax.tree.map(lambda x: x[t], resets))
+        expected = step(keys[t], state, 1, params)
+        got = step_with_reset(step_keys[t], state, 1, params, jax.tree.map(lambda x: x[t], resets))
         chex.assert_trees_all_close(got, expected, rtol=0, atol=0)
         assert bool(jnp.all(expected[4]))  # truncated everywhere
 
@@ -333,19 +334,21 @@ def test_many_envs_on_a_cpu_step_through_step_batch_and_few_or_elsewhere_do_not(
     monkeypatch.setattr(type(env), "step_batch",
                         lambda self, *a, **k: calls.append(1) or step_batch(self, *a, **k))
 
+    # which path is taken is decided while tracing: jax.eval_shape traces without compiling
     def one_step(num_envs):
-        runner = init_runner(jax.random.key(0), env, params, num_envs)
-        _, transition, _ = step_envs(jax.random.key(1), runner, jnp.ones(num_envs, jnp.int32),
-                                     env, params)
-        chex.assert_shape(transition.obs, (num_envs, 4))
+        def step():
+            runner = init_runner(jax.random.key(0), env, params, num_envs)
+            return step_envs(jax.random.key(1), runner, jnp.ones(num_envs, jnp.int32), env, params)[1]
+
+        chex.assert_shape(jax.eval_shape(step).obs, (num_envs, 4))
 
     for num_envs, through_batch in ((many, True), (few, True), (few - 1, False)):
         calls.clear()
         one_step(num_envs)
         assert calls == [1] * through_batch, num_envs
     calls.clear()
-    runner = init_runner(jax.random.key(0), env, params, few)
-    rollout(jax.random.key(1), runner, random_policy(2), None, env, params, 3)
+    jax.eval_shape(lambda: rollout(jax.random.key(1), init_runner(jax.random.key(0), env, params, few),
+                                   random_policy(2), None, env, params, 3))
     assert calls == []  # a rollout of few envs draws its resets ahead
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert not rollout_lib.draws_resets_where_done(env, many)

@@ -54,9 +54,14 @@ def numpy_critics(critic_params, obs, action):
                                RELU)[:, 0] for i in range(2)])
 
 
+def jitted_update(config, parts):
+    """sac.update with the actor's step, as one program (op by op it compiles one per operation)."""
+    return jax.jit(lambda learner, batch, normals: sac.update(learner, batch, normals, True, config, parts))
+
+
 @pytest.fixture(scope="module")
 def setup():
-    state = sac.init(jax.random.key(0), CONFIG)
+    state = jax.jit(sac.init, static_argnums=1)(jax.random.key(0), CONFIG)
     parts = sac.make_parts(CONFIG)
     # targets unlike the online critics, so a mix-up of the two shows
     targets = {"critic": jax.tree.map(lambda x: 0.5 * x + 0.1, state.params["critic"])}
@@ -84,7 +89,7 @@ def test_soft_target_bootstraps_at_the_truncation_not_at_the_termination(setup):
         np.asarray(sac.critic_target(batch.reward, batch.terminated, jnp.asarray(next_q, jnp.float32),
                                      jnp.asarray(next_log_prob, jnp.float32), 0.9, 0.3)),
         target, rtol=1e-5)
-    _, metrics = sac.update(learner, batch, normals, True, CONFIG, parts)
+    _, metrics = jitted_update(CONFIG, parts)(learner, batch, normals)
     np.testing.assert_allclose(float(metrics["critic_loss"]), expected_loss, rtol=1e-4)
     np.testing.assert_allclose(float(metrics["q_mean"]), q.mean(), rtol=1e-4, atol=1e-6)
 
@@ -118,11 +123,11 @@ def test_a_gradient_step_moves_log_alpha_by_adams_first_step_against_that_gradie
     sharp["actor"]["params"]["MLP_0"]["Dense_1"]["bias"] = bias.at[1].set(-8.0)  # std e^-8
     sharp["actor"]["params"]["MLP_0"]["Dense_1"]["kernel"] = 0.0 * sharp["actor"]["params"]["MLP_0"]["Dense_1"]["kernel"]
     before = float(learner.params["log_alpha"])
-    after, _ = sac.update(learner._replace(params=sharp), two_transitions(), normals, True, CONFIG, parts)
+    after, _ = jitted_update(CONFIG, parts)(learner._replace(params=sharp), two_transitions(), normals)
     np.testing.assert_allclose(float(after.params["log_alpha"]) - before, CONFIG.learning_rate, rtol=1e-3)
     fixed = sac.Config(**{**{f: getattr(CONFIG, f) for f in ("total_timesteps", "num_envs", "buffer_size",
                                                            "batch_size", "learning_starts", "train_frequency",
                                                            "actor_hidden", "critic_hidden")},
                           "learn_temperature": False})
-    kept, metrics = sac.update(learner._replace(params=sharp), two_transitions(), normals, True, fixed, parts)
+    kept, metrics = jitted_update(fixed, parts)(learner._replace(params=sharp), two_transitions(), normals)
     assert float(kept.params["log_alpha"]) == before and float(metrics["temperature"]) == 1.0

@@ -5,7 +5,7 @@ process it starts (the xdist workers and the child that runs the `bitwise_across
 tests): jax's monitoring events give, per process and per test, the seconds spent tracing
 (`jaxpr_trace_duration`), lowering to MLIR (`jaxpr_to_mlir_module_duration`) and in XLA's
 compile (`backend_compile_duration`), with the compile requests and the shared compilation
-cache's hits and misses (tests/conftest.py). Beside them, pytest's own durations give each
+cache's hits and misses (tests/conftest.py), and the seconds of Python's garbage collector. Beside them, pytest's own durations give each
 test's wall time. Writes results/probes/suite_profile.json: the totals, the slowest tests with
 their compile seconds, and the compile seconds by test module.
 
@@ -18,6 +18,7 @@ The listeners cost a little; the suite's time without them is README's command t
 from __future__ import annotations
 
 import collections
+import gc
 import json
 import os
 import subprocess
@@ -39,6 +40,7 @@ EVENTS = {
     "cache_hits": "/jax/compilation_cache/cache_hits",
     "cache_misses": "/jax/compilation_cache/cache_misses",
 }
+GC_KEY = "gc_s"  # the collector's seconds, under the same names as jax's durations
 RESULT_NAME = "suite_profile.json"  # in results/probes/
 
 # --- the plugin: loaded in every test process through PYTEST_PLUGINS ----------------------------
@@ -59,11 +61,22 @@ def _on_event(name: str, **_) -> None:
     _counts[name] += 1
 
 
+_gc_started = {"at": 0.0}
+
+
+def _on_collection(phase: str, info: dict) -> None:
+    if phase == "start":
+        _gc_started["at"] = time.perf_counter()
+    else:
+        _on_duration(GC_KEY, time.perf_counter() - _gc_started["at"])
+
+
 if OUTPUT_VAR in os.environ:  # only in the processes the profile starts
     import jax.monitoring
 
     jax.monitoring.register_event_duration_secs_listener(_on_duration)
     jax.monitoring.register_event_listener(_on_event)
+    gc.callbacks.append(_on_collection)
 
 
 def pytest_runtest_setup(item):
@@ -113,6 +126,7 @@ def summarise(folder: Path, junit: Path) -> dict:
         "tests": len(wall),
         "test_seconds": round(sum(wall.values()), 1),
         **{key: round(seconds[event], 1) for key, event in PIPELINE.items()},
+        GC_KEY: round(seconds[GC_KEY], 1),
         **{key: counts[event] for key, event in EVENTS.items()},
         "slowest_tests": [{"test": test, "wall_s": round(wall[test], 1),
                            "compile_s": round(compile_of.get(test, 0.0), 1)} for test in slowest],
@@ -148,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{summary['tests']} tests, {result['wall_s']} s wall, {summary['test_seconds']} test-seconds; "
           f"tracing {summary['trace_s']} s + lowering {summary['lower_s']} s + XLA {summary['xla_compile_s']} s "
           f"= {pipeline:.1f} s; {summary['compile_requests']} compile requests, "
-          f"{summary['cache_hits']} cache hits. Wrote {PROBE_RESULTS_DIR / RESULT_NAME}")
+          f"{summary['cache_hits']} cache hits; garbage collector {summary[GC_KEY]} s. Wrote {PROBE_RESULTS_DIR / RESULT_NAME}")
     return run.returncode
 
 
