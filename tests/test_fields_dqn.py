@@ -9,6 +9,7 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from rljax.algos import dqn
 from rljax.core import replay
@@ -122,3 +123,31 @@ def test_each_vector_step_of_an_iteration_acts_with_epsilon_at_its_own_env_step(
                            random_action=jnp.ones((4, 2), jnp.int32))
     state, _ = jax.jit(lambda s, n: dqn.iterate(s, config, parts, n))(state, noise)
     np.testing.assert_array_equal(state.buffer.storage.action, [1, 1, 0, 0, 1, 1, 0, 0])
+
+
+@pytest.mark.parametrize("name", ["dqn", "pqn"])
+def test_act_is_argmax_q_when_greedy_and_epsilon_greedy_at_epsilon_end_otherwise(name):
+    """act on 4000 observations, 2 actions: greedy, numpy's argmax of the network's Q values;
+    not greedy, a uniform action with probability epsilon, so a fraction epsilon / 2 of the actions
+    differ from the argmax (binomial: 4000 x 0.5 +- 32, x 0.25 +- 27, 0): epsilon defaults to
+    epsilon_end (1 here), then 0.5 and 0 given."""
+    from rljax.algos import pqn
+
+    module = {"dqn": dqn, "pqn": pqn}[name]
+    config = (small(epsilon_end=1.0) if name == "dqn" else
+              pqn.Config(num_envs=2, num_steps=4, total_timesteps=8, num_minibatches=1,
+                         hidden_sizes=(16,), epsilon_end=1.0))
+    state = jax.jit(module.init)(jax.random.key(0), config)
+    obs = jax.random.normal(jax.random.key(1), (4000, 4))
+    q_values = np.asarray(jax.jit(module.make_parts(config).network.apply)(state.params, obs))
+    act = jax.jit(module.act, static_argnames="greedy")
+    key = jax.random.key(2)
+    np.testing.assert_array_equal(act(config, state, obs, key), q_values.argmax(-1))
+    assert len(np.unique(q_values.argmax(-1))) == 2  # both actions are someone's argmax
+
+    def differing(**epsilon):
+        return int(np.sum(np.asarray(act(config, state, obs, key, greedy=False, **epsilon)) != q_values.argmax(-1)))
+
+    assert 1800 <= differing() <= 2200
+    assert 850 <= differing(epsilon=0.5) <= 1150
+    assert differing(epsilon=0.0) == 0

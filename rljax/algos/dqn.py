@@ -54,7 +54,7 @@ from rljax.core.config import (
 from rljax.core.networks import QNetwork
 from rljax.core.off_policy import check_replay_counts, normalize_batch
 from rljax.core.rollout import EnvRunner, draw_env_randomness, init_runner, mean_completed, step_envs_drawn
-from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
+from rljax.core.policies import epsilon_greedy_from_noise, exploration_noise, q_network_action
 from rljax.core.training import adam, guarded_gradient_step, target_update
 
 LOSSES = ("mse", "huber")
@@ -445,11 +445,8 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     Not greedy: epsilon-greedy with `epsilon` (default `config.epsilon_end`). The Q-network
     sees `obs` standardised by the state's frozen statistics (`normalize_observations`).
     """
-    obs = normalize.observations(state.normalizer, obs)
-    q_values = make_parts(config).network.apply(state.params, obs)
-    if greedy:
-        return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-    return epsilon_greedy(key, q_values, config.epsilon_end if epsilon is None else epsilon)
+    q_values = make_parts(config).network.apply(state.params, normalize.observations(state.normalizer, obs))
+    return q_network_action(q_values, key, greedy, config.epsilon_end if epsilon is None else epsilon)
 
 
 def evaluate(key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100,

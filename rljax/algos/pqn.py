@@ -46,7 +46,7 @@ from rljax.core.config import (
     static,
 )
 from rljax.core.networks import QNetwork
-from rljax.core.policies import epsilon_greedy, epsilon_greedy_from_noise, exploration_noise
+from rljax.core.policies import epsilon_greedy_from_noise, exploration_noise, q_network_action
 from rljax.core.returns import q_lambda_returns
 from rljax.core.rollout import EnvRunner, CompletedEpisodes, Transition, init_runner, mean_completed, rollout
 from rljax.core.training import all_finite, guarded_update, shuffled_minibatch_epochs, norm_is_finite
@@ -364,11 +364,8 @@ def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greed
     """Actions int32[N] for observations [N, ...]: argmax Q, or epsilon-greedy with `epsilon`
     (default `config.epsilon_end`). The Q-network sees `obs` standardised by the state's frozen
     statistics (`normalize_observations`)."""
-    obs = normalize.observations(state.normalizer, obs)
-    q_values = make_parts(config).network.apply(state.params, obs)
-    if greedy:
-        return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-    return epsilon_greedy(key, q_values, config.epsilon_end if epsilon is None else epsilon)
+    q_values = make_parts(config).network.apply(state.params, normalize.observations(state.normalizer, obs))
+    return q_network_action(q_values, key, greedy, config.epsilon_end if epsilon is None else epsilon)
 
 
 def evaluate(key: jax.Array, config: Config, state: TrainState, num_episodes: int = 100,

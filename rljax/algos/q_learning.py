@@ -31,6 +31,7 @@ from rljax.core.config import (
     static,
 )
 from rljax.envs.frozen_lake import MAPS
+from rljax.core.policies import greedy_action
 from rljax.core.rollout import CompletedEpisodes, EnvRunner, init_runner, mean_completed, step_envs
 from rljax.core.training import all_finite, guarded_update
 
@@ -301,7 +302,7 @@ def train(
 
 def greedy_policy(q_table: jax.Array) -> jax.Array:
     """int32[S]: argmax_a Q(s, a) (the first maximiser on ties)."""
-    return jnp.argmax(q_table, axis=-1).astype(jnp.int32)
+    return greedy_action(q_table)
 
 
 def act(config: Config, state: TrainState, obs: jax.Array, key: jax.Array, greedy: bool = True) -> jax.Array:

@@ -230,6 +230,18 @@ def to_box(action: jax.Array, low: Any, high: Any) -> jax.Array:
 # ---------------------------------------------------------------------------------------------
 
 
+def greedy_action(q_values: jax.Array) -> jax.Array:
+    """Actions int32[...] from Q [..., A]: argmax (the first maximiser on ties)."""
+    return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+
+
+def q_network_action(
+    q_values: jax.Array, key: jax.Array, greedy: bool, epsilon: float | jax.Array
+) -> jax.Array:
+    """What a Q-learner's `act` returns for Q [N, A]: `greedy_action`, or `epsilon_greedy`."""
+    return greedy_action(q_values) if greedy else epsilon_greedy(key, q_values, epsilon)
+
+
 def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon: jax.Array) -> jax.Array:
     """Actions int32[N] from Q [N, A]: uniformly random with probability epsilon, else argmax."""
     explore, random_action = exploration_noise(key, q_values.shape[:-1], q_values.shape[-1])
@@ -248,8 +260,7 @@ def epsilon_greedy_from_noise(
     q_values: jax.Array, epsilon: jax.Array, explore: jax.Array, random_action: jax.Array
 ) -> jax.Array:
     """`epsilon_greedy` with its noise given: random_action where explore < epsilon, else argmax."""
-    greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
-    return jnp.where(explore < epsilon, random_action, greedy)
+    return jnp.where(explore < epsilon, random_action, greedy_action(q_values))
 
 
 def _bound(values: Any) -> str:
