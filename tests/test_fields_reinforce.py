@@ -11,6 +11,7 @@ import pytest
 
 import probe_envs  # noqa: F401  (registers the Probe-* environments)
 from rljax.algos import reinforce
+from rljax.core import returns
 from tiny import numpy_mlp
 
 NUMPY_ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
@@ -140,9 +141,9 @@ def test_masked_standardise_uses_the_real_entries_alone_even_when_there_is_one()
     has mean 7/3 and variance 14/9; a single real entry has mean itself and std 0."""
     x, mask = jnp.array([1.0, 2.0, 4.0, 100.0]), jnp.array([True, True, True, False])
     mean, std = 7 / 3, np.sqrt(14 / 9)
-    np.testing.assert_allclose(reinforce.masked_standardise(x, mask), (np.array(x) - mean) / (std + 1e-8),
+    np.testing.assert_allclose(returns.masked_standardise(x, mask), (np.array(x) - mean) / (std + 1e-8),
                                rtol=1e-6)
-    one = reinforce.masked_standardise(jnp.array([3.0, 5.0]), jnp.array([True, False]))
+    one = returns.masked_standardise(jnp.array([3.0, 5.0]), jnp.array([True, False]))
     np.testing.assert_allclose(one, [0.0, 2.0 / 1e-8], rtol=1e-6)
 
 

@@ -256,7 +256,7 @@ def test_returns_to_go_are_discounted_and_the_time_limit_cut_does_not_bootstrap(
 
 def test_bootstrapped_returns_add_the_discounted_final_value_only_where_the_limit_cut():
     returns = jnp.array([[3.0, 1.0], [2.0, 1.0], [1.0, 1.0]])  # [T=3, N=2]
-    out = reinforce.bootstrapped_returns(
+    out = rljax.core.returns.bootstrapped_returns(
         returns, jnp.array([True, False]), jnp.array([2.0, 5.0]), 0.5
     )
     # column 0: + 0.5^(3-t) * 2 = 0.25, 0.5, 1.0; column 1 was not cut: unchanged

@@ -71,7 +71,12 @@ from rljax.core.config import (
 )
 from rljax.core.networks import PolicyNetwork, ValueNetwork
 from rljax.core.policies import Categorical, Gaussian, head_for
-from rljax.core.returns import discounted_returns
+from rljax.core.returns import (
+    alive_mask,
+    bootstrapped_returns,
+    discounted_returns,
+    masked_standardise,
+)
 from rljax.core.rollout import init_runner, rollout
 from rljax.core.training import all_finite, guarded_update
 
@@ -229,13 +234,6 @@ def init(rng: jax.Array, config: Config) -> TrainState:
     )
 
 
-def alive_mask(terminated: jax.Array, truncated: jax.Array) -> jax.Array:
-    """bool[T, N]: step t belongs to the env's first episode (it has not ended before t)."""
-    done = jnp.logical_or(terminated, truncated).astype(jnp.int32)
-    ended_before = jnp.cumsum(done, axis=0) - done
-    return ended_before == 0
-
-
 def policy_gradient_loss(
     log_probs: jax.Array,
     weights: jax.Array,
@@ -256,14 +254,6 @@ def policy_gradient_loss(
         step = jnp.arange(num_steps, dtype=log_probs.dtype)
         weights = weights * (gamma ** step)[:, None]
     return -jnp.sum(jnp.where(mask, weights * log_probs, 0.0)) / num_episodes
-
-
-def masked_standardise(x: jax.Array, mask: jax.Array) -> jax.Array:
-    """(x - mean) / (std + 1e-8) with mean and std over the entries where `mask` is True."""
-    count = jnp.maximum(jnp.sum(mask), 1)
-    mean = jnp.sum(jnp.where(mask, x, 0.0)) / count
-    var = jnp.sum(jnp.where(mask, (x - mean) ** 2, 0.0)) / count
-    return (x - mean) / (jnp.sqrt(var) + 1e-8)
 
 
 class Episodes(NamedTuple):
@@ -328,18 +318,6 @@ def collect_episodes(
         final_obs=batch.next_obs[-1],
         reached_limit=jnp.logical_and(mask[-1], jnp.logical_not(batch.terminated[-1])),
     )
-
-
-def bootstrapped_returns(
-    returns: jax.Array, reached_limit: jax.Array, final_values: jax.Array, gamma: float | jax.Array
-) -> jax.Array:
-    """float[T, N]: `returns` (Monte-Carlo, [T, N]) plus gamma^(T-t) * final_values[n] in the
-    columns whose episode was cut by the time limit (`reached_limit`, bool[N]); others unchanged.
-    """
-    num_steps = returns.shape[0]
-    steps_to_cut = jnp.arange(num_steps, 0, -1, dtype=returns.dtype)  # T - t
-    tail = jnp.where(reached_limit, final_values, 0.0).astype(returns.dtype)
-    return returns + (gamma ** steps_to_cut)[:, None] * tail[None, :]
 
 
 class Gradients(NamedTuple):

@@ -1,4 +1,7 @@
-"""Discounted returns-to-go, GAE(gamma, lambda) and Q(lambda) targets as reverse `lax.scan`s.
+"""Discounted returns-to-go, GAE(gamma, lambda) and Q(lambda) targets as reverse `lax.scan`s,
+and what is done to them after: standardising (over a whole batch, or its masked entries), and,
+for whole episodes (REINFORCE's), the mask of each env's first episode and the bootstrap of a
+time-limit cut.
 
 Terminated and truncated stay apart: at a termination a target bootstraps from 0, at a
 time-limit truncation (and at the end of the rollout) from V(next observation), and no
@@ -121,3 +124,30 @@ def q_lambda_returns(
 def standardize(x: jax.Array) -> jax.Array:
     """(x - mean x) / (std x + 1e-8) over all of `x` (a minibatch's advantages), float[...]."""
     return (x - x.mean()) / (x.std() + 1e-8)
+
+
+def masked_standardise(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """(x - mean) / (std + 1e-8) with mean and std over the entries where `mask` is True."""
+    count = jnp.maximum(jnp.sum(mask), 1)
+    mean = jnp.sum(jnp.where(mask, x, 0.0)) / count
+    var = jnp.sum(jnp.where(mask, (x - mean) ** 2, 0.0)) / count
+    return (x - mean) / (jnp.sqrt(var) + 1e-8)
+
+
+def alive_mask(terminated: jax.Array, truncated: jax.Array) -> jax.Array:
+    """bool[T, N]: step t belongs to the env's first episode (it has not ended before t)."""
+    done = jnp.logical_or(terminated, truncated).astype(jnp.int32)
+    ended_before = jnp.cumsum(done, axis=0) - done
+    return ended_before == 0
+
+
+def bootstrapped_returns(
+    returns: jax.Array, reached_limit: jax.Array, final_values: jax.Array, gamma: float | jax.Array
+) -> jax.Array:
+    """float[T, N]: `returns` (Monte-Carlo, [T, N]) plus gamma^(T-t) * final_values[n] in the
+    columns whose episode was cut by the time limit (`reached_limit`, bool[N]); others unchanged.
+    """
+    num_steps = returns.shape[0]
+    steps_to_cut = jnp.arange(num_steps, 0, -1, dtype=returns.dtype)  # T - t
+    tail = jnp.where(reached_limit, final_values, 0.0).astype(returns.dtype)
+    return returns + (gamma ** steps_to_cut)[:, None] * tail[None, :]
