@@ -19,8 +19,8 @@
 - After each test, everything alive is moved out of the garbage collector's reach
   (`gc.freeze`): a test process keeps jax's caches of every program it built, and Python's full
   collections, which walk every live object, took 5.4 of 133 s in one process running
-  tests/test_ppo.py and tests/test_normalize.py; frozen, 0.5 s (benchmarks.probes.suite_profile
-  records the collector's time per process).
+  tests/test_ppo.py and tests/test_normalize.py (`-n 0`, timed through `gc.callbacks`); frozen,
+  0.5 s. benchmarks.probes.suite_profile records the collector's time in every test process.
 - `RLJAX_TEST_XLA_OPT=default pytest` runs the whole suite in-process with XLA's default flags.
 """
 

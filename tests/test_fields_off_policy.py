@@ -13,7 +13,7 @@ import pytest
 from rljax.algos import td3
 from rljax.core import off_policy
 from test_off_policy import MODULES, NAMES, tiny
-from test_sac import two_transitions
+from test_sac import jitted_update, two_transitions
 from tiny import raw
 
 
@@ -66,8 +66,7 @@ def first_update(name, **fields):
     state = jax.jit(module.init, static_argnums=1)(jax.random.key(0), config)
     learner = off_policy.Learner(state.params, state.target_params, state.opt_state, jnp.array(False))
     normals = jnp.full((2 if name == "sac" else 1, 2, 1), 0.3)
-    after, _ = jax.jit(lambda learner, batch: module.update(learner, batch, normals, True, config, parts))(
-        learner, two_transitions())
+    after, _ = jitted_update(config, parts, module)(learner, two_transitions(), normals)
     return learner, after
 
 

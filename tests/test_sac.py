@@ -54,9 +54,10 @@ def numpy_critics(critic_params, obs, action):
                                RELU)[:, 0] for i in range(2)])
 
 
-def jitted_update(config, parts):
-    """sac.update with the actor's step, as one program (op by op it compiles one per operation)."""
-    return jax.jit(lambda learner, batch, normals: sac.update(learner, batch, normals, True, config, parts))
+def jitted_update(config, parts, module=sac):
+    """`module.update` (SAC's or TD3's) with the actor's step, as one program (op by op it
+    compiles one per operation)."""
+    return jax.jit(lambda learner, batch, normals: module.update(learner, batch, normals, True, config, parts))
 
 
 @pytest.fixture(scope="module")
